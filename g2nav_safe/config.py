@@ -1,0 +1,333 @@
+"""Validated settings: one frozen dataclass per stage, loaded through one path.
+
+Every numeric field declares its allowed range in its metadata; construction
+validates all fields and raises :class:`~g2nav_safe.errors.ConfigError` naming
+the field (dotted path) and the allowed range. :func:`from_mapping` is the one
+way settings are read from YAML, the CLI, tests and the ROS node.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, TypeVar
+
+from g2nav_safe.errors import ConfigError
+from g2nav_safe.types import RobotModel
+
+T = TypeVar("T")
+
+_INF = math.inf
+
+
+def _num(default: float, lo: float = -_INF, hi: float = _INF, *, lo_open: bool = False,
+         hi_open: bool = False, doc: str = "") -> Any:
+    """A numeric field with an allowed interval (closed unless marked open)."""
+    return field(default=default, metadata={"range": (lo, hi, lo_open, hi_open), "doc": doc})
+
+
+def _int(default: int, lo: int, hi: int, doc: str = "") -> Any:
+    return field(default=default, metadata={"range": (lo, hi, False, False), "int": True, "doc": doc})
+
+
+def _choice(default: str, choices: tuple[str, ...], doc: str = "") -> Any:
+    return field(default=default, metadata={"choices": choices, "doc": doc})
+
+
+def _describe(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    return f"a number in {left}{lo}, {hi}{right}"
+
+
+class _Validated:
+    """Mixin: validate every field against its metadata after construction."""
+
+    _section: typing.ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            name = f"{self._section}.{f.name}" if self._section else f.name
+            meta = f.metadata
+            if "range" in meta:
+                lo, hi, lo_open, hi_open = meta["range"]
+                is_int = meta.get("int", False)
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ConfigError(name, value, "an integer" if is_int else "a number")
+                if is_int and not float(value).is_integer():
+                    raise ConfigError(name, value, f"an integer in [{lo}, {hi}]")
+                if not math.isfinite(float(value)):
+                    raise ConfigError(name, value, _describe(lo, hi, lo_open, hi_open))
+                bad = (value < lo or value > hi or (lo_open and value == lo)
+                       or (hi_open and value == hi))
+                if bad:
+                    raise ConfigError(name, value, _describe(lo, hi, lo_open, hi_open))
+                object.__setattr__(self, f.name, int(value) if is_int else float(value))
+            elif "choices" in meta:
+                if value not in meta["choices"]:
+                    raise ConfigError(name, value, "one of " + ", ".join(meta["choices"]))
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks; override."""
+
+
+@dataclass(frozen=True)
+class RobotSettings(_Validated):
+    """Kinematic limits and footprint of the base (defaults: Unitree Go2-W)."""
+
+    _section: typing.ClassVar[str] = "robot"
+    model: str = _choice("unicycle", tuple(m.value for m in RobotModel))
+    max_speed_mps: float = _num(1.0, 0.0, 5.0, lo_open=True)
+    max_reverse_mps: float = _num(0.0, 0.0, 5.0)
+    max_angular_rps: float = _num(1.5, 0.0, 10.0, lo_open=True)
+    max_accel_mps2: float = _num(1.0, 0.0, 20.0, lo_open=True)
+    max_decel_mps2: float = _num(2.5, 0.0, 20.0, lo_open=True)
+    max_angular_accel_rps2: float = _num(4.0, 0.0, 50.0, lo_open=True)
+    footprint_radius_m: float = _num(0.35, 0.05, 3.0)
+
+
+@dataclass(frozen=True)
+class CostmapSettings(_Validated):
+    """Costmap geometry and term weights (paper eq. 2-3).
+
+    C = w_goal*C_goal + w_obs*C_obs + w_obj*C_obj + C_trav (+ C_reflex, injected
+    by the reflex-zone guard). Bounds per term: C_goal in [0, 1], C_obs in [0, 1]
+    (1 = lethal), C_obj in [score_min, score_max] = [-1, 5], C_trav in
+    [0, trav_penalty], C_reflex in [0, reflex_cost_max].
+    """
+
+    _section: typing.ClassVar[str] = "costmap"
+    size_m: float = _num(16.0, 2.0, 100.0)
+    resolution_m: float = _num(0.1, 0.01, 1.0)
+    w_goal: float = _num(1.0, 0.0, 100.0)
+    w_obs: float = _num(10.0, 0.0, 1000.0, lo_open=True)
+    w_obj: float = _num(1.0, 0.0, 100.0)
+    min_height_m: float = _num(0.05, -5.0, 5.0)
+    max_height_m: float = _num(1.8, -5.0, 10.0)
+    inflation_radius_m: float = _num(0.8, 0.0, 10.0, doc="distance beyond the footprint over which C_obs decays")
+    cost_scaling_per_m: float = _num(6.0, 0.0, 100.0, lo_open=True)
+    sigma_side_m: float = _num(0.35, 0.05, 5.0)
+    sigma_front_m: float = _num(0.45, 0.05, 5.0)
+    sigma_front_gain_s: float = _num(0.6, 0.0, 10.0)
+    sigma_side_gain_s: float = _num(0.1, 0.0, 10.0)
+    lead_time_s: float = _num(0.4, 0.0, 5.0)
+    leader_trail_s: float = _num(1.2, 0.0, 10.0)
+    default_score: float = _num(3.0, -1.0, 5.0)
+    score_min: float = _num(-1.0, -1.0, -1.0)
+    score_max: float = _num(5.0, 5.0, 5.0)
+    trav_penalty: float = _num(3.0, 0.0, 1000.0)
+    trav_ramp_m: float = _num(0.5, 0.0, 10.0, lo_open=True)
+    reflex_cost_max: float = _num(8.0, 0.0, 1000.0)
+    reflex_radius_m: float = _num(0.4, 0.0, 5.0)
+
+    def _check(self) -> None:
+        if self.max_height_m <= self.min_height_m:
+            raise ConfigError("costmap.max_height_m", self.max_height_m,
+                              f"a number greater than costmap.min_height_m ({self.min_height_m})")
+        cells = self.size_m / self.resolution_m
+        if cells > 2000:
+            raise ConfigError("costmap.size_m", self.size_m,
+                              f"at most 2000 cells across at resolution {self.resolution_m} m")
+
+    @property
+    def cells(self) -> int:
+        """Cells along each side of the square grid."""
+        return int(round(self.size_m / self.resolution_m))
+
+
+@dataclass(frozen=True)
+class ReflexZoneSettings(_Validated):
+    """Reflex-zone guard (paper appendix eq. 1) and its near-field region."""
+
+    _section: typing.ClassVar[str] = "reflex_zone"
+    horizon_s: float = _num(1.5, 0.0, 10.0, lo_open=True)
+    width_m: float = _num(0.8, 0.0, 5.0, lo_open=True)
+    omega_eps: float = _num(0.05, 0.0, 1.0, lo_open=True)
+    near_field_margin_m: float = _num(0.15, 0.0, 2.0)
+    self_filter_radius_m: float = _num(0.0, 0.0, 2.0, doc="points nearer than this are the robot's own body")
+    known_object_margin_m: float = _num(0.2, 0.0, 2.0)
+    min_points: int = _int(3, 1, 10000)
+    release_delay_s: float = _num(0.3, 0.0, 10.0)
+    max_points_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
+    max_odom_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
+    drop_nonfinite_points: bool = False
+    max_inject_points: int = _int(64, 1, 100000)
+
+    def _check(self) -> None:
+        if not isinstance(self.drop_nonfinite_points, bool):
+            raise ConfigError("reflex_zone.drop_nonfinite_points", self.drop_nonfinite_points,
+                              "true or false")
+
+
+@dataclass(frozen=True)
+class GradientSettings(_Validated):
+    """Gradient-descent baseline planner."""
+
+    _section: typing.ClassVar[str] = "planner.gradient"
+    step_gain: float = _num(1.0, 0.0, 100.0, lo_open=True)
+    smoothing: float = _num(0.5, 0.0, 0.99, doc="weight of the previous direction")
+    goal_weight: float = _num(1.0, 0.0, 100.0)
+
+
+@dataclass(frozen=True)
+class CasadiSettings(_Validated):
+    """CasADi/Ipopt trajectory optimiser."""
+
+    _section: typing.ClassVar[str] = "planner.casadi"
+    w_map: float = _num(1.0, 0.0, 1000.0)
+    w_smooth: float = _num(4.0, 0.0, 1000.0)
+    w_goal: float = _num(2.0, 0.0, 1000.0)
+    w_heading: float = _num(2.0, 0.0, 1000.0)
+    trust_region_m: float = _num(0.6, 0.01, 10.0)
+    max_lateral_accel_mps2: float = _num(1.5, 0.01, 50.0)
+    max_iter: int = _int(60, 1, 10000)
+    sqp_iterations_cold: int = _int(4, 1, 50)
+    sqp_iterations_warm: int = _int(1, 1, 50)
+    tol: float = _num(1e-4, 1e-12, 1.0, lo_open=True)
+    max_waypoint_cost: float = _num(9.0, 0.0, 1e6, doc="a verified plan keeps every waypoint below this total cost")
+
+
+@dataclass(frozen=True)
+class PlannerSettings(_Validated):
+    """Planner choice, fallback order and horizon."""
+
+    _section: typing.ClassVar[str] = "planner"
+    name: str = _choice("casadi", ("casadi", "gradient", "straight"))
+    fallback: tuple[str, ...] = ("gradient",)
+    steps: int = _int(20, 2, 500)
+    dt_s: float = _num(0.2, 0.01, 5.0)
+    gradient: GradientSettings = field(default_factory=GradientSettings)
+    casadi: CasadiSettings = field(default_factory=CasadiSettings)
+
+    def _check(self) -> None:
+        for i, name in enumerate(self.fallback):
+            if name not in ("casadi", "gradient", "straight"):
+                raise ConfigError(f"planner.fallback[{i}]", name, "one of casadi, gradient, straight")
+
+
+@dataclass(frozen=True)
+class PurePursuitSettings(_Validated):
+    """Regulated Pure Pursuit follower."""
+
+    _section: typing.ClassVar[str] = "pure_pursuit"
+    lookahead_time_s: float = _num(1.0, 0.0, 10.0)
+    min_lookahead_m: float = _num(0.4, 0.01, 10.0)
+    max_lookahead_m: float = _num(1.5, 0.01, 20.0)
+    regulated_min_radius_m: float = _num(0.9, 0.0, 50.0)
+    cost_slowdown_threshold: float = _num(4.0, 0.0, 1e6)
+    cost_slowdown_gain: float = _num(0.08, 0.0, 10.0)
+    min_regulated_speed_mps: float = _num(0.15, 0.0, 5.0)
+    goal_slowdown_m: float = _num(1.0, 0.0, 20.0)
+    goal_tolerance_m: float = _num(0.15, 0.0, 5.0)
+    heading_gain: float = _num(2.0, 0.0, 50.0, doc="holonomic model: yaw-rate gain [1/s]")
+
+    def _check(self) -> None:
+        if self.max_lookahead_m < self.min_lookahead_m:
+            raise ConfigError("pure_pursuit.max_lookahead_m", self.max_lookahead_m,
+                              f"a number >= pure_pursuit.min_lookahead_m ({self.min_lookahead_m})")
+
+
+@dataclass(frozen=True)
+class GuardSettings(_Validated):
+    """Which guard stages run, in order."""
+
+    _section: typing.ClassVar[str] = "guards"
+    stages: tuple[str, ...] = ("input", "reflex")
+
+    def _check(self) -> None:
+        for i, name in enumerate(self.stages):
+            if name not in ("input", "reflex", "cbf"):
+                raise ConfigError(f"guards.stages[{i}]", name, "one of input, reflex, cbf")
+
+
+@dataclass(frozen=True)
+class StackSettings(_Validated):
+    """Everything one control stack needs."""
+
+    _section: typing.ClassVar[str] = ""
+    control_rate_hz: float = _num(10.0, 0.1, 1000.0)
+    robot: RobotSettings = field(default_factory=RobotSettings)
+    costmap: CostmapSettings = field(default_factory=CostmapSettings)
+    reflex_zone: ReflexZoneSettings = field(default_factory=ReflexZoneSettings)
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    pure_pursuit: PurePursuitSettings = field(default_factory=PurePursuitSettings)
+    guards: GuardSettings = field(default_factory=GuardSettings)
+
+    def _check(self) -> None:
+        # The box zone must contain the centre path of any |omega| < eps turn:
+        # lateral drift v*eps*T^2/2 must stay inside the half width.
+        rz, v = self.reflex_zone, self.robot.max_speed_mps
+        drift = v * rz.omega_eps * rz.horizon_s ** 2 / 2.0
+        if drift >= rz.width_m / 2.0:
+            raise ConfigError("reflex_zone.omega_eps", rz.omega_eps,
+                              f"a value with max_speed*eps*T^2/2 < width/2 (drift {drift:.3f} m)")
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") -> T:
+    """Build settings ``cls`` from a (YAML) mapping, recursively.
+
+    Unknown keys are rejected with the list of allowed ones; values are
+    validated by the dataclass itself.
+    """
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(prefix or cls.__name__, data, "a mapping of settings")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if key not in known:
+            raise ConfigError(name, value, "one of the settings " + ", ".join(sorted(known)))
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = from_mapping(hint, value, name)  # type: ignore[arg-type]
+        elif typing.get_origin(hint) is tuple:
+            if isinstance(value, str) or not isinstance(value, (list, tuple)):
+                raise ConfigError(name, value, "a list")
+            kwargs[key] = tuple(value)
+        elif hint is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(name, value, "true or false")
+            kwargs[key] = value
+        else:
+            kwargs[key] = value
+    return cls(**kwargs)
+
+
+def load_settings(path: str | Path | None = None) -> StackSettings:
+    """Load :class:`StackSettings` from a YAML file (``None``: the defaults)."""
+    if path is None:
+        return StackSettings()
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError("config", str(p), f"a readable YAML file ({exc.strerror})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError("config", str(p), f"valid YAML ({exc})") from exc
+    return from_mapping(StackSettings, data or {})
+
+
+def to_mapping(settings: Any) -> dict[str, Any]:
+    """Plain-dict form of settings (for reports and round trips)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(settings):
+        v = getattr(settings, f.name)
+        if dataclasses.is_dataclass(v):
+            out[f.name] = to_mapping(v)
+        elif isinstance(v, tuple):
+            out[f.name] = list(v)
+        else:
+            out[f.name] = v
+    return out

@@ -1,0 +1,125 @@
+"""The guard interface: inputs, results, actions and reasons.
+
+A guard is one stage of the chain that sits between the planner and Pure
+Pursuit. It is pure in the sense of the architecture: no I/O and no clock
+reads (time comes in :class:`GuardInput`). It never raises inside the loop:
+bad input gives ``Action.STOP`` with its own :class:`Reason`.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.types import Trajectory, TrackedObject, Twist2D
+
+
+class Action(enum.IntEnum):
+    """What a guard lets through, ordered from least to most restrictive."""
+
+    PASS = 0
+    LIMIT = 1   # cap the speed at ``speed_limit_mps``
+    BRAKE = 2   # come to rest at the robot's braking deceleration, then hold
+    STOP = 3    # zero command now (bad input, unverified data)
+
+
+class Reason(str, enum.Enum):
+    """Why a guard acted. Values are stable strings written to the audit log."""
+
+    CLEAR = "clear"
+    UNREGISTERED_POINTS_IN_ZONE = "unregistered_points_in_zone"
+    NEAR_FIELD_INTRUSION = "near_field_intrusion"
+    HOLDING = "holding_after_trigger"
+    STALE_POINTS = "stale_points"
+    STALE_ODOMETRY = "stale_odometry"
+    NONFINITE_POINTS = "nonfinite_points"
+    NONFINITE_ODOMETRY = "nonfinite_odometry"
+    NONFINITE_COMMAND = "nonfinite_command"
+    NONFINITE_TRAJECTORY = "nonfinite_trajectory"
+    NONFINITE_OBJECTS = "nonfinite_objects"
+    MALFORMED_INPUT = "malformed_input"
+    NO_POINTS = "no_point_cloud"
+    NO_PLAN = "no_plan"
+    GUARD_ERROR = "guard_internal_error"
+
+
+@dataclass(frozen=True)
+class CostInjection:
+    """Extra cost for the next costmap: discs around points [robot frame]."""
+
+    points_xy: NDArray[np.float64]   # (K, 2) [m]
+    costs: NDArray[np.float64]       # (K,) cost at each disc, in [0, reflex_cost_max]
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class GuardInput:
+    """Everything a guard may look at in one cycle (robot frame).
+
+    Attributes:
+        time_s: the cycle's time [s] (the guard never reads a clock).
+        cycle: cycle counter.
+        points_xyz: ``(N, 3)`` LiDAR points in the robot frame [m], already
+            height-filtered by the caller or not (guards use x, y only).
+        points_stamp_s: acquisition time of ``points_xyz`` [s]; ``None`` if no cloud yet.
+        measured: measured twist from odometry.
+        odom_stamp_s: time of ``measured`` [s].
+        command: the nominal command the guard is asked to let through.
+        trajectory: the planned trajectory the command follows (``None``: no plan).
+        objects: tracked objects whose points are registered (not "unknown").
+        registered_mask: optional ``(N,)`` bool, points perception has assigned to
+            an object's cluster.
+        speed_limit_mps: speed cap from earlier stages [m/s].
+    """
+
+    time_s: float
+    cycle: int
+    points_xyz: NDArray[np.float64] | None
+    points_stamp_s: float | None
+    measured: Twist2D
+    odom_stamp_s: float | None
+    command: Twist2D
+    trajectory: Trajectory | None = None
+    objects: tuple[TrackedObject, ...] = ()
+    registered_mask: NDArray[np.bool_] | None = None
+    speed_limit_mps: float = float("inf")
+
+
+@dataclass(frozen=True)
+class GuardResult:
+    """What one guard decided.
+
+    Attributes:
+        guard: name of the guard.
+        action: the action.
+        reason: why.
+        speed_limit_mps: highest forward speed it lets through [m/s]; 0 for BRAKE/STOP.
+        command: the command it lets through (already limited).
+        trajectory: the trajectory it lets through (may be the input one).
+        evidence: small mapping of numbers supporting the decision.
+        injection: cost to add to the next costmap, if any.
+    """
+
+    guard: str
+    action: Action
+    reason: Reason
+    speed_limit_mps: float
+    command: Twist2D
+    trajectory: Trajectory | None = None
+    evidence: Mapping[str, float | int | str] = field(default_factory=dict)
+    injection: CostInjection | None = None
+
+
+@runtime_checkable
+class Guard(Protocol):
+    """One guard stage."""
+
+    name: str
+
+    def apply(self, inp: GuardInput) -> GuardResult:
+        """Decide what to let through; never raises for bad input."""
+        ...
