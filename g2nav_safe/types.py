@@ -283,6 +283,36 @@ class CostmapGrid:
         return out
 
 
+@dataclass(frozen=True)
+class CostInjection:
+    """Extra cost for the next costmap: discs around points, robot frame.
+
+    Written by the reflex-zone guard, read by the costmap builder.
+
+    Attributes:
+        points_xy: ``(K, 2)`` disc centres [m].
+        costs: ``(K,)`` cost inside each disc, in ``[0, costmap.reflex_cost_max]``.
+        radius_m: disc radius [m].
+    """
+
+    points_xy: FloatArray
+    costs: FloatArray
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class TraversableMask:
+    """Bird's-eye boolean grid of traversable ground (True = traversable).
+
+    Same cell convention as :class:`CostmapGrid`; it may have its own geometry.
+    """
+
+    mask: NDArray[np.bool_]
+    resolution_m: float
+    origin_xy: tuple[float, float]
+    frame: Frame = Frame.ROBOT
+
+
 class RobotModel(str, enum.Enum):
     """Kinematic model of the base."""
 

@@ -15,7 +15,9 @@ from typing import Mapping, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.types import Trajectory, TrackedObject, Twist2D
+from g2nav_safe.types import CostInjection, Trajectory, TrackedObject, Twist2D
+
+__all__ = ["Action", "Reason", "CostInjection", "GuardInput", "GuardResult", "Guard"]
 
 
 class Action(enum.IntEnum):
@@ -45,15 +47,6 @@ class Reason(str, enum.Enum):
     NO_POINTS = "no_point_cloud"
     NO_PLAN = "no_plan"
     GUARD_ERROR = "guard_internal_error"
-
-
-@dataclass(frozen=True)
-class CostInjection:
-    """Extra cost for the next costmap: discs around points [robot frame]."""
-
-    points_xy: NDArray[np.float64]   # (K, 2) [m]
-    costs: NDArray[np.float64]       # (K,) cost at each disc, in [0, reflex_cost_max]
-    radius_m: float
 
 
 @dataclass(frozen=True)
