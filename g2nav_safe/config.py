@@ -124,6 +124,13 @@ class CostmapSettings(_Validated):
     trav_ramp_m: float = _num(0.5, 0.0, 10.0, lo_open=True)
     reflex_cost_max: float = _num(8.0, 0.0, 1000.0)
     reflex_radius_m: float = _num(0.4, 0.0, 5.0)
+    goal_metric: str = _choice(
+        "geodesic", ("geodesic", "euclidean"),
+        doc="C_goal: path distance around lethal cells (a navigation function) or the straight-line distance")
+    goal_coarse_factor: int = _int(
+        0, 0, 64,
+        doc="fine cells per coarse cell of the geodesic C_goal; 0 = auto (about 0.4 m, at most "
+            "floor(footprint_radius / resolution) + 1 so a coarse cell fits inside a wall's lethal band)")
 
     def _check(self) -> None:
         if self.max_height_m <= self.min_height_m:
@@ -225,6 +232,12 @@ class PurePursuitSettings(_Validated):
     goal_slowdown_m: float = _num(1.0, 0.0, 20.0)
     goal_tolerance_m: float = _num(0.15, 0.0, 5.0)
     heading_gain: float = _num(2.0, 0.0, 50.0, doc="holonomic model: yaw-rate gain [1/s]")
+    rotate_in_place_angle_rad: float = _num(
+        math.pi / 3.0, 0.0, math.pi / 2.0,
+        doc="unicycle: |bearing| of the lookahead point above which the robot turns in place [rad]")
+    rotate_in_place_fraction: float = _num(
+        0.5, 0.0, 1.0, lo_open=True,
+        doc="unicycle: turn-in-place yaw rate as a fraction of robot.max_angular_rps")
 
     def _check(self) -> None:
         if self.max_lookahead_m < self.min_lookahead_m:

@@ -46,6 +46,7 @@ class Reason(str, enum.Enum):
     MALFORMED_INPUT = "malformed_input"
     NO_POINTS = "no_point_cloud"
     NO_PLAN = "no_plan"
+    TIME_WENT_BACKWARDS = "time_went_backwards"
     GUARD_ERROR = "guard_internal_error"
 
 

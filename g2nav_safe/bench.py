@@ -1,0 +1,193 @@
+"""``g2nav-safe bench``: the project's speed targets, measured in one run.
+
+Each figure is the median of many timed runs; tiny operations are timed in
+batches so the clock's resolution does not dominate. Every figure is also
+given as a ratio to a reference measured in the same run (a numpy copy of
+the same 20k points), because absolute timings on shared machines are noisy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import statistics
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from g2nav_safe.config import StackSettings, from_mapping
+from g2nav_safe.types import Pose2D, TrackedObject, Twist2D
+
+
+@dataclass(frozen=True)
+class Figure:
+    name: str
+    median_s: float
+    p90_s: float
+    runs: int
+    target_s: float | None
+    ratio_to_copy: float
+    ratio_target: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        ok = True
+        if self.target_s is not None:
+            ok = ok and self.median_s <= self.target_s
+        if self.ratio_target is not None:
+            ok = ok and self.ratio_to_copy <= self.ratio_target
+        return ok
+
+
+def time_it(fn: Callable[[], Any], runs: int, min_batch_s: float = 2e-4) -> list[float]:
+    """Per-call times [s] of ``runs`` batches, each batch long enough to time well."""
+    fn()  # warm-up (imports, caches)
+    t0 = time.perf_counter()
+    fn()
+    single = max(time.perf_counter() - t0, 1e-7)
+    batch = max(1, int(min_batch_s / single))
+    out = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for _ in range(batch):
+            fn()
+        out.append((time.perf_counter() - t0) / batch)
+    return out
+
+
+def mid360_like_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A synthetic 360-degree frame in a 4 m wide corridor [m].
+
+    Half the returns hit the ground (removed by the height filter), 40 % the
+    corridor walls at y = +-2 m, 10 % the ceiling at 3 m; the robot stands in
+    free space, so planners have a way forward.
+    """
+    n_ground, n_wall = n // 2, (2 * n) // 5
+    n_ceil = n - n_ground - n_wall
+    ground = np.column_stack([rng.uniform(-10, 10, n_ground), rng.uniform(-2, 2, n_ground),
+                              rng.normal(0.0, 0.01, n_ground)])
+    wall_y = np.where(rng.random(n_wall) < 0.5, -2.0, 2.0) + rng.normal(0.0, 0.01, n_wall)
+    wall = np.column_stack([rng.uniform(-10, 10, n_wall), wall_y, rng.uniform(0.0, 2.5, n_wall)])
+    ceil = np.column_stack([rng.uniform(-10, 10, n_ceil), rng.uniform(-2, 2, n_ceil), np.full(n_ceil, 3.0)])
+    pts = np.vstack([ground, wall, ceil])
+    return pts[rng.permutation(n)]
+
+
+def crowd(k: int, rng: np.random.Generator) -> tuple[TrackedObject, ...]:
+    pos = np.column_stack([rng.uniform(-8.0, 8.0, k), rng.uniform(-1.8, 1.8, k)])
+    pos[np.hypot(pos[:, 0], pos[:, 1]) < 1.5] += np.array([3.0, 0.0])  # keep the robot's own spot free
+    vel = rng.normal(0.0, 0.8, (k, 2))
+    scores = rng.choice([-1.0, 0.0, 1.0, 3.0, 5.0, None], k)  # type: ignore[arg-type]
+    return tuple(TrackedObject(i, pos[i], vel[i], 0.3, None if scores[i] is None else float(scores[i]))
+                 for i in range(k))
+
+
+def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
+    """Measure every target; ``quick`` cuts repeats (for a smoke check)."""
+    from tqdm import tqdm
+
+    from g2nav_safe.costmap import CostmapBuilder
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+    from guards.base import GuardInput
+    from guards.reflex_zone import ReflexZoneGuard, reflex_zone_mask
+    from planners import available_planners, make_planner
+
+    if quick:
+        runs = 5
+    rng = np.random.default_rng(0)
+    pts3 = mid360_like_cloud(20_000, rng)
+    pts = np.ascontiguousarray(pts3[:, :2])
+    big = from_mapping(StackSettings, {"costmap": {"size_m": 20.0, "resolution_m": 0.1}})
+    objects = crowd(30, rng)
+    goal = np.array([6.0, 0.5])
+    builder = CostmapBuilder(big.costmap, big.robot)
+    cm = builder.build(goal, pts3, objects)
+    start = Pose2D(0.0, 0.0, 0.0)
+    goal_pose = Pose2D(6.0, 0.5, 0.0)
+    guard = ReflexZoneGuard(big.reflex_zone, big.robot, big.costmap)
+    ginp = GuardInput(time_s=1.0, cycle=1, points_xyz=pts3, points_stamp_s=1.0, measured=Twist2D(1.0, 0.3),
+                      odom_stamp_s=1.0, command=Twist2D(1.0, 0.3), objects=objects)
+
+    cases: list[tuple[str, Callable[[], Any], float | None, float | None, int]] = [
+        ("numpy copy of 20k points (reference)", lambda: pts.copy(), None, None, runs),
+        ("reflex zone mask, box, 20k points", lambda: reflex_zone_mask(pts, 1.0, 0.0), None, 25.0, runs),
+        ("reflex zone mask, arc, 20k points", lambda: reflex_zone_mask(pts, 1.0, 0.6), None, 25.0, runs),
+        ("reflex guard apply, 20k points, 30 objects", lambda: guard.apply(ginp), None, None, runs),
+        ("costmap build 200x200, 30 agents, 20k points",
+         lambda: builder.build(goal, pts3, objects), 5e-3, None, max(10, runs // 4)),
+    ]
+    for name, target in (("gradient", 2e-3), ("casadi", 10e-3)):
+        if name not in available_planners():
+            continue
+        planner = make_planner(name, big)
+        first = planner.plan(cm, start, goal_pose)
+        warm = first.trajectory if first.found else None
+
+        def call(planner=planner, warm=warm):
+            return planner.plan(cm, start, goal_pose, warm_start=warm)
+        label = f"{name} planner warm, {big.planner.steps} waypoints"
+        if not first.found:
+            label += f" [NO PLAN: {first.reason[:30]}]"
+        cases.append((label, call, target, None,
+                      max(10, runs // 4)))
+
+    stack = ControlStack(StackSettings())
+    stack_state = {"t": 0.0}
+
+    def cycle():
+        stack_state["t"] += 0.1
+        t = stack_state["t"]
+        return stack.step(CycleInput(time_s=t, pose=Pose2D(0.0, 0.0, 0.0), measured=Twist2D(0.8, 0.0),
+                                     odom_stamp_s=t, goal=Pose2D(6.0, 0.5, 0.0), points_xyz=pts3,
+                                     points_stamp_s=t, objects=objects))
+    cases.append(("full cycle (costmap+plan+guards+pursuit), 20k pts, 30 agents", cycle, 15e-3, None,
+                  max(10, runs // 4)))
+
+    results: list[Figure] = []
+    ref = None
+    it = tqdm(cases, desc="bench", disable=not progress, leave=False)
+    for name, fn, target, ratio_target, n in it:
+        it.set_postfix_str(name[:30])
+        ts = time_it(fn, n)
+        med = statistics.median(ts)
+        if ref is None:
+            ref = med
+        p90 = float(np.percentile(ts, 90))
+        results.append(Figure(name, med, p90, n, target, med / ref, ratio_target))
+    return results
+
+
+def format_table(figs: list[Figure]) -> str:
+    head = f"{'benchmark':64s} {'median':>10s} {'p90':>10s} {'x copy':>8s} {'target':>14s} ok"
+    lines = [head, "-" * len(head)]
+    for f in figs:
+        tgt = []
+        if f.target_s is not None:
+            tgt.append(f"<={f.target_s * 1e3:g} ms")
+        if f.ratio_target is not None:
+            tgt.append(f"<={f.ratio_target:g}x")
+        lines.append(f"{f.name:64s} {_fmt(f.median_s):>10s} {_fmt(f.p90_s):>10s} {f.ratio_to_copy:8.1f} "
+                     f"{' '.join(tgt):>14s} {'yes' if f.ok else 'NO'}")
+    return "\n".join(lines)
+
+
+def _fmt(s: float) -> str:
+    return f"{s * 1e6:.1f} us" if s < 1e-3 else f"{s * 1e3:.2f} ms"
+
+
+def to_json(figs: list[Figure]) -> dict[str, Any]:
+    return {
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "numpy": np.__version__},
+        "figures": [{"name": f.name, "median_s": f.median_s, "p90_s": f.p90_s, "runs": f.runs,
+                     "target_s": f.target_s, "ratio_to_copy": f.ratio_to_copy,
+                     "ratio_target": f.ratio_target, "ok": f.ok} for f in figs],
+    }
+
+
+def write_json(figs: list[Figure], path: str) -> None:
+    with open(path, "w") as fh:
+        json.dump(to_json(figs), fh, indent=2)

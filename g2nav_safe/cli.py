@@ -1,0 +1,146 @@
+"""The ``g2nav-safe`` command.
+
+Sub-commands:
+    demo      drive the guarded stack through the named scenes (embedded defaults)
+    bench     measure the speed targets; prints a table and writes JSON
+    audit     summarise an audit log, or ``--verify`` its hash chain
+    scenes    list the demo scenes
+    config    print the default settings as YAML
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from typing import Sequence
+
+from g2nav_safe.errors import G2NavError
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from g2nav_safe.config import load_settings
+    from g2nav_safe.demo import render, run_episode
+    from g2nav_safe.scenes import SCENES, get_scene
+    from guards.audit import AuditLog
+
+    settings = load_settings(args.config)
+    names = args.scene or list(SCENES)
+    scenes = {n: get_scene(n) for n in names}
+    audit = AuditLog(args.audit) if args.audit else None
+    results = []
+    for name in tqdm(names, desc="demo", disable=not sys.stderr.isatty()):
+        results.append(run_episode(scenes[name], settings, planner=args.planner, audit=audit))
+    if audit is not None:
+        audit.close()
+    print(f"{'scene':16s} {'planner':9s} {'reached':8s} {'time_s':>7s} {'min_clear_m':>11s} "
+          f"{'collisions':>10s} {'cycle_ms':>9s}  interventions")
+    for r in results:
+        iv = ", ".join(f"{k} x{v}" for k, v in sorted(r.interventions.items())) or "-"
+        print(f"{r.scene:16s} {r.planner:9s} {str(r.reached):8s} {r.time_s:7.1f} {r.min_clearance_m:11.3f} "
+              f"{r.collisions:10d} {r.cycle_ms_median:9.2f}  {iv}")
+    if args.render:
+        render(results, scenes, args.render)
+        print(f"picture written to {args.render}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump([r.row() for r in results], fh, indent=2)
+    if args.audit:
+        print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from g2nav_safe.bench import format_table, run_bench, write_json
+
+    figs = run_bench(runs=args.runs, quick=args.quick, progress=sys.stderr.isatty())
+    print(format_table(figs))
+    write_json(figs, args.json)
+    print(f"results written to {args.json}")
+    return 0
+
+
+def _cmd_audit(args: argparse.Namespace) -> int:
+    from guards.audit import format_summary, summarise_log, verify_log
+
+    if args.verify:
+        rep = verify_log(args.file)
+        if rep.ok:
+            print(f"OK: {rep.lines} lines, hash chain intact")
+            return 0
+        print(f"BROKEN at line {rep.first_bad_line}: {rep.why}")
+        return 1
+    print(format_summary(summarise_log(args.file)))
+    return 0
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from g2nav_safe.scenes import SCENES
+
+    for s in SCENES.values():
+        print(f"{s.name:16s} {s.description}")
+    return 0
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    import yaml
+
+    from g2nav_safe.config import load_settings, to_mapping
+
+    print(yaml.safe_dump(to_mapping(load_settings(args.config)), sort_keys=False), end="")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="g2nav-safe", description=__doc__.split("\n")[0])
+    p.add_argument("-v", "--verbose", action="store_true", help="log stage transitions")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("demo", help="drive the guarded stack through the named scenes")
+    d.add_argument("--scene", action="append", help="scene name (repeatable; default: all)")
+    d.add_argument("--planner", choices=["casadi", "gradient", "straight"], help="planner (default: settings)")
+    d.add_argument("--config", help="YAML settings file")
+    d.add_argument("--render", default="demo.png", help="picture to write ('' for none)")
+    d.add_argument("--json", help="write per-scene results as JSON")
+    d.add_argument("--audit", default="demo-audit.jsonl", help="audit log to write ('' for none)")
+    d.set_defaults(func=_cmd_demo)
+
+    b = sub.add_parser("bench", help="measure the speed targets")
+    b.add_argument("--runs", type=int, default=200, help="timed batches per figure")
+    b.add_argument("--quick", action="store_true", help="few repeats (a smoke check, not a measurement)")
+    b.add_argument("--json", default="bench.json", help="where to write the results")
+    b.set_defaults(func=_cmd_bench)
+
+    a = sub.add_parser("audit", help="summarise or verify an audit log")
+    a.add_argument("file")
+    a.add_argument("--verify", action="store_true", help="check the hash chain; non-zero exit if broken")
+    a.set_defaults(func=_cmd_audit)
+
+    s = sub.add_parser("scenes", help="list the demo scenes")
+    s.set_defaults(func=_cmd_scenes)
+
+    c = sub.add_parser("config", help="print the settings (defaults, or a file merged over them)")
+    c.add_argument("--config", help="YAML settings file")
+    c.set_defaults(func=_cmd_config)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args))
+    except G2NavError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

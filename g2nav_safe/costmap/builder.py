@@ -1,0 +1,226 @@
+"""Costmap builder: the robot-centred bird's-eye grid of paper eq. 2-3.
+
+.. math::
+
+    C = w_{goal} C_{goal} + w_{obs} C_{obs} + w_{obj} C_{obj,eff} + C_{trav} + C_{reflex}
+
+(see :mod:`g2nav_safe.costmap.bounds` for the combination and the bounds of every term).
+
+Geometry: a square grid of ``n = settings.cells`` cells of ``res = settings.resolution_m``
+[m] per side, in the robot frame (x forward, y left), centred on the robot: cell ``[0, 0]``
+has its lower-left corner at ``(-n*res/2, -n*res/2)``; row ``i`` runs along y, column
+``j`` along x (the :class:`~g2nav_safe.types.CostmapGrid` convention). The default is
+16 m at 0.1 m = 160 x 160 cells.
+
+``C_goal`` (:mod:`g2nav_safe.costmap.goal`): with ``goal_metric = "geodesic"`` (default) the
+path distance to the goal around this cycle's lethal cells, so it is computed after the
+obstacle layer; with ``"euclidean"`` the straight-line distance.
+
+``C_reflex``: the reflex-zone guard hands a :class:`~g2nav_safe.types.CostInjection`
+(discs around points it saw). Every cell whose centre lies within ``radius_m`` of a disc
+centre (cell-unit comparison with ``CELL_TOLERANCE``), plus the cell containing the
+centre itself (so a disc smaller than a cell is never lost), gets the disc's cost,
+clipped to ``[0, reflex_cost_max]``; overlapping discs take the maximum.
+
+Bad input fails closed: malformed shapes, a non-finite goal, object, mask or injection
+raise :class:`~g2nav_safe.errors.InputError` naming the field. Non-finite LiDAR rows are
+dropped and counted in :attr:`CostmapBuilder.last_dropped_points`; stopping the robot on
+them is the guards' job, not the costmap's.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from g2nav_safe.config import CostmapSettings, RobotSettings
+from g2nav_safe.costmap.bounds import CELL_TOLERANCE, combine
+from g2nav_safe.costmap.goal import NavigationFunction, auto_coarse_factor, goal_layer, goal_norm_m
+from g2nav_safe.costmap.obstacles import as_points, drop_nonfinite, obstacle_layer, occupancy_grid
+from g2nav_safe.costmap.social import SocialLayer
+from g2nav_safe.costmap.traversable import TraversableLayer
+from g2nav_safe.errors import InputError
+from g2nav_safe.types import CostInjection, CostmapGrid, FloatArray, Frame, TrackedObject, TraversableMask
+
+logger = logging.getLogger(__name__)
+
+_INJECTION_LIMIT_M = 1e6
+
+
+def as_goal(goal_xy: Any) -> FloatArray:
+    """Validate the goal: a finite ``(2,)`` point [m]; raises ``InputError("goal_xy")``."""
+    try:
+        goal = np.asarray(goal_xy, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError("goal_xy", "a finite (2,) point [m]", str(exc)) from exc
+    if goal.shape != (2,):
+        raise InputError("goal_xy", "a finite (2,) point [m]", f"shape {goal.shape}")
+    if not np.isfinite(goal).all():
+        raise InputError("goal_xy", "a finite (2,) point [m]", f"got {goal.tolist()}")
+    return goal
+
+
+def _checked_injection(injection: Any) -> tuple[FloatArray, FloatArray, float]:
+    """Disc centres ``(K, 2)``, costs ``(K,)`` and radius [m]; raises InputError("injection...")."""
+    try:
+        pts = np.asarray(injection.points_xy, dtype=np.float64)
+        costs = np.asarray(injection.costs, dtype=np.float64)
+        radius = float(injection.radius_m)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise InputError("injection", "a CostInjection", str(exc)) from exc
+    if pts.size == 0 and costs.size == 0:
+        return np.empty((0, 2)), np.empty(0), radius if math.isfinite(radius) else 0.0
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InputError("injection.points_xy", "a (K, 2) array [m]", f"shape {pts.shape}")
+    if costs.shape != (pts.shape[0],):
+        raise InputError("injection.costs", f"shape ({pts.shape[0]},)", f"shape {costs.shape}")
+    if not np.isfinite(pts).all():
+        raise InputError("injection.points_xy", "finite points [m]")
+    if not np.isfinite(costs).all():
+        raise InputError("injection.costs", "finite costs")
+    if not (math.isfinite(radius) and radius >= 0.0):
+        raise InputError("injection.radius_m", "a finite radius >= 0 [m]", f"got {radius!r}")
+    return pts, costs, radius
+
+
+def reflex_layer(injection: CostInjection | None, origin_xy: tuple[float, float], resolution_m: float,
+                 shape: tuple[int, int], cost_max: float) -> FloatArray:
+    """``C_reflex`` from the reflex guard's cost injection; ``(ny, nx)`` in ``[0, cost_max]``."""
+    out = np.zeros(shape)
+    if injection is None:
+        return out
+    pts, costs, radius = _checked_injection(injection)
+    if pts.shape[0] == 0:
+        return out
+    ny, nx = shape
+    ox, oy = origin_xy
+    costs = np.clip(costs, 0.0, cost_max)
+    pts = np.clip(pts, -_INJECTION_LIMIT_M, _INJECTION_LIMIT_M)  # keeps cell arithmetic finite
+    r_cells = min(radius, _INJECTION_LIMIT_M) / resolution_m
+    lim = (r_cells + CELL_TOLERANCE) ** 2
+    # disc centres in continuous cell coordinates (cell j's centre sits at u = j)
+    u = (pts[:, 0] - ox) / resolution_m - 0.5
+    w = (pts[:, 1] - oy) / resolution_m - 0.5
+    for k in np.flatnonzero(costs > 0.0):
+        reach = r_cells + CELL_TOLERANCE
+        j0 = max(math.ceil(u[k] - reach), 0)
+        j1 = min(math.floor(u[k] + reach), nx - 1)
+        i0 = max(math.ceil(w[k] - reach), 0)
+        i1 = min(math.floor(w[k] + reach), ny - 1)
+        if j1 >= j0 and i1 >= i0:
+            du = np.arange(j0, j1 + 1) - u[k]
+            dw = np.arange(i0, i1 + 1) - w[k]
+            disc = (dw * dw)[:, None] + (du * du)[None, :] <= lim
+            win = out[i0:i1 + 1, j0:j1 + 1]
+            np.maximum(win, np.where(disc, costs[k], 0.0), out=win)
+        # the cell holding the centre, so a disc narrower than a cell still marks it
+        jc = math.floor(u[k] + 0.5)
+        ic = math.floor(w[k] + 0.5)
+        if 0 <= jc < nx and 0 <= ic < ny:
+            out[ic, jc] = max(out[ic, jc], costs[k])
+    return out
+
+
+class CostmapBuilder:
+    """Builds the robot-centred costmap of paper eq. 2-3 each control cycle.
+
+    Grid coordinates and radii in cells are computed once here; :meth:`build` only does
+    the per-cycle work. See the module docstring for the geometry and
+    :mod:`g2nav_safe.costmap.bounds` for the formula and bounds.
+
+    Args:
+        settings: costmap geometry and weights.
+        robot: the base; ``footprint_radius_m`` [m] sets the lethal radius around obstacles.
+
+    Attributes:
+        last_dropped_points: non-finite LiDAR rows dropped by the last successful :meth:`build`.
+    """
+
+    def __init__(self, settings: CostmapSettings, robot: RobotSettings) -> None:
+        if not isinstance(settings, CostmapSettings):
+            raise InputError("settings", "a CostmapSettings", f"got {type(settings).__name__}")
+        if not isinstance(robot, RobotSettings):
+            raise InputError("robot", "a RobotSettings", f"got {type(robot).__name__}")
+        self.settings = settings
+        self.robot = robot
+        n = settings.cells
+        res = settings.resolution_m
+        side = n * res
+        self.resolution_m: float = res
+        self.shape: tuple[int, int] = (n, n)
+        self.origin_xy: tuple[float, float] = (-side / 2.0, -side / 2.0)
+        self.xs: FloatArray = self.origin_xy[0] + (np.arange(n) + 0.5) * res
+        self.ys: FloatArray = self.origin_xy[1] + (np.arange(n) + 0.5) * res
+        self._nav: NavigationFunction | None = None
+        if settings.goal_metric == "geodesic":
+            factor = settings.goal_coarse_factor or auto_coarse_factor(res, robot.footprint_radius_m)
+            self._nav = NavigationFunction(self.shape, self.origin_xy, res, factor)
+        #: ``d_norm`` [m] of ``C_goal``: the grid's diagonal (geodesic) or half-diagonal (euclidean)
+        self.goal_norm_m: float = self._nav.norm_m if self._nav is not None else goal_norm_m(side)
+        self.footprint_cells: float = robot.footprint_radius_m / res
+        self.reach_cells: float = (robot.footprint_radius_m + settings.inflation_radius_m) / res
+        self._social = SocialLayer(settings, self.origin_xy, res, self.shape)
+        self._trav = TraversableLayer(self.xs, self.ys, res, settings.trav_penalty, settings.trav_ramp_m)
+        self.last_dropped_points: int = 0
+
+    def build(self, goal_xy: Any, points_xyz: Any = None, objects: Sequence[TrackedObject] = (),
+              traversable: TraversableMask | None = None,
+              injection: CostInjection | None = None) -> CostmapGrid:
+        """One costmap from this cycle's inputs, all in the robot frame.
+
+        Args:
+            goal_xy: ``(2,)`` goal [m]; may lie off the grid.
+            points_xyz: ``(N, 3)`` LiDAR points [m] or ``None``; non-finite rows are dropped.
+            objects: tracked objects with their social scores.
+            traversable: traversable-ground mask, or ``None`` (no ``C_trav``).
+            injection: the reflex guard's cost injection, or ``None``.
+
+        Returns:
+            The grid: total ``cost``, ``lethal`` mask and the unweighted ``layers``
+            ``goal``, ``obs``, ``obj``, ``trav``, ``reflex``.
+
+        Raises:
+            InputError: naming the malformed input (see the module docstring).
+        """
+        s = self.settings
+        goal = as_goal(goal_xy)
+        points, dropped = drop_nonfinite(as_points(points_xyz))
+        if objects is None:
+            objects = ()
+
+        occ = occupancy_grid(points, s.min_height_m, s.max_height_m, self.origin_xy,
+                             self.resolution_m, self.shape)
+        c_obs, lethal = obstacle_layer(occ, self.footprint_cells, self.reach_cells,
+                                       self.resolution_m, s.cost_scaling_per_m)
+        # the geodesic goal term routes around this cycle's lethal cells: after the obstacles
+        if self._nav is not None:
+            c_goal = self._nav.cost(lethal, goal)
+        else:
+            c_goal = goal_layer(self.xs, self.ys, goal, self.goal_norm_m)
+        c_obj = self._social(objects)
+        c_trav = self._trav(traversable)
+        c_reflex = reflex_layer(injection, self.origin_xy, self.resolution_m, self.shape,
+                                s.reflex_cost_max)
+        cost = combine(c_goal, c_obs, c_obj, c_trav, c_reflex, lethal, s)
+
+        if (dropped > 0) != (self.last_dropped_points > 0):
+            if dropped:
+                logger.warning("costmap: dropping non-finite LiDAR points (%d this cycle)", dropped)
+            else:
+                logger.info("costmap: LiDAR points finite again")
+        self.last_dropped_points = dropped
+        return CostmapGrid(cost=cost, resolution_m=self.resolution_m, origin_xy=self.origin_xy,
+                           frame=Frame.ROBOT, lethal=lethal,
+                           layers={"goal": c_goal, "obs": c_obs, "obj": c_obj, "trav": c_trav,
+                                   "reflex": c_reflex})
+
+
+def build_costmap(settings: CostmapSettings, robot: RobotSettings, goal_xy: Any, points_xyz: Any = None,
+                  objects: Sequence[TrackedObject] = (), traversable: TraversableMask | None = None,
+                  injection: CostInjection | None = None) -> CostmapGrid:
+    """Convenience: a one-off :class:`CostmapBuilder` and one :meth:`~CostmapBuilder.build`."""
+    return CostmapBuilder(settings, robot).build(goal_xy, points_xyz, objects, traversable, injection)

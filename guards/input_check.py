@@ -1,0 +1,313 @@
+"""Input checks shared by the guards, and the input-check guard stage.
+
+Every check returns ``None`` when the field is fine, or an :class:`InputProblem`
+naming the field and the :class:`~guards.base.Reason` to STOP with. The checks
+never raise: a value of the wrong type is itself a problem
+(``Reason.MALFORMED_INPUT``). :class:`InputCheckGuard` runs all of them over a
+:class:`~guards.base.GuardInput`; other guards call the ones they rely on, so a
+guard is safe on its own and not only behind the input stage.
+
+Timing rule (points and odometry alike): the age ``time_s - stamp_s`` must lie
+in ``[-max_age, max_age]``. Data from the future by more than the allowed age
+means the clocks disagree, and is treated like stale data (the evidence shows
+the negative age).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any, Mapping, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.config import ReflexZoneSettings
+from g2nav_safe.types import ZERO_TWIST, Frame, TrackedObject, Trajectory, Twist2D
+from guards.base import Action, GuardInput, GuardResult, Reason
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["InputProblem", "PointsCheck", "InputCheckGuard", "is_real", "check_time", "check_cycle",
+           "check_speed_limit", "check_twist", "check_stamp", "check_points", "check_registered_mask",
+           "check_objects", "objects_table", "check_trajectory", "stop_result"]
+
+
+class InputProblem(NamedTuple):
+    """What is wrong with one input field.
+
+    Attributes:
+        reason: the reason to STOP with.
+        field: name of the offending field of :class:`GuardInput`.
+        detail: short human-readable description.
+        values: extra evidence (numbers/strings).
+    """
+
+    reason: Reason
+    field: str
+    detail: str
+    values: Mapping[str, float | int | str] | None = None
+
+    def evidence(self) -> dict[str, float | int | str]:
+        return {"field": self.field, "detail": self.detail, **(self.values or {})}
+
+
+class PointsCheck(NamedTuple):
+    """Outcome of :func:`check_points`.
+
+    Attributes:
+        problem: ``None`` if the cloud can be used.
+        points: the usable ``(M, k)`` float64 points (non-finite rows dropped
+            when allowed), ``None`` with a problem.
+        keep: ``(N,)`` bool of the input rows kept, ``None`` if all were kept.
+        n_dropped: number of non-finite rows dropped.
+    """
+
+    problem: InputProblem | None
+    points: NDArray[np.float64] | None = None
+    keep: NDArray[np.bool_] | None = None
+    n_dropped: int = 0
+
+
+def is_real(x: Any) -> bool:
+    """A real number (Python or numpy), not a bool."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+def check_time(time_s: Any) -> InputProblem | None:
+    if not is_real(time_s) or not math.isfinite(float(time_s)):
+        return InputProblem(Reason.MALFORMED_INPUT, "time_s", "not a finite number", {"value": repr(time_s)})
+    return None
+
+
+def check_cycle(cycle: Any) -> InputProblem | None:
+    ok = is_real(cycle) and math.isfinite(float(cycle)) and float(cycle).is_integer()
+    if not ok:
+        return InputProblem(Reason.MALFORMED_INPUT, "cycle", "not an integer", {"value": repr(cycle)})
+    return None
+
+
+def check_speed_limit(limit: Any) -> InputProblem | None:
+    """A speed limit is a number in ``[0, inf]``; NaN or negative is malformed."""
+    if not is_real(limit) or math.isnan(float(limit)) or float(limit) < 0.0:
+        return InputProblem(Reason.MALFORMED_INPUT, "speed_limit_mps", "not a number >= 0",
+                            {"value": repr(limit)})
+    return None
+
+
+def check_twist(twist: Any, field: str, nonfinite: Reason) -> InputProblem | None:
+    """A :class:`Twist2D` with real, finite components."""
+    if not isinstance(twist, Twist2D):
+        return InputProblem(Reason.MALFORMED_INPUT, field, "not a Twist2D", {"type": type(twist).__name__})
+    for name in ("v", "omega", "vy"):
+        value = getattr(twist, name)
+        if not is_real(value):
+            return InputProblem(Reason.MALFORMED_INPUT, f"{field}.{name}", "not a number",
+                                {"type": type(value).__name__})
+        if not math.isfinite(float(value)):
+            return InputProblem(nonfinite, f"{field}.{name}", "not finite", {"value": float(value)})
+    return None
+
+
+def check_stamp(time_s: float, stamp_s: Any, max_age_s: float, field: str, stale: Reason,
+                missing: Reason) -> InputProblem | None:
+    """The stamp exists, is finite, and ``|time_s - stamp_s| <= max_age_s``."""
+    if stamp_s is None:
+        return InputProblem(missing, field, "no data yet (stamp is None)")
+    if not is_real(stamp_s) or not math.isfinite(float(stamp_s)):
+        return InputProblem(Reason.MALFORMED_INPUT, field, "not a finite number", {"value": repr(stamp_s)})
+    age = float(time_s) - float(stamp_s)
+    if age > max_age_s or age < -max_age_s:
+        detail = "older than allowed" if age > 0 else "from the future (clock mismatch)"
+        return InputProblem(stale, field, detail, {"age_s": age, "max_age_s": max_age_s})
+    return None
+
+
+def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
+                 drop_nonfinite: bool) -> PointsCheck:
+    """The cloud exists, is an ``(N, >=2)`` real array, is fresh, and is finite.
+
+    A point (row) is non-finite if any of its coordinates is. With
+    ``drop_nonfinite`` such rows are dropped and counted; otherwise they STOP.
+    A cloud with no finite point at all STOPs either way (a broken sensor is
+    not an empty scene).
+    """
+    if points is None:
+        return PointsCheck(InputProblem(Reason.NO_POINTS, "points_xyz", "no point cloud"))
+    if isinstance(points, np.ndarray) and points.dtype.kind not in "fiu":
+        return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not a real-valued array",
+                                        {"dtype": str(points.dtype)}))
+    try:
+        arr = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not a numeric array",
+                                        {"error": type(exc).__name__}))
+    if arr.ndim != 2 or arr.shape[1] < 2:
+        return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not an (N, >=2) array",
+                                        {"shape": str(arr.shape)}))
+    stale = check_stamp(time_s, stamp_s, max_age_s, "points_stamp_s", Reason.STALE_POINTS,
+                        Reason.MALFORMED_INPUT)
+    if stale is not None:
+        if stamp_s is None:
+            stale = stale._replace(detail="points given without a stamp")
+        return PointsCheck(stale)
+    finite = np.isfinite(arr)
+    if finite.all():
+        return PointsCheck(None, arr)
+    rows = finite.all(axis=1)
+    n_bad = int(arr.shape[0] - np.count_nonzero(rows))
+    if not drop_nonfinite or n_bad == arr.shape[0]:
+        return PointsCheck(InputProblem(Reason.NONFINITE_POINTS, "points_xyz", "non-finite coordinates",
+                                        {"n_nonfinite": n_bad, "n_points": int(arr.shape[0])}))
+    return PointsCheck(None, arr[rows], rows, n_bad)
+
+
+def check_registered_mask(mask: Any, n_points: int) -> InputProblem | None:
+    """``None`` or an ``(N,)`` bool array matching the cloud."""
+    if mask is None:
+        return None
+    if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n_points,):
+        shape = str(getattr(mask, "shape", None))
+        dtype = str(getattr(mask, "dtype", type(mask).__name__))
+        return InputProblem(Reason.MALFORMED_INPUT, "registered_mask", f"not a ({n_points},) bool array",
+                            {"shape": shape, "dtype": dtype})
+    return None
+
+
+def objects_table(objects: Any) -> tuple[InputProblem | None, NDArray[np.float64] | None]:
+    """Validate the tracked objects and stack them as ``(M, 6)`` rows
+    ``x, y, vx, vy, radius_m, score`` (score 0 when not analysed yet).
+
+    Returns:
+        ``(problem, table)``; ``table`` is ``None`` when there is a problem.
+    """
+    if not isinstance(objects, (tuple, list)):
+        return InputProblem(Reason.MALFORMED_INPUT, "objects", "not a tuple of TrackedObject",
+                            {"type": type(objects).__name__}), None
+    for i, obj in enumerate(objects):
+        if not isinstance(obj, TrackedObject):
+            return InputProblem(Reason.MALFORMED_INPUT, f"objects[{i}]", "not a TrackedObject",
+                                {"type": type(obj).__name__}), None
+        if not is_real(obj.radius_m) or not (obj.score is None or is_real(obj.score)):
+            return InputProblem(Reason.MALFORMED_INPUT, f"objects[{i}]", "radius or score not a number"), None
+    if not objects:
+        return None, np.zeros((0, 6))
+    table = np.array([(o.position[0], o.position[1], o.velocity[0], o.velocity[1], o.radius_m,
+                       0.0 if o.score is None else o.score) for o in objects], dtype=np.float64)
+    if np.isfinite(table).all() and bool((table[:, 4] >= 0.0).all()):
+        return None, table
+    for i, obj in enumerate(objects):  # name the culprit
+        if not obj.is_finite():
+            return InputProblem(Reason.NONFINITE_OBJECTS, f"objects[{i}]", "non-finite position, "
+                                "velocity, radius or score", {"object_id": int(obj.object_id)}), None
+        if obj.radius_m < 0.0:
+            return InputProblem(Reason.MALFORMED_INPUT, f"objects[{i}].radius_m", "negative radius",
+                                {"value": float(obj.radius_m)}), None
+    return InputProblem(Reason.MALFORMED_INPUT, "objects", "unexpected values"), None  # not reached
+
+
+def check_objects(objects: Any) -> InputProblem | None:
+    """A tuple/list of finite :class:`TrackedObject` with radius >= 0."""
+    return objects_table(objects)[0]
+
+
+def check_trajectory(traj: Any) -> InputProblem | None:
+    """``None`` (no plan) or a finite, time-ordered :class:`Trajectory` in the robot frame."""
+    if traj is None:
+        return None
+    if not isinstance(traj, Trajectory):
+        return InputProblem(Reason.MALFORMED_INPUT, "trajectory", "not a Trajectory",
+                            {"type": type(traj).__name__})
+    if not traj.is_finite():
+        return InputProblem(Reason.NONFINITE_TRAJECTORY, "trajectory", "non-finite poses, times or speeds")
+    if len(traj) > 1 and bool((np.diff(traj.times_s) < 0.0).any()):
+        return InputProblem(Reason.MALFORMED_INPUT, "trajectory.times_s", "times decrease")
+    if traj.frame != Frame.ROBOT:
+        return InputProblem(Reason.MALFORMED_INPUT, "trajectory.frame", "not in the robot frame",
+                            {"frame": str(getattr(traj.frame, "value", traj.frame))})
+    return None
+
+
+def stop_result(guard: str, problem: InputProblem, inp: GuardInput) -> GuardResult:
+    """STOP with the problem's reason and evidence; zero command, zero speed."""
+    traj = inp.trajectory if isinstance(getattr(inp, "trajectory", None), Trajectory) else None
+    return GuardResult(guard=guard, action=Action.STOP, reason=problem.reason, speed_limit_mps=0.0,
+                       command=ZERO_TWIST, trajectory=traj, evidence=problem.evidence())
+
+
+class InputCheckGuard:
+    """STOP on non-finite, stale or malformed input; PASS otherwise.
+
+    Checks every field of :class:`GuardInput`, in this order, and reports the
+    first problem found (each with its own reason):
+
+    ========================  =============================================
+    field                     reason
+    ========================  =============================================
+    time_s, cycle             MALFORMED_INPUT
+    speed_limit_mps           MALFORMED_INPUT (NaN or negative)
+    command                   NONFINITE_COMMAND / MALFORMED_INPUT
+    measured                  NONFINITE_ODOMETRY / MALFORMED_INPUT
+    odom_stamp_s              STALE_ODOMETRY (missing, too old or future)
+    points_xyz                NO_POINTS / MALFORMED_INPUT / STALE_POINTS /
+                              NONFINITE_POINTS
+    registered_mask           MALFORMED_INPUT
+    objects                   NONFINITE_OBJECTS / MALFORMED_INPUT
+    trajectory                NONFINITE_TRAJECTORY / MALFORMED_INPUT;
+                              NO_PLAN when there is no plan but the command
+                              moves the robot
+    ========================  =============================================
+
+    With ``settings.drop_nonfinite_points`` non-finite points are not a
+    problem here (the reflex guard drops them); their count is in the evidence.
+    The guard has no state and never raises.
+    """
+
+    name = "input"
+
+    def __init__(self, settings: ReflexZoneSettings) -> None:
+        self.settings = settings
+
+    def reset(self) -> None:
+        """Nothing to forget (stateless); present for the chain's ``reset``."""
+
+    def apply(self, inp: GuardInput) -> GuardResult:
+        try:
+            return self._apply(inp)
+        except Exception as exc:  # fail closed, never raise in the loop
+            logger.exception("input check raised")
+            return stop_result(self.name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
+                                                       {"error": type(exc).__name__,
+                                                        "message": str(exc)[:200]}), inp)
+
+    def _apply(self, inp: GuardInput) -> GuardResult:
+        s = self.settings
+        problem = check_time(inp.time_s) or check_cycle(inp.cycle) or check_speed_limit(inp.speed_limit_mps)
+        problem = problem or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
+        problem = problem or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
+        if problem is None:
+            problem = check_stamp(inp.time_s, inp.odom_stamp_s, s.max_odom_age_s, "odom_stamp_s",
+                                  Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY)
+        pts = PointsCheck(None)
+        if problem is None:
+            pts = check_points(inp.points_xyz, inp.points_stamp_s, inp.time_s, s.max_points_age_s,
+                               s.drop_nonfinite_points)
+            problem = pts.problem
+        if problem is None:
+            n = 0 if inp.points_xyz is None else int(np.shape(inp.points_xyz)[0])
+            problem = check_registered_mask(inp.registered_mask, n)
+        problem = problem or check_objects(inp.objects) or check_trajectory(inp.trajectory)
+        if problem is None and inp.trajectory is None and (inp.command.v != 0.0 or inp.command.vy != 0.0):
+            problem = InputProblem(Reason.NO_PLAN, "trajectory", "no plan, but the command moves the robot",
+                                   {"v": float(inp.command.v), "vy": float(inp.command.vy)})
+        if problem is not None:
+            return stop_result(self.name, problem, inp)
+        evidence: dict[str, float | int | str] = {
+            "n_points": int(pts.points.shape[0]) if pts.points is not None else 0,
+            "n_dropped_nonfinite": pts.n_dropped,
+            "points_age_s": float(inp.time_s) - float(inp.points_stamp_s),  # type: ignore[arg-type]
+            "odom_age_s": float(inp.time_s) - float(inp.odom_stamp_s),  # type: ignore[arg-type]
+        }
+        return GuardResult(guard=self.name, action=Action.PASS, reason=Reason.CLEAR,
+                           speed_limit_mps=float(inp.speed_limit_mps), command=inp.command,
+                           trajectory=inp.trajectory, evidence=evidence)

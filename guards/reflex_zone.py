@@ -1,0 +1,612 @@
+"""The reflex zone (G2-Nav appendix, eq. 1), the near field, and the reflex guard.
+
+The reflex zone is the band of width ``W`` swept over a horizon ``T`` along the
+robot's predicted path under a constant twist ``(v, omega)``. In the robot
+frame (x forward, y left):
+
+* straight, ``|omega| < eps``: the rectangle ``{0 < x < v*T, |y| < W/2}``;
+* turning: with the turn centre at ``(0, R)``, ``R = v/omega``, ``r = |R|``,
+  the annular sector ``{0 < theta < |omega|*T, | sqrt(x^2 + (y - R)^2) - r | < W/2}``,
+  ``theta = atan2(x, r - y*sgn(omega))`` the angle turned along the path.
+
+Unregistered LiDAR points (not explained by a tracked object) inside the zone
+mean something perception has not seen is in the robot's way: the guard brakes,
+and injects cost at those points into the next costmap so the planner goes
+around. The near field (a disc of footprint + margin) covers what the zone
+cannot: a stopped or turning-in-place robot.
+
+Speed: the masks prefilter the whole cloud with a bounding box (two scalar
+comparisons over the flat array) and evaluate the exact test on the candidates
+only; a 20k-point frame costs a few copies of the array.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.config import CostmapSettings, ReflexZoneSettings, RobotSettings
+from g2nav_safe.errors import InputError
+from g2nav_safe.types import ZERO_TWIST, CostInjection, Twist2D
+from guards.base import Action, GuardInput, GuardResult, Reason
+from guards.input_check import (InputProblem, check_points, check_registered_mask, check_speed_limit,
+                                check_stamp, check_time, check_twist, objects_table, stop_result)
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["reflex_zone_mask", "near_field_mask", "ReflexZoneGuard", "ZoneBox", "zone_bbox", "zone_exact",
+           "prefilter", "as_points"]
+
+TWO_PI = 2.0 * math.pi
+# Bounding boxes are grown by this much (plus a relative part) so that rounding
+# in the prefilter can never drop a point the exact test accepts.
+_BBOX_PAD_M = 1e-9
+
+
+# --- geometry ------------------------------------------------------------------------------------------
+
+class ZoneBox(NamedTuple):
+    """Axis-aligned box ``[xmin, xmax] x [ymin, ymax]`` [m]."""
+
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+
+    def union(self, other: "ZoneBox") -> "ZoneBox":
+        return ZoneBox(min(self.xmin, other.xmin), max(self.xmax, other.xmax),
+                       min(self.ymin, other.ymin), max(self.ymax, other.ymax))
+
+
+def as_points(points_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(N, k >= 2)`` points as a C-contiguous float64 array (the input itself when it is one).
+
+    Raises:
+        InputError: not an ``(N, >=2)`` array.
+    """
+    pts = np.asarray(points_xy, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] < 2:
+        raise InputError("points_xy", "an (N, >=2) array of x, y [m]", f"shape {pts.shape}")
+    return pts if pts.flags.c_contiguous else np.ascontiguousarray(pts)
+
+
+def _check_params(**values: float) -> None:
+    for name, value in values.items():
+        if not math.isfinite(value):
+            raise InputError(name, "a finite number", f"got {value!r}")
+
+
+def _is_box(omega: float, eps: float) -> bool:
+    return omega == 0.0 or abs(omega) < eps
+
+
+def zone_bbox(v: float, omega: float, horizon_s: float, width_m: float, eps: float) -> ZoneBox | None:
+    """Bounding box of the zone (its own frame), padded; ``None`` if the zone is empty.
+
+    For the arc this is the exact box of the annular sector: ``x = rho*sin(t)``
+    and ``y' = r - rho*cos(t)`` are linear in ``rho`` and take their extremes
+    over ``t`` at the sector's ends or at the multiples of pi/2 inside it.
+    """
+    hw = 0.5 * width_m
+    if v <= 0.0 or horizon_s <= 0.0 or hw <= 0.0:
+        return None
+    if _is_box(omega, eps):
+        length = v * horizon_s
+        pad = _BBOX_PAD_M * (1.0 + length + hw)
+        return ZoneBox(-pad, length + pad, -hw - pad, hw + pad)
+    r = abs(v / omega)
+    phi = abs(omega) * horizon_s
+    rho_out = r + hw
+    rho_in = max(r - hw, 0.0)
+    if phi >= TWO_PI:
+        angles = [0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi]
+    else:
+        angles = [0.0, phi] + [k * 0.5 * math.pi for k in (1, 2, 3) if k * 0.5 * math.pi < phi]
+    xs = [rho * math.sin(t) for t in angles for rho in (rho_in, rho_out)]
+    ys = [r - rho * math.cos(t) for t in angles for rho in (rho_in, rho_out)]
+    pad = _BBOX_PAD_M * (1.0 + rho_out)
+    ymin, ymax = min(ys) - pad, max(ys) + pad
+    if omega < 0.0:  # computed for a left turn; a right turn is its mirror image in y
+        ymin, ymax = -ymax, -ymin
+    return ZoneBox(min(xs) - pad, max(xs) + pad, ymin, ymax)
+
+
+def zone_exact(xs: NDArray[np.float64], ys: NDArray[np.float64], v: float, omega: float,
+               horizon_s: float, width_m: float, eps: float,
+               want_distance: bool = False) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None]:
+    """Exact zone test on (few) candidate points, in the zone's own frame.
+
+    The arc test is the paper's, evaluated without sqrt and atan2 where the
+    same set can be had from products (identical up to rounding at the border):
+
+    * ``|d - r| < W/2`` as ``(r - W/2)^2 < d^2 < (r + W/2)^2`` (no lower bound if ``r < W/2``);
+    * with ``(x, r - y*sgn(omega)) = d*(sin(theta), cos(theta))`` and ``phi = |omega|*T``,
+      ``0 < theta < phi`` (theta in [0, 2*pi)) is, for ``phi <= pi``,
+      ``x > 0 and sin(phi)*(r - y') - cos(phi)*x > 0`` (i.e. ``sin(phi - theta) > 0``);
+      for ``pi < phi < 2*pi`` it is the complement of the wedge ``[phi, 2*pi)``
+      plus the ray ``theta = 0``: not (``x <= 0`` and ``sin(phi - theta) <= 0``);
+      for ``phi >= 2*pi`` every angle.
+
+    Args:
+        xs, ys: ``(K,)`` candidate coordinates [m] in the zone's frame.
+        v, omega, horizon_s, width_m, eps: as in :func:`reflex_zone_mask`.
+        want_distance: also return the distance along the predicted path to
+            each point inside [m] (``x`` for the box, ``r*theta`` for the arc
+            with ``theta = atan2(...) mod 2*pi``; ``inf`` outside).
+
+    Returns:
+        ``(inside, distance)``; ``distance`` is ``None`` unless asked for.
+    """
+    hw = 0.5 * width_m
+    if v <= 0.0 or horizon_s <= 0.0 or hw <= 0.0:
+        return np.zeros(xs.shape, dtype=bool), (np.full(xs.shape, np.inf) if want_distance else None)
+    if _is_box(omega, eps):
+        inside = xs > 0.0
+        inside &= xs < v * horizon_s
+        inside &= np.abs(ys) < hw
+        return inside, (np.where(inside, xs, np.inf) if want_distance else None)
+    r = abs(v / omega)
+    phi = abs(omega) * horizon_s
+    den = r - ys if omega > 0.0 else r + ys   # r - y*sgn(omega): the paper's atan2 denominator
+    d2 = xs * xs
+    d2 += den * den
+    inside = d2 < (r + hw) * (r + hw)
+    if r >= hw:
+        inside &= d2 > (r - hw) * (r - hw)
+    if phi < TWO_PI:
+        sin_ahead = math.sin(phi) * den
+        sin_ahead -= math.cos(phi) * xs         # = d*sin(phi - theta)
+        if phi <= math.pi:
+            inside &= xs > 0.0
+            inside &= sin_ahead > 0.0
+        else:
+            inside &= ~((xs <= 0.0) & (sin_ahead <= 0.0))
+    if not want_distance:
+        return inside, None
+    theta = np.arctan2(xs, den)
+    theta[theta < 0.0] += TWO_PI
+    return inside, np.where(inside, r * theta, np.inf)
+
+
+def prefilter(points: NDArray[np.float64], box: ZoneBox) -> NDArray[np.intp]:
+    """Indices of the rows of ``points`` (``(N, k >= 2)``, C-contiguous) that may lie in ``box``.
+
+    A superset: x and y both in ``[min(xmin, ymin), max(xmax, ymax)]``. Two
+    scalar comparisons over the flat array (no float temporaries); for
+    ``k = 2`` the row test reads the ``(N, 2)`` bool result through a 2-byte
+    view (both bytes 1 <=> 0x0101), so the cloud is read about twice.
+    """
+    lo = min(box.xmin, box.ymin)
+    hi = max(box.xmax, box.ymax)
+    flat = points.reshape(-1)
+    ok = flat >= lo
+    ok &= flat <= hi
+    if points.shape[1] == 2:
+        return np.flatnonzero(ok.view(np.uint16) == 0x0101)
+    ok2 = ok.reshape(points.shape)
+    return np.flatnonzero(ok2[:, 0] & ok2[:, 1])
+
+
+def near_field_bbox(outer_m: float) -> ZoneBox:
+    """Padded bounding box of the near-field disc of radius ``outer_m``."""
+    pad = _BBOX_PAD_M * (1.0 + abs(outer_m))
+    return ZoneBox(-outer_m - pad, outer_m + pad, -outer_m - pad, outer_m + pad)
+
+
+def near_field_exact(xs: NDArray[np.float64], ys: NDArray[np.float64], outer_m: float,
+                     self_filter_radius_m: float) -> NDArray[np.bool_]:
+    """Exact near-field test on candidate points (see :func:`near_field_mask`)."""
+    d2 = xs * xs
+    d2 += ys * ys
+    inside = d2 <= outer_m * outer_m
+    if self_filter_radius_m > 0.0:
+        inside &= d2 > self_filter_radius_m * self_filter_radius_m
+    return inside
+
+
+def reflex_zone_mask(points_xy: NDArray[np.float64], v: float, omega: float, horizon_s: float = 1.5,
+                     width_m: float = 0.8, eps: float = 0.05) -> NDArray[np.bool_]:
+    """Which points lie in the reflex zone of a robot moving at ``(v, omega)``.
+
+    The zone of G2-Nav (appendix eq. 1), robot frame (x forward, y left):
+
+    * ``|omega| < eps``: the rectangle ``{0 < x < v*T, |y| < W/2}``;
+    * otherwise the annular sector
+      ``{0 < theta < |omega|*T, | sqrt(x^2 + (y - v/omega)^2) - |v/omega| | < W/2}``,
+      ``theta = atan2(x, |v/omega| - y*sgn(omega))``.
+
+    Deviations from the paper's formula, each on purpose:
+
+    * ``v <= 0`` gives an empty zone. The formula is for forward motion; the
+      reflex guard handles reverse by mirroring x (and the sign of the turn)
+      before calling the geometry, and a robot that does not translate is
+      covered by the near field (:func:`near_field_mask`), not by this zone.
+    * ``theta`` is taken in ``[0, 2*pi)`` (``atan2 mod 2*pi``) instead of
+      ``(-pi, pi]``: with ``(-pi, pi]`` a sweep ``|omega|*T > pi`` would drop the
+      part of the predicted path beyond half a turn. For ``|omega|*T >= 2*pi``
+      the zone is the whole annulus.
+    * ``omega == 0`` always gives the rectangle, whatever ``eps``.
+
+    Properties (each tested):
+
+    * the zone contains the predicted centre path
+      ``x(t) = (v/w) sin(w t)``, ``y(t) = (v/w)(1 - cos(w t))``, ``t in (0, T)``,
+      when ``|omega| >= eps``; for ``0 < |omega| < eps`` the rectangle contains it
+      only if the lateral drift ``v*|omega|*T^2/2 < W/2`` and ``|omega|*T <= pi``
+      (the stack settings check the drift at ``omega = eps``);
+    * no point with ``x <= 0`` is inside the rectangle; for the arc this holds
+      exactly when ``|omega|*T <= pi`` (inside the zone ``x = d*sin(theta)``,
+      ``0 < theta < |omega|*T``). Beyond half a turn the zone curls back behind
+      the robot, as the predicted path itself does;
+    * mirror symmetry: ``(x, y, omega)`` and ``(x, -y, -omega)`` give the same answer;
+    * monotone: a point inside stays inside when ``T`` or ``W`` grows.
+
+    Non-finite points are never inside (the guard rejects or drops them first).
+
+    Args:
+        points_xy: ``(N, >=2)`` points in the robot frame [m]; further columns are ignored.
+        v: forward speed [m/s].
+        omega: yaw rate [rad/s], positive counter-clockwise.
+        horizon_s: prediction horizon T [s].
+        width_m: zone width W [m].
+        eps: yaw rate below which the zone is the rectangle [rad/s].
+
+    Returns:
+        ``(N,)`` bool mask.
+
+    Raises:
+        InputError: ``points_xy`` is not ``(N, >=2)``, or a parameter is not finite.
+    """
+    xy = as_points(points_xy)
+    _check_params(v=v, omega=omega, horizon_s=horizon_s, width_m=width_m, eps=eps)
+    v, omega, horizon_s, width_m, eps = float(v), float(omega), float(horizon_s), float(width_m), float(eps)
+    mask = np.zeros(xy.shape[0], dtype=bool)
+    box = zone_bbox(v, omega, horizon_s, width_m, eps)
+    if box is None or xy.shape[0] == 0:
+        return mask
+    idx = prefilter(xy, box)
+    if idx.size:
+        cand = xy.take(idx, axis=0)
+        inside, _ = zone_exact(cand[:, 0], cand[:, 1], v, omega, horizon_s, width_m, eps)
+        mask[idx[inside]] = True
+    return mask
+
+
+def near_field_mask(points_xy: NDArray[np.float64], footprint_radius_m: float, margin_m: float,
+                    self_filter_radius_m: float = 0.0) -> NDArray[np.bool_]:
+    """Points within ``footprint + margin`` of the robot centre, whatever the robot does.
+
+    The near field ``{self_filter < |p| <= footprint_radius_m + margin_m}`` does
+    not depend on ``(v, omega)``: it covers a robot that is stopped or turning in
+    place, for which the reflex zone is empty or thin. Points at or inside
+    ``self_filter_radius_m`` are the robot's own body and are left out (radius
+    0: nothing is left out). A self-filter radius at or beyond ``footprint +
+    margin`` leaves the near field empty.
+
+    Args:
+        points_xy: ``(N, >=2)`` points in the robot frame [m].
+        footprint_radius_m: robot footprint radius [m].
+        margin_m: clearance around the footprint [m].
+        self_filter_radius_m: points at or inside this radius are ignored [m].
+
+    Returns:
+        ``(N,)`` bool mask.
+
+    Raises:
+        InputError: bad shape or a non-finite parameter.
+    """
+    xy = as_points(points_xy)
+    _check_params(footprint_radius_m=footprint_radius_m, margin_m=margin_m,
+                  self_filter_radius_m=self_filter_radius_m)
+    outer = float(footprint_radius_m) + float(margin_m)
+    mask = np.zeros(xy.shape[0], dtype=bool)
+    if outer < 0.0 or xy.shape[0] == 0:
+        return mask
+    idx = prefilter(xy, near_field_bbox(outer))
+    if idx.size:
+        cand = xy.take(idx, axis=0)
+        mask[idx[near_field_exact(cand[:, 0], cand[:, 1], outer, float(self_filter_radius_m))]] = True
+    return mask
+
+
+# --- the guard -----------------------------------------------------------------------------------------
+
+class _TravelFrame(NamedTuple):
+    """How robot-frame points map into the frame where the motion is "forward".
+
+    ``mirror``: reverse motion of a unicycle, ``x -> -x`` (and the turn sign flips).
+    ``cos_a, sin_a``: otherwise a rotation by ``-heading`` (holonomic, ``vy != 0``).
+    """
+
+    speed: float
+    mirror: bool
+    heading_rad: float
+    cos_a: float
+    sin_a: float
+    turn_sign: float
+
+    def to_zone(self, xs: NDArray[np.float64], ys: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                                              NDArray[np.float64]]:
+        if self.mirror:
+            return -xs, ys
+        if self.heading_rad == 0.0:
+            return xs, ys
+        return self.cos_a * xs + self.sin_a * ys, self.cos_a * ys - self.sin_a * xs
+
+    def box_to_robot(self, box: ZoneBox) -> ZoneBox:
+        if self.mirror:
+            return ZoneBox(-box.xmax, -box.xmin, box.ymin, box.ymax)
+        if self.heading_rad == 0.0:
+            return box
+        c, s = self.cos_a, self.sin_a
+        corners = [(x, y) for x in (box.xmin, box.xmax) for y in (box.ymin, box.ymax)]
+        xs = [c * x - s * y for x, y in corners]
+        ys = [s * x + c * y for x, y in corners]
+        return ZoneBox(min(xs), max(xs), min(ys), max(ys))
+
+
+def _travel_frame(command: Twist2D, measured: Twist2D) -> _TravelFrame:
+    speed = max(math.hypot(measured.v, measured.vy), math.hypot(command.v, command.vy))
+    ref = command if (command.v != 0.0 or command.vy != 0.0) else measured
+    if ref.vy == 0.0:
+        mirror = ref.v < 0.0
+        return _TravelFrame(speed, mirror, math.pi if mirror else 0.0, 1.0, 0.0, -1.0 if mirror else 1.0)
+    heading = math.atan2(ref.vy, ref.v)
+    return _TravelFrame(speed, False, heading, math.cos(heading), math.sin(heading), 1.0)
+
+
+class _Scan(NamedTuple):
+    n_zone: int
+    n_near: int
+    n_registered: int
+    points_xy: NDArray[np.float64]   # offending points, robot frame
+    ttc_s: NDArray[np.float64]
+    dist_m: NDArray[np.float64]
+
+
+_EMPTY2 = np.zeros((0, 2))
+_EMPTY = np.zeros(0)
+
+
+class ReflexZoneGuard:
+    """Brake when unregistered LiDAR points enter the reflex zone or the near field.
+
+    Each LiDAR frame is checked on its own (no detections needed): a new cloud
+    alone is enough to brake.
+
+    Zone: the union of :func:`reflex_zone_mask` for the commanded and for the
+    measured yaw rate, both at ``v = max(|measured|, |command|)`` (translational
+    speeds), so neither a lagging nor a leading command hides the path. Reverse
+    (the command's ``v < 0``; the measured one when the command is zero) mirrors
+    x and the sense of the turn (a reverse arc with yaw rate ``w`` is the mirror
+    image of a forward arc with ``-w``). A holonomic command with ``vy != 0``
+    turns the zone towards the direction of travel (constant body twist ->
+    circular path tangent to ``(v, vy)``).
+
+    Near field: :func:`near_field_mask` with the footprint radius and
+    ``near_field_margin_m``, whatever the motion, so a person stepping next to a
+    stopped or rotating robot holds it.
+
+    Registered points (inside a tracked object's ``radius_m +
+    known_object_margin_m``, or flagged in ``registered_mask``) are left to the
+    planner and do not count in the zone. They DO count in the near field:
+    tracking an object does not make contact with it acceptable, and most
+    people beside the robot are tracked. Points within ``self_filter_radius_m``
+    are the robot's own body and count nowhere.
+
+    Trigger: at least ``min_points`` counted points -> BRAKE, speed limit 0,
+    zero command (reason NEAR_FIELD_INTRUSION if the near field alone has
+    ``min_points``, else UNREGISTERED_POINTS_IN_ZONE), with a
+    :class:`CostInjection` for the next costmap: up to ``max_inject_points`` of
+    the offending points (thinned on a grid of half the disc radius, keeping the
+    soonest-hit point per cell, then the soonest overall), each with cost
+    ``reflex_cost_max * clip(1 - ttc/T, 0.25, 1)``, ``ttc`` = distance along the
+    predicted path / v (0 in the near field), radius ``reflex_radius_m``.
+
+    Hold: after a trigger the guard keeps BRAKE (reason HOLDING) until the zone
+    has been clear (no trigger) for ``release_delay_s``, measured from the first
+    clear frame's ``time_s``. A STOP for bad input in between restarts that clear
+    period. Time running backwards is refused (STOP TIME_WENT_BACKWARDS); call
+    :meth:`reset` between runs.
+
+    Bad input -> STOP with its own reason (see :mod:`guards.input_check`);
+    non-finite points STOP unless ``drop_nonfinite_points`` (then they are
+    dropped and counted in the evidence). Any unexpected exception -> STOP
+    GUARD_ERROR with the exception type in the evidence; the guard never raises.
+    """
+
+    name = "reflex"
+
+    def __init__(self, reflex: ReflexZoneSettings, robot: RobotSettings, costmap: CostmapSettings) -> None:
+        self.settings = reflex
+        self.robot = robot
+        self.costmap = costmap
+        self._holding = False
+        self._clear_since_s: float | None = None
+        self._last_time_s: float | None = None
+
+    @property
+    def holding(self) -> bool:
+        """True while a trigger is being held."""
+        return self._holding
+
+    def reset(self) -> None:
+        """Forget the hold and the last time (a new run)."""
+        self._holding = False
+        self._clear_since_s = None
+        self._last_time_s = None
+
+    def apply(self, inp: GuardInput) -> GuardResult:
+        try:
+            return self._apply(inp)
+        except Exception as exc:  # fail closed, never raise in the loop
+            logger.exception("reflex guard raised")
+            self._clear_since_s = None
+            return stop_result(self.name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
+                                                       {"error": type(exc).__name__,
+                                                        "message": str(exc)[:200]}), inp)
+
+    # -- internals --------------------------------------------------------------------------------------
+    def _stop(self, problem: InputProblem, inp: GuardInput) -> GuardResult:
+        self._clear_since_s = None  # unknown is not clear: a hold's release period starts again
+        if self._holding:
+            logger.debug("reflex hold continues through bad input: %s", problem.reason.value)
+        return stop_result(self.name, problem, inp)
+
+    def _apply(self, inp: GuardInput) -> GuardResult:
+        s = self.settings
+        problem = check_time(inp.time_s)
+        if problem is not None:
+            return self._stop(problem, inp)
+        t = float(inp.time_s)
+        if self._last_time_s is not None and t < self._last_time_s:
+            return self._stop(InputProblem(Reason.TIME_WENT_BACKWARDS, "time_s",
+                                           "earlier than the last cycle",
+                                           {"time_s": t, "last_time_s": self._last_time_s}), inp)
+        self._last_time_s = t
+        problem = (check_speed_limit(inp.speed_limit_mps)
+                   or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
+                   or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
+                   or check_stamp(t, inp.odom_stamp_s, s.max_odom_age_s, "odom_stamp_s",
+                                  Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
+        if problem is not None:
+            return self._stop(problem, inp)
+        pc = check_points(inp.points_xyz, inp.points_stamp_s, t, s.max_points_age_s, s.drop_nonfinite_points)
+        if pc.problem is not None or pc.points is None:
+            return self._stop(pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"), inp)
+        n_in = int(pc.points.shape[0]) + pc.n_dropped
+        problem = check_registered_mask(inp.registered_mask, n_in)
+        table: NDArray[np.float64] | None = None
+        if problem is None:
+            problem, table = objects_table(inp.objects)
+        if problem is not None or table is None:
+            return self._stop(problem or InputProblem(Reason.MALFORMED_INPUT, "objects", "unusable"), inp)
+        reg_mask = inp.registered_mask
+        if reg_mask is not None and pc.keep is not None:
+            reg_mask = reg_mask[pc.keep]
+
+        frame = _travel_frame(inp.command, inp.measured)
+        omega_cmd = frame.turn_sign * float(inp.command.omega)
+        omega_meas = frame.turn_sign * float(inp.measured.omega)
+        scan = self._scan(as_points(pc.points), reg_mask, table, frame, omega_cmd, omega_meas)
+
+        n_hit = int(scan.points_xy.shape[0])
+        evidence: dict[str, float | int | str] = {
+            "n_points": int(pc.points.shape[0]),
+            "n_dropped_nonfinite": pc.n_dropped,
+            "points_in_zone": scan.n_zone,
+            "points_in_near_field": scan.n_near,
+            "points_registered_in_zone": scan.n_registered,
+            "min_distance_m": float(scan.dist_m.min()) if n_hit else math.inf,
+            "min_ttc_s": float(scan.ttc_s.min()) if n_hit else math.inf,
+            "v_used": frame.speed,
+            "omega_used": float(inp.command.omega),
+            "omega_measured_used": float(inp.measured.omega),
+            "reverse": int(frame.mirror),
+            "travel_heading_rad": frame.heading_rad,
+        }
+        if n_hit >= s.min_points:
+            reason = (Reason.NEAR_FIELD_INTRUSION if scan.n_near >= s.min_points
+                      else Reason.UNREGISTERED_POINTS_IN_ZONE)
+            if not self._holding:
+                logger.info("reflex brake at t=%.3f: %s (%d in zone, %d in near field)", t, reason.value,
+                            scan.n_zone, scan.n_near)
+            self._holding = True
+            self._clear_since_s = None
+            return GuardResult(self.name, Action.BRAKE, reason, 0.0, ZERO_TWIST, inp.trajectory, evidence,
+                               self._injection(scan))
+        if self._holding:
+            if self._clear_since_s is None:
+                self._clear_since_s = t
+            clear_for = t - self._clear_since_s
+            if clear_for < s.release_delay_s:
+                evidence["clear_for_s"] = clear_for
+                evidence["hold_remaining_s"] = s.release_delay_s - clear_for
+                return GuardResult(self.name, Action.BRAKE, Reason.HOLDING, 0.0, ZERO_TWIST, inp.trajectory,
+                                   evidence)
+            logger.info("reflex hold released at t=%.3f after %.3f s clear", t, clear_for)
+            self._holding = False
+            self._clear_since_s = None
+        return GuardResult(self.name, Action.PASS, Reason.CLEAR, float(inp.speed_limit_mps), inp.command,
+                           inp.trajectory, evidence)
+
+    def _scan(self, pts: NDArray[np.float64], reg_mask: NDArray[np.bool_] | None,
+              objects: NDArray[np.float64], frame: _TravelFrame, omega_cmd: float,
+              omega_meas: float) -> _Scan:
+        s = self.settings
+        T, W, eps = s.horizon_s, s.width_m, s.omega_eps
+        outer = self.robot.footprint_radius_m + s.near_field_margin_m
+        same_zone = omega_cmd == omega_meas or (_is_box(omega_cmd, eps) and _is_box(omega_meas, eps))
+        omegas = (omega_cmd,) if same_zone else (omega_cmd, omega_meas)
+        box = near_field_bbox(outer)
+        for w in omegas:
+            zb = zone_bbox(frame.speed, w, T, W, eps)
+            if zb is not None:
+                box = box.union(frame.box_to_robot(zb))
+        if pts.shape[0] == 0:
+            return _Scan(0, 0, 0, _EMPTY2, _EMPTY, _EMPTY)
+        idx = prefilter(pts, box)
+        if idx.size == 0:
+            return _Scan(0, 0, 0, _EMPTY2, _EMPTY, _EMPTY)
+        cand = pts.take(idx, axis=0)[:, :2]
+        xs, ys = cand[:, 0], cand[:, 1]
+        near = near_field_exact(xs, ys, outer, s.self_filter_radius_m)
+        xz, yz = frame.to_zone(xs, ys)
+        zone = np.zeros(idx.shape, dtype=bool)
+        along = np.full(idx.shape, np.inf)
+        for w in omegas:
+            inside, dist = zone_exact(xz, yz, frame.speed, w, T, W, eps, want_distance=True)
+            zone |= inside
+            np.minimum(along, dist, out=along)  # type: ignore[arg-type]
+        if s.self_filter_radius_m > 0.0:
+            zone &= (xs * xs + ys * ys) > s.self_filter_radius_m ** 2
+        hit = zone | near
+        if not hit.any():
+            return _Scan(0, 0, 0, _EMPTY2, _EMPTY, _EMPTY)
+        j = np.flatnonzero(hit)
+        reg = self._registered(cand[j], idx[j], reg_mask, objects)
+        zone_j, near_j = zone[j], near[j]
+        counted = (zone_j & ~reg) | near_j
+        n_zone = int(np.count_nonzero(zone_j & ~reg))
+        n_registered = int(np.count_nonzero(zone_j & reg))
+        k = j[counted]
+        hit_xy = np.ascontiguousarray(cand[k])
+        ttc = np.where(near[k], 0.0, along[k] / frame.speed if frame.speed > 0.0 else np.inf)
+        dist = np.hypot(hit_xy[:, 0], hit_xy[:, 1])
+        return _Scan(n_zone, int(np.count_nonzero(near_j)), n_registered, hit_xy, ttc, dist)
+
+    def _registered(self, pts: NDArray[np.float64], rows: NDArray[np.intp],
+                    reg_mask: NDArray[np.bool_] | None, objects: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Points explained by perception: flagged in the mask, or inside an object's reach.
+
+        ``objects`` is the ``(M, 6)`` table of :func:`~guards.input_check.objects_table`.
+        """
+        reg = reg_mask[rows].copy() if reg_mask is not None else np.zeros(rows.shape, dtype=bool)
+        if objects.shape[0]:
+            reach = objects[:, 4] + self.settings.known_object_margin_m
+            dx = pts[:, 0:1] - objects[:, 0]
+            dy = pts[:, 1:2] - objects[:, 1]
+            reg |= ((dx * dx + dy * dy) <= reach * reach).any(axis=1)
+        return reg
+
+    def _injection(self, scan: _Scan) -> CostInjection:
+        """Cost discs at (a thinned subset of) the offending points; sooner hit -> higher cost."""
+        c = self.costmap
+        horizon = self.settings.horizon_s
+        order = np.lexsort((scan.dist_m, scan.ttc_s))  # soonest first, then nearest
+        pts, ttc = scan.points_xy[order], scan.ttc_s[order]
+        limit = self.settings.max_inject_points
+        if pts.shape[0] > limit and c.reflex_radius_m > 0.0:
+            cell = 0.5 * c.reflex_radius_m
+            cells = np.floor(pts / cell).astype(np.int64)
+            keys = (cells[:, 0] << 32) + (cells[:, 1] & 0xFFFFFFFF)  # one int per cell
+            _, first = np.unique(keys, return_index=True)  # first = soonest point of each cell
+            first.sort()
+            pts, ttc = pts[first], ttc[first]
+        pts, ttc = pts[:limit], ttc[:limit]
+        costs = c.reflex_cost_max * np.clip(1.0 - ttc / horizon, 0.25, 1.0)
+        return CostInjection(pts, costs, c.reflex_radius_m)

@@ -1,0 +1,11 @@
+"""Shared test configuration: a fixed hypothesis profile for CI."""
+
+import os
+
+from hypothesis import HealthCheck, settings
+
+# CI: derandomised and bounded so that a run is reproducible; dev: more examples.
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("dev", max_examples=200, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

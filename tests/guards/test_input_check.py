@@ -1,0 +1,132 @@
+"""The input-check guard: STOP with its own reason for every kind of bad input, PASS otherwise."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from g2nav_safe.types import ZERO_TWIST, Frame, TrackedObject, Trajectory, Twist2D
+from guards.base import Action, Reason
+from guards.input_check import InputCheckGuard
+from tests.guards.inputs import RZ, corridor, make_input, straight_plan
+
+GUARD = InputCheckGuard(RZ)
+
+
+def _with(points_fn):
+    p = corridor()
+    points_fn(p)
+    return p
+
+
+def _nan_plan() -> Trajectory:
+    t = straight_plan()
+    poses = t.poses.copy()
+    poses[3, 0] = math.nan
+    return Trajectory(poses, t.times_s, t.speeds_mps)
+
+
+def _backwards_plan() -> Trajectory:
+    t = straight_plan()
+    return Trajectory(t.poses, t.times_s[::-1].copy(), t.speeds_mps)
+
+
+def _odom_plan() -> Trajectory:
+    t = straight_plan()
+    return Trajectory(t.poses, t.times_s, t.speeds_mps, Frame.ODOM)
+
+
+CASES = {
+    "nan time": (dict(time_s=math.nan), Reason.MALFORMED_INPUT, "time_s"),
+    "fractional cycle": (dict(cycle=1.5), Reason.MALFORMED_INPUT, "cycle"),
+    "nan speed limit": (dict(speed_limit_mps=math.nan), Reason.MALFORMED_INPUT, "speed_limit_mps"),
+    "negative speed limit": (dict(speed_limit_mps=-1.0), Reason.MALFORMED_INPUT, "speed_limit_mps"),
+    "nan command": (dict(command=Twist2D(math.nan, 0.0), measured=Twist2D(0.0, 0.0)),
+                    Reason.NONFINITE_COMMAND, "command.v"),
+    "inf command yaw": (dict(command=Twist2D(0.5, math.inf), measured=Twist2D(0.0, 0.0)),
+                        Reason.NONFINITE_COMMAND, "command.omega"),
+    "command not a twist": (dict(command=(1.0, 0.0), measured=Twist2D(0.0, 0.0)), Reason.MALFORMED_INPUT,
+                            "command"),
+    "nan measured": (dict(measured=Twist2D(0.0, 0.0, math.nan)), Reason.NONFINITE_ODOMETRY, "measured.vy"),
+    "stale odometry": (dict(odom_age_s=RZ.max_odom_age_s * 2), Reason.STALE_ODOMETRY, "odom_stamp_s"),
+    "odometry from the future": (dict(odom_age_s=-RZ.max_odom_age_s * 2), Reason.STALE_ODOMETRY,
+                                 "odom_stamp_s"),
+    "no odometry": (dict(odom_stamp_s=None), Reason.STALE_ODOMETRY, "odom_stamp_s"),
+    "no cloud": (dict(points=None), Reason.NO_POINTS, "points_xyz"),
+    "stale cloud": (dict(points_age_s=RZ.max_points_age_s * 2), Reason.STALE_POINTS, "points_stamp_s"),
+    "cloud without stamp": (dict(points_stamp_s=None), Reason.MALFORMED_INPUT, "points_stamp_s"),
+    "nan point": (dict(points=_with(lambda p: p.__setitem__((3, 0), math.nan))), Reason.NONFINITE_POINTS,
+                  "points_xyz"),
+    "inf height": (dict(points=_with(lambda p: p.__setitem__((3, 2), math.inf))), Reason.NONFINITE_POINTS,
+                   "points_xyz"),
+    "one column cloud": (dict(points=np.zeros((5, 1))), Reason.MALFORMED_INPUT, "points_xyz"),
+    "complex cloud": (dict(points=np.zeros((5, 3), dtype=complex)), Reason.MALFORMED_INPUT, "points_xyz"),
+    "ragged cloud": (dict(points=[[1.0, 2.0], [3.0]]), Reason.MALFORMED_INPUT, "points_xyz"),
+    "short mask": (dict(registered_mask=np.zeros(2, dtype=bool)), Reason.MALFORMED_INPUT, "registered_mask"),
+    "integer mask": (dict(registered_mask=np.zeros(400, dtype=int)), Reason.MALFORMED_INPUT,
+                     "registered_mask"),
+    "nan object": (dict(objects=(TrackedObject(4, np.array([math.nan, 0.0]), np.zeros(2)),)),
+                   Reason.NONFINITE_OBJECTS, "objects[0]"),
+    "negative radius": (dict(objects=(TrackedObject(4, np.zeros(2), np.zeros(2), -0.1),)),
+                        Reason.MALFORMED_INPUT, "objects[0].radius_m"),
+    "objects not a tuple": (dict(objects="people"), Reason.MALFORMED_INPUT, "objects"),
+    "nan plan": (dict(trajectory=_nan_plan()), Reason.NONFINITE_TRAJECTORY, "trajectory"),
+    "plan times decrease": (dict(trajectory=_backwards_plan()), Reason.MALFORMED_INPUT, "trajectory.times_s"),
+    "plan in odom frame": (dict(trajectory=_odom_plan()), Reason.MALFORMED_INPUT, "trajectory.frame"),
+    "moving without a plan": (dict(trajectory=None), Reason.NO_PLAN, "trajectory"),
+}
+
+
+def _input(kw):
+    kw = dict(kw)
+    extra = {k: kw.pop(k) for k in ("odom_stamp_s", "points_stamp_s") if k in kw}
+    inp = make_input(**kw)
+    return dataclasses.replace(inp, **extra) if extra else inp
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_input_stops_with_its_own_reason_naming_the_field(case):
+    kw, reason, field = CASES[case]
+    res = GUARD.apply(_input(kw))
+    assert (res.action, res.reason) == (Action.STOP, reason)
+    assert res.evidence["field"] == field
+    assert res.speed_limit_mps == 0.0 and res.command == ZERO_TWIST
+
+
+def test_valid_input_passes_with_the_command_and_limit_unchanged():
+    inp = make_input(speed_limit_mps=0.7)
+    res = GUARD.apply(inp)
+    assert (res.action, res.reason) == (Action.PASS, Reason.CLEAR)
+    assert res.command == inp.command and res.speed_limit_mps == 0.7 and res.trajectory is inp.trajectory
+    assert res.evidence["n_points"] == 400
+
+
+def test_standing_still_without_a_plan_passes():
+    assert GUARD.apply(make_input(trajectory=None, command=ZERO_TWIST)).action == Action.PASS
+
+
+def test_data_younger_than_the_age_limit_passes():
+    res = GUARD.apply(make_input(points_age_s=0.25, odom_age_s=0.25))
+    assert res.action == Action.PASS and res.evidence["points_age_s"] == 0.25
+
+
+def test_non_finite_points_pass_when_the_settings_drop_them():
+    g = InputCheckGuard(dataclasses.replace(RZ, drop_nonfinite_points=True))
+    pts = corridor()
+    pts[[1, 7], 0] = math.nan
+    res = g.apply(make_input(pts))
+    assert res.action == Action.PASS and res.evidence["n_dropped_nonfinite"] == 2
+
+
+def test_a_cloud_with_no_finite_point_stops_even_when_dropping_is_allowed():
+    g = InputCheckGuard(dataclasses.replace(RZ, drop_nonfinite_points=True))
+    res = g.apply(make_input(np.full((50, 3), math.nan)))
+    assert (res.action, res.reason) == (Action.STOP, Reason.NONFINITE_POINTS)
+
+
+def test_garbage_instead_of_an_input_stops_without_raising():
+    res = GUARD.apply(None)  # type: ignore[arg-type]
+    assert res.action == Action.STOP and res.reason == Reason.GUARD_ERROR
