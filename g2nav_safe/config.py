@@ -164,8 +164,12 @@ class ReflexZoneSettings(_Validated):
     max_odom_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
     drop_nonfinite_points: bool = False
     max_inject_points: int = _int(64, 1, 100000)
+    predict_contacts: bool = True
+    contact_margin_m: float = _num(0.05, 0.0, 2.0, doc="gap to a tracked object's predicted path counted as contact")
 
     def _check(self) -> None:
+        if not isinstance(self.predict_contacts, bool):
+            raise ConfigError("reflex_zone.predict_contacts", self.predict_contacts, "true or false")
         if not isinstance(self.drop_nonfinite_points, bool):
             raise ConfigError("reflex_zone.drop_nonfinite_points", self.drop_nonfinite_points,
                               "true or false")

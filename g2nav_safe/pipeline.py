@@ -124,7 +124,7 @@ class ControlStack:
         self._warm_odom: FloatArray | None = None   # last plan, odom frame (N, 2)
         self._warm_backend: str | None = None
         self._injection_odom: CostInjection | None = None
-        self._last_planner: str | None = None
+        self._last_planner: str | None = "<start>"
         self._pending: list[dict[str, Any]] = []
 
     def reset(self) -> None:
@@ -135,7 +135,7 @@ class ControlStack:
         self.follower.reset()
         self._warm_odom = None
         self._injection_odom = None
-        self._last_planner = None
+        self._last_planner = "<start>"
 
     # -- stages ------------------------------------------------------------------------------------
     def _warm_start(self, pose: Pose2D) -> Trajectory | None:

@@ -35,6 +35,7 @@ class Reason(str, enum.Enum):
     CLEAR = "clear"
     UNREGISTERED_POINTS_IN_ZONE = "unregistered_points_in_zone"
     NEAR_FIELD_INTRUSION = "near_field_intrusion"
+    PREDICTED_CONTACT = "predicted_contact_with_tracked_object"
     HOLDING = "holding_after_trigger"
     STALE_POINTS = "stale_points"
     STALE_ODOMETRY = "stale_odometry"

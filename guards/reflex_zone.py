@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from g2nav_safe.config import CostmapSettings, ReflexZoneSettings, RobotSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Twist2D
+from guards.predicted_contact import predicted_contact
 from guards.base import Action, GuardInput, GuardResult, Reason
 from guards.input_check import (InputProblem, check_points, check_registered_mask, check_speed_limit,
                                 check_stamp, check_time, check_twist, objects_table, stop_result)
@@ -519,6 +520,23 @@ class ReflexZoneGuard:
             self._clear_since_s = None
             return GuardResult(self.name, Action.BRAKE, reason, 0.0, ZERO_TWIST, inp.trajectory, evidence,
                                self._injection(scan))
+        if s.predict_contacts and table.shape[0] and frame.speed > 0.0:
+            sign = -1.0 if frame.mirror else 1.0
+            vy = float(inp.command.vy) if self.robot.model == "holonomic" else 0.0
+            j, t_hit, gap = predicted_contact(table, sign * frame.speed if not vy else float(inp.command.v),
+                                              float(inp.command.omega), vy, self.robot.footprint_radius_m,
+                                              s.contact_margin_m, s.horizon_s, eps=s.omega_eps)
+            evidence["predicted_min_gap_m"] = gap
+            if j >= 0:
+                evidence["contact_object_id"] = int(inp.objects[j].object_id)
+                evidence["contact_time_s"] = t_hit
+                if not self._holding:
+                    logger.info("reflex brake at t=%.3f: predicted contact with object %d in %.2f s", t,
+                                int(inp.objects[j].object_id), t_hit)
+                self._holding = True
+                self._clear_since_s = None
+                return GuardResult(self.name, Action.BRAKE, Reason.PREDICTED_CONTACT, 0.0, ZERO_TWIST,
+                                   inp.trajectory, evidence)
         if self._holding:
             if self._clear_since_s is None:
                 self._clear_since_s = t

@@ -40,37 +40,47 @@ normalisation:
 Both lie in ``[0, GOAL_COST_MAX] = [0, 1]``.
 
 **The navigation function** (:class:`NavigationFunction`) is computed on a coarse grid of
-``factor x factor`` fine cells (``costmap.goal_coarse_factor``; ~0.4 m cells) with
+``factor x factor`` fine cells (``costmap.goal_coarse_factor``, auto: ~0.4 m cells) with
 ``scipy.sparse.csgraph.dijkstra``:
 
 * A coarse cell is *passable* if ANY of its fine cells is non-lethal (optimistic: this is
-  guidance; the fine lethal mask and plan verification keep the robot safe). The coarse
-  grid is padded with a ring of passable cells one cell outside the map: space beyond the
-  map is unknown and taken as free (as the straight line to an off-grid goal already
-  assumes), so a wall spanning the whole map still leaves a way round it.
-* Edges: 16-connected (the 8 neighbours plus the 8 knight moves), weight = the Euclidean
-  length [m] between cell centres. The knight moves cut the graph's metric error from
-  8.2 % (8-connected) to at most 2.7 %, i.e. at most about one coarse cell over the
-  16 m default grid, and the gradient direction error in free space from 22.5 deg to
-  13.3 deg. No edge passes between two impassable cells that touch at a corner: a
-  diagonal step needs one of its two side cells passable, a knight step both cells its
-  segment crosses.
+  guidance; the fine lethal mask and plan verification keep the robot safe), *free* if
+  none is. The coarse grid is padded with a ring of free cells one cell outside the map:
+  space beyond the map is unknown and taken as free (as the straight line to an off-grid
+  goal already assumes), so a wall spanning the whole map still leaves a way round it.
+* Edges, weight = Euclidean length [m] between cell centres: the 8-neighbourhood between
+  passable cells, plus the 8 knight moves between free cells. The knight moves cut the
+  graph's metric error in open space from 8.2 % (8-connected: 1.4 m over the 200-cell
+  grid) to at most 2.7 % (0.5 m), and the gradient's direction error from 22.5 deg to
+  13.3 deg. No edge slips between two blocked cells that touch at a corner: a diagonal
+  step needs one of its two side cells open, a knight step both cells its segment crosses.
+* Entering a partly lethal cell costs ``1 + PARTIAL_CELL_PENALTY * (lethal fraction)`` times
+  the length, so the path keeps a coarse cell's clearance from obstacles where there is
+  room and squeezes through narrow gaps only when it must. Without it the field runs
+  along the cells that graze an obstacle and its gradient points into the obstacle at
+  corners (a gradient walk gets stuck there); with it, and with knight moves kept out of
+  partly lethal cells (they would jump the penalty), every reached coarse cell has an
+  8-neighbour nearer the goal, so the interpolated field has no local minima.
 * Source: a virtual node. Goal on the map: linked to the passable cells whose centre lies
   within one coarse diagonal of the goal (if there is none, e.g. the goal is inside an
   obstacle, to the nearest passable cells), weight = the straight distance to the goal.
   Goal off the map (common: 10-100 m away): linked to every ring cell, weight = the
   straight distance from that cell to the goal; the field is then the straight-line
-  distance beyond the map plus the geodesic on it.
-* Impassable cells next to reachable ones get one more step of distance (the minimum over
-  their reachable 8-neighbours of distance plus step), so the field extends smoothly up
-  to walls. Cells still without a distance (deep inside obstacles, enclosed regions) are
-  *unreachable*.
-* The fine field is the bilinear interpolation of the coarse distances at the fine cell
-  centres (continuous, so is its gradient almost everywhere); a fine cell whose
-  interpolation stencil holds an unreachable coarse cell gets the maximum cost 1.
+  distance beyond the map plus the geodesic on it. (Weights are offset by their minimum,
+  computed without cancellation, so a goal 1e12 m away keeps full precision.)
+* Unreached coarse cells (impassable, or cut off) next to reached ones take the LARGEST
+  distance among their reached 8-neighbours, so the interpolated field never slopes down
+  into a wall. The fine field is the bilinear interpolation of the coarse field at the
+  fine cell centres: continuous, with a continuous gradient inside each coarse square.
+* Maximum cost 1 (*unreachable*): fine cells whose interpolation stencil holds a coarse
+  cell that is still unreached (enclosed regions, deep inside obstacles), and lethal fine
+  cells (no path through non-lethal space starts in one; this also makes the field rise
+  at every lethal boundary instead of leading into it).
 
-The edge structure is built once per grid geometry; each cycle only masks it by
-passability. Cost at 200 x 200 fine cells (factor 4): about 1 ms.
+The edge structure, the bilinear stencil and all scratch buffers are built once per grid
+geometry (an instance is therefore not thread-safe); each cycle only masks the edges by
+passability and reweights the short ones. Cost at 200 x 200 fine cells (factor 4, 52 x 52
+coarse nodes, ~37k edges): about 1 ms, of which Dijkstra is about a third.
 """
 
 from __future__ import annotations
@@ -94,12 +104,15 @@ GOAL_COARSE_TARGET_M: float = 0.4
 
 GOAL_METRICS: tuple[str, ...] = ("geodesic", "euclidean")
 
-#: Undirected moves of the coarse graph ``(di, dj, all_of, any_of)``: 8 neighbours, 8 knight
-#: moves and the 8 ``(1, 3)`` moves, 24 directions. The segment between the two cell centres
-#: runs through the interior of the cells ``all_of`` (offsets from the move's first cell),
-#: which must be passable, and through the corner point shared by the cell pair ``any_of``
-#: (and the two cells it comes from and goes to), one of which must be passable, so no move
-#: slips between two impassable cells that touch at a corner.
+#: Extra cost of crossing a partly lethal coarse cell, per unit lethal fraction: an edge
+#: leaving a cell with lethal fraction ``a`` weighs ``length * (1 + k a)``.
+PARTIAL_CELL_PENALTY: float = 2.0
+
+#: Undirected moves of the coarse graph ``(di, dj, all_of, any_of)``: the 8-neighbourhood and
+#: the 8 knight moves, 16 directions. The segment between the two cell centres runs through
+#: the interior of the cells ``all_of`` (offsets from the move's first cell), which must be
+#: open, and through the corner point of the cell pair ``any_of``, one of which must be open,
+#: so no move slips between two blocked cells that touch at a corner.
 _MOVES: tuple[tuple[int, int, tuple[tuple[int, int], ...], tuple[tuple[int, int], ...]], ...] = (
     (0, 1, (), ()),
     (1, 0, (), ()),
@@ -109,13 +122,17 @@ _MOVES: tuple[tuple[int, int, tuple[tuple[int, int], ...], tuple[tuple[int, int]
     (2, 1, ((1, 0), (1, 1)), ()),
     (1, -2, ((0, -1), (1, -1)), ()),
     (2, -1, ((1, 0), (1, -1)), ()),
-    (1, 3, ((0, 1), (1, 2)), ((0, 2), (1, 1))),
-    (3, 1, ((1, 0), (2, 1)), ((2, 0), (1, 1))),
-    (1, -3, ((0, -1), (1, -2)), ((0, -2), (1, -1))),
-    (3, -1, ((1, 0), (2, -1)), ((2, 0), (1, -1))),
 )
-_NEIGHBOURS_8: tuple[tuple[int, int], ...] = ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1),
-                                              (-1, -1))
+#: the first ``_N_SHORT`` moves are the 8-neighbourhood
+_N_SHORT = 4
+
+
+def _row_counts(rows: NDArray[np.bool_]) -> NDArray[np.int32]:
+    """Number of True per row of a C-contiguous 2-D bool array."""
+    if hasattr(np, "bitwise_count") and rows.shape[1] % 8 == 0:
+        # bool bytes are 0 or 1, so the popcount of 8 of them at a time is their sum
+        return np.bitwise_count(rows.view(np.uint64)).sum(axis=1, dtype=np.int32)
+    return rows.sum(axis=1, dtype=np.int32)  # numpy < 2
 
 
 def goal_norm_m(side_m: float) -> float:
@@ -231,6 +248,8 @@ class NavigationFunction:
         ring[1:-1, 1:-1] = False
         self._ring_idx = np.flatnonzero(ring).astype(np.int32)
         self._passable = np.ones((my, mx), dtype=bool)  # the ring stays True
+        self._frac = np.zeros((my, mx))  # the ring stays 0
+        self._free = np.ones((my, mx), dtype=bool)  # passable and not partly lethal
         self._fine_pad = np.ones((self._ncy * f, self._ncx * f), dtype=bool)  # padding is lethal
         self._build_edges()
         self._build_upsampling()
@@ -242,22 +261,23 @@ class NavigationFunction:
         nodes = np.arange(my * mx, dtype=np.int32).reshape(my, mx)
         n_dir = 2 * len(_MOVES)
         dst = np.zeros((my, mx, n_dir), dtype=np.int32)
-        wt = np.zeros((my, mx, n_dir))
+        length = np.zeros((my, mx, n_dir))
         # per undirected move: the window (rows i0:i1, cols j0:j1) of its first cell
         self._windows: list[tuple[int, int, int, int]] = []
+        self._lengths: list[float] = []
         for k, (di, dj, _, _) in enumerate(_MOVES):
             i0, i1 = 0, my - di
             j0, j1 = max(0, -dj), mx - max(0, dj)
             self._windows.append((i0, i1, j0, j1))
+            self._lengths.append(math.hypot(di, dj) * self.coarse_m)
             a = (slice(i0, i1), slice(j0, j1))
             b = (slice(i0 + di, i1 + di), slice(j0 + dj, j1 + dj))
-            length = math.hypot(di, dj) * self.coarse_m
             dst[a + (2 * k,)] = nodes[b]  # forward: first cell -> second
             dst[b + (2 * k + 1,)] = nodes[a]  # backward
-            wt[a + (2 * k,)] = length
-            wt[b + (2 * k + 1,)] = length
+            length[a + (2 * k,)] = self._lengths[k]
+            length[b + (2 * k + 1,)] = self._lengths[k]
         self._dst = dst.reshape(-1)
-        self._wt = wt.reshape(-1)
+        self._wt = length  # per-cycle edge weights [m]: the short moves' slots are rewritten
         self._mask = np.zeros((my, mx, n_dir), dtype=bool)
         self._indptr = np.zeros(my * mx + 2, dtype=np.int32)
 
@@ -271,34 +291,35 @@ class NavigationFunction:
         self._stencil = [(int(lo[q]), float(delta[q] + 1.0 - lo[q])) for q in range(f)]
 
     # ------------------------------------------------------------- per cycle
-    def _coarse_passable(self, lethal: NDArray[np.bool_] | None) -> NDArray[np.bool_]:
-        """Padded ``(my, mx)`` passability: a coarse cell with any non-lethal fine cell; ring True."""
+    def _coarse_cells(self, lethal: NDArray[np.bool_] | None) -> tuple[NDArray[np.bool_], FloatArray]:
+        """Padded ``(my, mx)`` passability (any non-lethal fine cell; the ring is passable) and
+        lethal fraction of every coarse cell (fine cells past the map's edge count as lethal)."""
         f, (ny, nx) = self.factor, self.shape
-        p = self._passable
-        inner = p[1:-1, 1:-1]
+        p, frac = self._passable, self._frac
+        inner, finner = p[1:-1, 1:-1], frac[1:-1, 1:-1]
         if lethal is None or not lethal.any():
             inner[...] = True
-            return p
+            finner[...] = 0.0
+            return p, frac
         if lethal.shape != self.shape:
             raise ValueError(f"lethal mask shape {lethal.shape} != grid shape {self.shape}")
-        if f == 1:
-            np.logical_not(lethal, out=inner)
-            return p
         if lethal.shape == self._fine_pad.shape:
             fine = lethal
         else:
             fine = self._fine_pad
             fine[:ny, :nx] = lethal
-        cols = fine.reshape(fine.shape[0], self._ncx, f)
-        blocked_rows = cols[:, :, 0].copy()
+        # lethal count per coarse cell: sums of f columns, then of f rows (bool bytes are 0/1)
+        cols = fine.view(np.uint8).reshape(fine.shape[0], self._ncx, f)
+        count_rows = cols[:, :, 0].astype(np.uint16)
         for q in range(1, f):
-            blocked_rows &= cols[:, :, q]
-        rows = blocked_rows.reshape(self._ncy, f, self._ncx)
-        blocked = rows[:, 0].copy()
+            count_rows += cols[:, :, q]
+        rows = count_rows.reshape(self._ncy, f, self._ncx)
+        count = rows[:, 0].copy()
         for q in range(1, f):
-            blocked &= rows[:, q]
-        np.logical_not(blocked, out=inner)
-        return p
+            count += rows[:, q]
+        np.less(count, f * f, out=inner)
+        np.multiply(count, 1.0 / (f * f), out=finner)
+        return p, frac
 
     def _sources(self, p: NDArray[np.bool_], gx: float, gy: float) -> NDArray[np.int32]:
         """Coarse nodes (flat padded indices) the virtual source links to; goal relative to the centre."""
@@ -324,70 +345,84 @@ class NavigationFunction:
         d2 = np.where(p, d2, np.inf)
         return np.flatnonzero(d2 <= d2.min() * (1.0 + 1e-9)).astype(np.int32)
 
-    def _coarse_distance(self, p: NDArray[np.bool_], src: NDArray[np.int32], src_w: FloatArray) -> FloatArray:
+    def _coarse_distance(self, p: NDArray[np.bool_], frac: FloatArray, src: NDArray[np.int32],
+                         src_w: FloatArray) -> FloatArray:
         """Dijkstra from the virtual source over the passable cells: ``(my, mx)`` [m], inf = unreached."""
         my, mx = self._my, self._mx
-        mask = self._mask
+        mask, wt = self._mask, self._wt
+        free = np.logical_and(p, frac == 0.0, out=self._free)
         for k, (di, dj, all_of, any_of) in enumerate(_MOVES):
             i0, i1, j0, j1 = self._windows[k]
-            ok = p[i0:i1, j0:j1] & p[i0 + di:i1 + di, j0 + dj:j1 + dj]
+            a = (slice(i0, i1), slice(j0, j1))
+            b = (slice(i0 + di, i1 + di), slice(j0 + dj, j1 + dj))
+            short = k < _N_SHORT
+            q = p if short else free  # long moves stay in free space, so they jump no penalty
+            ok = q[a] & q[b]
             for oi, oj in all_of:
-                ok &= p[i0 + oi:i1 + oi, j0 + oj:j1 + oj]
+                ok &= q[i0 + oi:i1 + oi, j0 + oj:j1 + oj]
             if any_of:
                 (ai, aj), (bi, bj) = any_of
-                ok &= p[i0 + ai:i1 + ai, j0 + aj:j1 + aj] | p[i0 + bi:i1 + bi, j0 + bj:j1 + bj]
+                ok &= q[i0 + ai:i1 + ai, j0 + aj:j1 + aj] | q[i0 + bi:i1 + bi, j0 + bj:j1 + bj]
             # slots outside every window are never written and stay False
-            mask[i0:i1, j0:j1, 2 * k] = ok
-            mask[i0 + di:i1 + di, j0 + dj:j1 + dj, 2 * k + 1] = ok
+            mask[a + (2 * k,)] = ok
+            mask[b + (2 * k + 1,)] = ok
+            if short:  # entering a partly lethal cell costs more
+                length = self._lengths[k]
+                wt[a + (2 * k,)] = length + (PARTIAL_CELL_PENALTY * length) * frac[b]
+                wt[b + (2 * k + 1,)] = length + (PARTIAL_CELL_PENALTY * length) * frac[a]
         n_nodes = my * mx
         flat = mask.reshape(-1)
-        # out-degree per node: the mask's bytes are 0/1, so a popcount of 8 at a time sums them
-        counts = np.bitwise_count(mask.reshape(n_nodes, -1).view(np.uint64)).sum(axis=1, dtype=np.int32)
+        counts = _row_counts(mask.reshape(n_nodes, -1))
         indptr = self._indptr
         np.cumsum(counts, out=indptr[1:n_nodes + 1])
         indptr[n_nodes + 1] = indptr[n_nodes] + src.size
-        data = np.concatenate([self._wt[flat], src_w])
+        data = np.concatenate([wt.reshape(-1)[flat], src_w])
         indices = np.concatenate([self._dst[flat], src])
         graph = sp.csr_matrix((data, indices, indptr), shape=(n_nodes + 1, n_nodes + 1))
-        dist = dijkstra(graph, directed=True, indices=n_nodes)
-        return dist[:n_nodes].reshape(my, mx)
+        return dijkstra(graph, directed=True, indices=n_nodes)[:n_nodes].reshape(my, mx)
 
-    def _extend(self, d: FloatArray, p: NDArray[np.bool_]) -> FloatArray:
-        """Impassable cells take one more step of distance from their reachable 8-neighbours."""
-        ext = np.full_like(d, np.inf)
-        my, mx = d.shape
-        c = self.coarse_m
-        for oi, oj in _NEIGHBOURS_8:
-            step = c * math.hypot(oi, oj)
-            to = (slice(max(0, -oi), my - max(0, oi)), slice(max(0, -oj), mx - max(0, oj)))
-            frm = (slice(max(0, oi), my - max(0, -oi)), slice(max(0, oj), mx - max(0, -oj)))
-            np.minimum(ext[to], d[frm] + step, out=ext[to])
-        return np.where(p, d, ext)
-
-    def _upsample(self, d: FloatArray) -> FloatArray:
-        """Bilinear interpolation of the padded coarse field at the fine centres, separable,
-        by strided slices; inf where a stencil cell with non-zero weight is unreachable."""
-        f, (ny, nx) = self.factor, self.shape
-        ncy, ncx = self._ncy, self._ncx
+    @staticmethod
+    def _fill(d: FloatArray) -> FloatArray:
+        """Unreached cells (impassable or cut off) next to reached ones take the largest distance
+        among their reached 8-neighbours, so the interpolated field never slopes down into a
+        wall; cells with no reached neighbour stay inf."""
         bad = ~np.isfinite(d)
-        any_bad = bool(bad.any())
-        z = np.where(bad, 0.0, d) if any_bad else d
+        if not bad.any():
+            return d
+        z = np.where(bad, -np.inf, d)
+        top = np.full_like(d, -np.inf)
+        my, mx = d.shape
+        for oi in (-1, 0, 1):
+            for oj in (-1, 0, 1):
+                if oi == 0 and oj == 0:
+                    continue
+                to = (slice(max(0, -oi), my - max(0, oi)), slice(max(0, -oj), mx - max(0, oj)))
+                frm = (slice(max(0, oi), my - max(0, -oi)), slice(max(0, oj), mx - max(0, -oj)))
+                np.maximum(top[to], z[frm], out=top[to])
+        top[top == -np.inf] = np.inf
+        return np.where(bad, top, d)
+
+    def _interpolate(self, z: FloatArray) -> FloatArray:
+        """Bilinear interpolation of a padded coarse array at the fine centres (separable,
+        strided slices): ``(ncy * f, ncx * f)``. A zero weight is skipped, so an inf only
+        reaches the fine cells that really weigh it."""
+        f = self.factor
+        ncy, ncx = self._ncy, self._ncx
         rows = np.empty((ncy * f, self._mx))
         out = np.empty((ncy * f, ncx * f))
         for q, (lo, t) in enumerate(self._stencil):
-            np.multiply(z[lo:lo + ncy], 1.0 - t, out=rows[q::f])
-            rows[q::f] += t * z[lo + 1:lo + 1 + ncy]
+            if t == 0.0:
+                rows[q::f] = z[lo:lo + ncy]
+            else:
+                np.multiply(z[lo:lo + ncy], 1.0 - t, out=rows[q::f])
+                rows[q::f] += t * z[lo + 1:lo + 1 + ncy]
         for q, (lo, t) in enumerate(self._stencil):
-            np.multiply(rows[:, lo:lo + ncx], 1.0 - t, out=out[:, q::f])
-            out[:, q::f] += t * rows[:, lo + 1:lo + 1 + ncx]
-        if any_bad:
-            brows = np.empty((ncy * f, self._mx), dtype=bool)
-            bout = np.empty((ncy * f, ncx * f), dtype=bool)
-            for q, (lo, t) in enumerate(self._stencil):
-                brows[q::f] = bad[lo:lo + ncy] | (bad[lo + 1:lo + 1 + ncy] & (t > 0.0))
-            for q, (lo, t) in enumerate(self._stencil):
-                bout[:, q::f] = brows[:, lo:lo + ncx] | (brows[:, lo + 1:lo + 1 + ncx] & (t > 0.0))
-            out[bout] = np.inf
+            if t == 0.0:
+                out[:, q::f] = rows[:, lo:lo + ncx]
+            else:
+                np.multiply(rows[:, lo:lo + ncx], 1.0 - t, out=out[:, q::f])
+                out[:, q::f] += t * rows[:, lo + 1:lo + 1 + ncx]
+        ny, nx = self.shape
         return out[:ny, :nx] if out.shape != (ny, nx) else out
 
     def _relative(self, lethal: NDArray[np.bool_] | None, goal_xy: FloatArray) -> tuple[FloatArray, float, float]:
@@ -395,13 +430,15 @@ class NavigationFunction:
         g = clip_goal(goal_xy)
         gx, gy = float(g[0]) - self.centre_xy[0], float(g[1]) - self.centre_xy[1]
         g_norm = math.hypot(gx, gy)
-        p = self._coarse_passable(lethal)
+        p, frac = self._coarse_cells(lethal)
         src = self._sources(p, gx, gy)
         sy, sx = np.divmod(src, self._mx)
         excess = _excess_over_norm(self._cx[sx], self._cy[sy], gx, gy, g_norm)  # |c - g| - |g|
         e_min = float(excess.min())
-        coarse = self._coarse_distance(p, src, excess - e_min)
-        fine = self._upsample(self._extend(coarse, p))
+        coarse = self._coarse_distance(p, frac, src, excess - e_min)
+        fine = self._interpolate(self._fill(coarse))
+        if lethal is not None:
+            fine[lethal] = np.inf  # no path through non-lethal space starts in a lethal cell
         return fine, g_norm + e_min, e_min + min(g_norm, self.half_diagonal_m)
 
     def distance_m(self, lethal: NDArray[np.bool_] | None, goal_xy: FloatArray) -> FloatArray:

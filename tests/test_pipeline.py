@@ -1,0 +1,143 @@
+"""The control stack end to end: ordering, fallback, fail-closed behaviour, audit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from g2nav_safe.config import StackSettings, from_mapping
+from g2nav_safe.demo import run_episode
+from g2nav_safe.errors import AuditWriteError
+from g2nav_safe.pipeline import ControlStack, CycleInput
+from g2nav_safe.scenes import get_scene
+from g2nav_safe.types import Pose2D, Twist2D
+from guards.audit import MemoryAuditSink
+from guards.base import Action, Reason
+from planners.base import PlanResult
+
+GOAL = Pose2D(6.0, 0.0, 0.0)
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+EMPTY = np.zeros((0, 3))
+
+
+def cycle_input(t: float, *, points=EMPTY, measured=Twist2D(0.0, 0.0), pose=ORIGIN, goal=GOAL,
+                points_age_s=0.0, odom_age_s=0.0, **kw) -> CycleInput:
+    return CycleInput(time_s=t, pose=pose, measured=measured, odom_stamp_s=t - odom_age_s, goal=goal,
+                      points_xyz=points, points_stamp_s=None if points is None else t - points_age_s, **kw)
+
+
+def person_ahead(x: float) -> np.ndarray:
+    a = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+    return np.column_stack([x + 0.15 * np.cos(a), 0.15 * np.sin(a), np.full(16, 0.9)])
+
+
+def test_free_space_drives_towards_goal_within_limits():
+    stack = ControlStack()
+    v = Twist2D(0.0, 0.0)
+    for k in range(15):
+        out = stack.step(cycle_input(0.1 * k, measured=v))
+        v = out.command
+        assert 0.0 <= v.v <= stack.settings.robot.max_speed_mps + 1e-12
+    assert out.reason == "ok" and out.planner_used == "casadi"
+    assert v.v > 0.9  # ramped up to (almost) full speed
+    assert out.plan.extras.get("init") == "warm"  # later cycles warm-start
+
+
+def test_stale_point_cloud_stops_at_once_with_reason_in_audit():
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink)
+    out = stack.step(cycle_input(5.0, measured=Twist2D(0.8, 0.0), points_age_s=2.0))
+    assert out.command == Twist2D(0.0, 0.0, 0.0)
+    assert out.guard.action == Action.STOP and out.guard.reason == Reason.STALE_POINTS
+    assert any(r["reason"] == Reason.STALE_POINTS.value and r["action"] == "STOP" for r in sink.records)
+    assert sink.verify().ok
+
+
+def test_unregistered_person_in_path_brakes_at_the_braking_deceleration():
+    s = StackSettings()
+    stack = ControlStack(s)
+    out = stack.step(cycle_input(1.0, points=person_ahead(1.0), measured=Twist2D(1.0, 0.0)))
+    assert out.guard.action == Action.BRAKE
+    assert out.guard.reason == Reason.UNREGISTERED_POINTS_IN_ZONE
+    expected = 1.0 - s.robot.max_decel_mps2 * stack.dt_s
+    assert out.command.v == pytest.approx(expected, abs=1e-9)
+    assert out.guard.injection is not None  # cost for the next plan
+
+
+def test_reflex_injection_reaches_the_next_costmap():
+    stack = ControlStack()
+    stack.step(cycle_input(1.0, points=person_ahead(1.0), measured=Twist2D(1.0, 0.0)))
+    out = stack.step(cycle_input(1.1, points=person_ahead(1.0), measured=Twist2D(0.75, 0.0)))
+    assert out.costmap.layers["reflex"].max() > 0.0
+
+
+class _FailingPlanner:
+    name = "casadi"
+
+    def plan(self, costmap, start, goal, warm_start=None):
+        return PlanResult(False, None, math.inf, 0, 0.0, self.name, "forced failure")
+
+    def reset(self):
+        pass
+
+
+def test_failed_solve_falls_back_to_gradient_and_says_so():
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink)
+    stack.planners[0] = _FailingPlanner()
+    out = stack.step(cycle_input(0.0))
+    assert out.planner_used == "gradient" and out.plan.found
+    rec = [r for r in sink.records if r["guard"] == "planner"]
+    assert rec and "forced failure" in rec[0]["evidence"]["failures"]
+
+
+def test_no_planner_succeeds_means_stop_and_a_no_plan_record():
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink)
+    stack.planners = [_FailingPlanner()]
+    out = stack.step(cycle_input(0.0, measured=Twist2D(0.5, 0.0)))
+    assert out.plan is None and out.reason == "no plan"
+    assert out.command.v < 0.5  # slowing to rest, never speeding up
+    assert any(r["reason"] == Reason.NO_PLAN.value for r in sink.records)
+
+
+class _BrokenSink:
+    def __init__(self):
+        self.calls = 0
+
+    def write(self, record):
+        self.calls += 1
+        raise AuditWriteError("disk full")
+
+
+def test_unwritable_audit_log_stops_the_robot_and_keeps_records():
+    sink = _BrokenSink()
+    stack = ControlStack(audit=sink)
+    out = stack.step(cycle_input(0.0, measured=Twist2D(0.5, 0.0)))
+    assert out.command == Twist2D(0.0, 0.0, 0.0)
+    assert out.audit_error is not None and "disk full" in out.audit_error
+    assert stack._pending, "records that failed to write are kept for the retry"
+
+
+def test_nan_pose_gives_zero_command_not_an_exception():
+    stack = ControlStack()
+    out = stack.step(cycle_input(0.0, pose=Pose2D(math.nan, 0.0, 0.0), measured=Twist2D(0.4, 0.0)))
+    assert out.command.v <= 0.4 and out.plan is None
+
+
+def test_goal_reached_commands_rest():
+    stack = ControlStack()
+    out = stack.step(cycle_input(0.0, pose=Pose2D(5.95, 0.0, 0.0)))
+    assert out.goal_reached and out.command.v == 0.0
+
+
+@pytest.mark.parametrize("stages, collides", [(("input",), True), (("input", "reflex"), False)])
+def test_guards_not_the_blind_planner_prevent_the_wall_collision(stages, collides):
+    s = from_mapping(StackSettings, {"planner": {"name": "straight", "fallback": []},
+                                     "guards": {"stages": list(stages)}})
+    res = run_episode(get_scene("wall-ahead"), s)
+    assert (res.collisions > 0) == collides
+    if not collides:
+        assert res.min_clearance_m > 0.0
