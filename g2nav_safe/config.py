@@ -201,6 +201,9 @@ class CasadiSettings(_Validated):
     sqp_iterations_warm: int = _int(1, 1, 50)
     tol: float = _num(1e-4, 1e-12, 1.0, lo_open=True)
     max_waypoint_cost: float = _num(9.0, 0.0, 1e6, doc="a verified plan keeps every waypoint below this total cost")
+    reseed_warm: bool = True  # compare each warm solve with the best cold seed (see planners/casadi_nlp.py)
+    reseed_margin: float = _num(
+        0.02, 0.0, 1000.0, doc="a re-seeded solve replaces the warm one only if its objective is lower by this much")
 
 
 @dataclass(frozen=True)

@@ -242,11 +242,11 @@ class ControlStack:
             if plan is None:
                 why = cm_error or "; ".join(failures)
                 logger.warning("no plan: %s", why)
-                self._record(inp.time_s, "planner", Action.STOP, Reason.NO_PLAN.value, ZERO_TWIST, ZERO_TWIST,
+                self._record(inp.time_s, "planner", Action.BRAKE, Reason.NO_PLAN.value, ZERO_TWIST, ZERO_TWIST,
                              {"failures": why})
             elif failures:
                 logger.warning("planner fell back to %s: %s", used, "; ".join(failures))
-                self._record(inp.time_s, "planner", Action.LIMIT, "fallback", ZERO_TWIST, ZERO_TWIST,
+                self._record(inp.time_s, "planner", Action.LIMIT, Reason.PLANNER_FALLBACK.value, ZERO_TWIST, ZERO_TWIST,
                              {"used": used, "failures": "; ".join(failures)})
             else:
                 self._record(inp.time_s, "planner", Action.PASS, Reason.CLEAR.value, ZERO_TWIST, ZERO_TWIST,

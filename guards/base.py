@@ -47,6 +47,7 @@ class Reason(str, enum.Enum):
     MALFORMED_INPUT = "malformed_input"
     NO_POINTS = "no_point_cloud"
     NO_PLAN = "no_plan"
+    PLANNER_FALLBACK = "planner_fallback"
     TIME_WENT_BACKWARDS = "time_went_backwards"
     GUARD_ERROR = "guard_internal_error"
 

@@ -489,16 +489,28 @@ class ReflexZoneGuard:
         reg_mask = inp.registered_mask
         if reg_mask is not None and pc.keep is not None:
             reg_mask = reg_mask[pc.keep]
+        pts_checked = pc.points
+        n_floor = 0
+        if pts_checked.ndim == 2 and pts_checked.shape[1] >= 3 and pts_checked.shape[0]:
+            # the same height band as the costmap: floor and overhead returns are not obstacles
+            z = pts_checked[:, 2]
+            band = (z >= self.costmap.min_height_m) & (z <= self.costmap.max_height_m)
+            if not band.all():
+                n_floor = int(band.size - np.count_nonzero(band))
+                pts_checked = pts_checked[band]
+                if reg_mask is not None:
+                    reg_mask = reg_mask[band]
 
         frame = _travel_frame(inp.command, inp.measured)
         omega_cmd = frame.turn_sign * float(inp.command.omega)
         omega_meas = frame.turn_sign * float(inp.measured.omega)
-        scan = self._scan(as_points(pc.points), reg_mask, table, frame, omega_cmd, omega_meas)
+        scan = self._scan(as_points(pts_checked), reg_mask, table, frame, omega_cmd, omega_meas)
 
         n_hit = int(scan.points_xy.shape[0])
         evidence: dict[str, float | int | str] = {
             "n_points": int(pc.points.shape[0]),
             "n_dropped_nonfinite": pc.n_dropped,
+            "n_outside_height_band": n_floor,
             "points_in_zone": scan.n_zone,
             "points_in_near_field": scan.n_near,
             "points_registered_in_zone": scan.n_registered,

@@ -118,6 +118,8 @@ _DETOUR_OFFSETS = (-0.45, -0.3, -0.2, -0.1, 0.1, 0.2, 0.3, 0.45)
 _ROLLOUT_SPEEDS = (1.0, 0.5)
 #: objective penalty per lethal waypoint when choosing an initial guess
 _LETHAL_PENALTY = 1e3
+#: [m] a re-seed is skipped when the best seed lies this close to the warm result at every waypoint
+RESEED_SAME_M = 0.1
 
 
 class LocalCostModel(NamedTuple):
@@ -169,10 +171,16 @@ def local_cost_model(costmap: CostmapGrid, points: FloatArray, trust_region_m: f
 def shift_warm_start(warm: Trajectory, start: Pose2D, dt_s: float, steps: int) -> FloatArray | None:
     """Last cycle's plan re-timed from the point on it nearest the robot.
 
-    The robot is projected onto the plan's polyline; the plan is then sampled
-    (linear in time) ``dt_s, 2 dt_s, .. steps dt_s`` after that point and
-    extrapolated past its end with its last segment's velocity. When the robot
-    followed the plan for exactly one step this is the plan shifted by one step.
+    The robot is projected onto the plan's polyline, whose first segment is
+    extended back by one segment (the caller stores the plan without its start
+    row, so a robot that has not yet reached the first stored point, because
+    it stood still or the control cycle is shorter than ``dt_s``, lies on that
+    extension); the plan is then sampled (linear in time) ``dt_s, 2 dt_s, ..
+    steps dt_s`` after that point and extrapolated past either end with the
+    velocity of the end segment. When the robot followed the plan for exactly
+    one step this is the plan shifted by one step; when it stood still at the
+    plan's (dropped) start it is the plan itself, not a plan that runs ahead
+    of the robot.
 
     Args:
         warm: last cycle's plan, in the current frame.
@@ -192,7 +200,9 @@ def shift_warm_start(warm: Trajectory, start: Pose2D, dt_s: float, steps: int) -
     a, b = xy[:-1], xy[1:]
     ab = b - a
     den = np.maximum((ab ** 2).sum(axis=1), 1e-12)
-    u = np.clip(((start.xy - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+    lo = np.zeros(len(ab))
+    lo[0] = -1.0  # the first segment, extended back to where the robot started it
+    u = np.clip(((start.xy - a) * ab).sum(axis=1) / den, lo, 1.0)
     proj = a + u[:, None] * ab
     j = int(np.argmin(np.linalg.norm(proj - start.xy, axis=1)))
     tau = times[j] + u[j] * (times[j + 1] - times[j])
@@ -202,6 +212,10 @@ def shift_warm_start(warm: Trajectory, start: Pose2D, dt_s: float, steps: int) -
     if beyond.any():
         vel = (xy[-1] - xy[-2]) / (times[-1] - times[-2])
         out[beyond] = xy[-1] + (tq[beyond] - times[-1])[:, None] * vel
+    before = tq < times[0]
+    if before.any():
+        vel = (xy[1] - xy[0]) / (times[1] - times[0])
+        out[before] = xy[0] + (tq[before] - times[0])[:, None] * vel
     return out
 
 
@@ -247,6 +261,12 @@ class CasadiPlanner:
         self._unicycle = robot.model == RobotModel.UNICYCLE.value
         self._w_heading = self._cs.w_heading if self._unicycle else 0.0
         self._cold_solver, self._warm_solver, self._model_fn = self._build()
+        self._body_rollouts = self._body_rollouts_at_origin()
+        self._detour_offsets = np.asarray(_DETOUR_OFFSETS) * self._reach
+        self._s_query = self._step_max * np.arange(1, self._n + 1)
+        # from rest: step k (k = 0 .. N-1) is min(v_max dt, k a_lat dt^2) long
+        self._s_rest = np.cumsum(np.minimum(self._step_max, self._acc_max * np.arange(self._n)))
+        self._rest_offsets = np.concatenate([[0.0], self._detour_offsets])
         n = self._n
         self._lbg = np.concatenate([np.full(2 * n - 1, -np.inf),
                                     [-robot.max_reverse_mps * self._dt if self._unicycle else -np.inf]])
@@ -362,12 +382,18 @@ class CasadiPlanner:
         s = step * np.arange(1, self._n + 1)
         return start.xy + s[:, None] * (delta / dist)
 
-    def _detours(self, start: Pose2D, goal: Pose2D) -> FloatArray:
-        """Polylines start -> via point -> goal at full speed, stopping at the goal: ``(K, N, 2)``.
+    def _detours(self, start: Pose2D, goal: Pose2D, from_rest: bool = False) -> FloatArray:
+        """Polylines start -> via point -> goal, stopping at the goal: ``(K, N, 2)``.
 
         Via points sit halfway along the (reach-clipped) straight line, offset
         sideways by fractions of the reach; they seed plans that pass an
-        obstacle, which constant-curvature rollouts represent badly.
+        obstacle, which constant-curvature rollouts represent badly. At full
+        speed from the first step by default; ``from_rest``: the first step
+        stands still and the speed then ramps up at ``a_lat`` (and the straight
+        line, offset 0, is included). Those seeds turn the robot round: their
+        first segment is empty, so the heading term and the "not backwards"
+        constraint do not penalise a polyline that leaves the start sideways or
+        backwards, and the ramp keeps the second differences within the bound.
         """
         delta = goal.xy - start.xy
         dist = float(np.linalg.norm(delta))
@@ -376,15 +402,16 @@ class CasadiPlanner:
         axis = delta / dist
         normal = np.array([-axis[1], axis[0]])
         mid = start.xy + 0.5 * min(dist, self._reach) * axis
-        s_query = self._step_max * np.arange(1, self._n + 1)
-        out = []
-        for frac in _DETOUR_OFFSETS:
-            via = mid + frac * self._reach * normal
-            poly = np.array([start.xy, via, goal.xy])
-            cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
-            sq = np.minimum(s_query, cum[-1])
-            out.append(np.column_stack([np.interp(sq, cum, poly[:, 0]), np.interp(sq, cum, poly[:, 1])]))
-        return np.asarray(out)
+        offsets, s_query = (self._rest_offsets, self._s_rest) if from_rest else (self._detour_offsets,
+                                                                                  self._s_query)
+        via = mid + offsets[:, None] * normal  # (K, 2)
+        leg1 = via - start.xy
+        len1 = np.linalg.norm(leg1, axis=1, keepdims=True)  # (K, 1), > 0: mid is not the start
+        len2 = np.linalg.norm(goal.xy - via, axis=1, keepdims=True)
+        s = np.minimum(s_query[None, :], len1 + len2)[..., None]  # (K, N, 1), stop at the goal
+        on1 = start.xy + (np.minimum(s, len1[:, None]) / len1[:, None]) * leg1[:, None, :]
+        f2 = np.clip(s - len1[:, None], 0.0, None) / np.maximum(len2[:, None], 1e-12)
+        return np.where(s <= len1[:, None], on1, via[:, None, :] + f2 * (goal.xy - via)[:, None, :])
 
     def _rollouts(self, start: Pose2D) -> FloatArray:
         """Unicycle rollouts from the start pose: ``(K, N, 2)``.
@@ -393,6 +420,12 @@ class CasadiPlanner:
         another for the second (arcs and swerves); every rollout keeps
         ``v * omega <= a_lat``, so it satisfies the NLP's constraints.
         """
+        c, si = math.cos(start.theta), math.sin(start.theta)
+        rot = np.array([[c, si], [-si, c]])  # row vectors: body -> frame
+        return start.xy + self._body_rollouts @ rot
+
+    def _body_rollouts_at_origin(self) -> FloatArray:
+        """The rollouts of :meth:`_rollouts` from the origin facing +x (computed once)."""
         n, dt = self._n, self._dt
         half = np.arange(n) < n // 2
         out = []
@@ -402,9 +435,9 @@ class CasadiPlanner:
             w1, w2 = np.meshgrid(_ROLLOUT_TURNS * omega_max, _ROLLOUT_TURNS * omega_max)
             omega = np.where(half, w1.reshape(-1, 1), w2.reshape(-1, 1))  # (K, N)
             # heading at the middle of each step (midpoint rule)
-            theta = start.theta + dt * (np.cumsum(omega, axis=1) - 0.5 * omega)
+            theta = dt * (np.cumsum(omega, axis=1) - 0.5 * omega)
             step = v * dt * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-            out.append(start.xy + np.cumsum(step, axis=1))
+            out.append(np.cumsum(step, axis=1))
         return np.concatenate(out)
 
     def _shift_multipliers(self) -> tuple[FloatArray, FloatArray] | None:
@@ -484,16 +517,30 @@ class CasadiPlanner:
                         f"casadi error: {str(exc).splitlines()[0]}")
         return _Sqp(best, best_j, status, k, iterations, t_ipopt, None)
 
+    def _seeds(self, costmap: CostmapGrid, start: Pose2D, goal: Pose2D) -> list[tuple[float, FloatArray]]:
+        """The best seed of each family and its score (true objective, lethal waypoints penalised).
+
+        Families: unicycle rollouts, detours at full speed, the straight line,
+        detours and the straight line from rest. All candidates are scored in
+        one vectorised batch.
+        """
+        fams = [self._rollouts(start), self._detours(start, goal), self._straight_guess(start, goal)[None],
+                self._detours(start, goal, from_rest=True)]
+        fams = [f for f in fams if len(f)]
+        cands = np.concatenate(fams)
+        score = self._true_objective_batch(costmap, start, goal, cands)
+        score = score + _LETHAL_PENALTY * costmap.is_lethal(cands).sum(axis=1)
+        seeds = []
+        lo = 0
+        for fam in fams:
+            i = lo + int(np.argmin(score[lo:lo + len(fam)]))
+            seeds.append((float(score[i]), cands[i]))
+            lo += len(fam)
+        return seeds
+
     def _cold(self, costmap: CostmapGrid, start: Pose2D, goal: Pose2D) -> list[_Sqp]:
         """Multi-start: one outer iteration from each seed family, then continue the best."""
-        fams = [self._rollouts(start), self._detours(start, goal), self._straight_guess(start, goal)[None]]
-        seeds = []
-        for cands in fams:
-            if len(cands) == 0:
-                continue
-            score = self._true_objective_batch(costmap, start, goal, cands)
-            score = score + _LETHAL_PENALTY * costmap.is_lethal(cands).sum(axis=1)
-            seeds.append(cands[int(np.argmin(score))])
+        seeds = [seed for _, seed in self._seeds(costmap, start, goal)]
         runs = [self._sqp(self._cold_solver, costmap, start, goal, seed, None, 1) for seed in seeds]
         ok = [r for r in runs if r.best is not None]
         outer = self._cs.sqp_iterations_cold
@@ -503,6 +550,42 @@ class CasadiPlanner:
                                   (first.lam_x, first.lam_g), outer - 1,
                                   self.true_objective(costmap, start, goal, first.xy)))
         return runs
+
+    def _challenge(self, costmap: CostmapGrid, start: Pose2D, goal: Pose2D, warm: _Sqp) -> _Sqp | None:
+        """Re-seeding: a cold seed's solve that may replace a warm solve stuck in a poor basin.
+
+        The warm solve is one local (trust-region) step from the shifted last
+        plan, so it stays in that plan's basin for ever: in a non-convex costmap
+        (a person walking beside the robot, a wall) the shift keeps the committed
+        straight prefix and the plan can keep bending towards the goal "later",
+        a plan the robot follows away from the goal. The cheap check: the cold
+        seed families are scored by true objective (vectorised numpy, well under
+        a millisecond); if the best raw seed is not worse than the warm result,
+        the warm plan is no better than an unoptimised guess, so that seed gets
+        one outer iteration with the cold solver. Its result replaces the warm
+        one (see :meth:`_verified`) only if its true objective is lower by
+        ``casadi.reseed_margin`` (hysteresis: no flip-flopping between two
+        near-equal plans). A losing challenger is returned with ``best=None``
+        so its Ipopt time and iterations are still counted.
+
+        Returns:
+            ``None`` when the check did not call for a solve (or re-seeding is
+            off or the warm solve failed: the cold multi-start then runs anyway).
+        """
+        if not self._cs.reseed_warm or warm.best is None:
+            return None
+        seeds = self._seeds(costmap, start, goal)
+        if not seeds:
+            return None
+        score, seed = min(seeds, key=lambda s: s[0])
+        if score > warm.best_j:
+            return None  # the warm plan beats every unoptimised guess: keep it
+        if float(np.max(np.abs(seed - warm.best.xy))) < RESEED_SAME_M:
+            return None  # the best guess is the warm plan's own basin: nothing to learn
+        run = self._sqp(self._cold_solver, costmap, start, goal, seed, None, 1)
+        if run.best_j >= warm.best_j - self._cs.reseed_margin:
+            return run._replace(best=None, best_j=math.inf)
+        return run
 
     def _fail(self, reason: str, t0: float, iterations: int = 0,
               extras: dict[str, float | str] | None = None) -> PlanResult:
@@ -516,20 +599,24 @@ class CasadiPlanner:
     def _verified(self, runs: list[_Sqp], costmap: CostmapGrid,
                   start: Pose2D) -> tuple[Trajectory | None, _Solve | None, str]:
         """The best successful solve of ``runs`` as a verified trajectory, or why there is none."""
-        ok = [r for r in runs if r.best is not None]
-        best = min(ok, key=lambda r: r.best_j).best if ok else None
-        if best is None:
+        ok = sorted((r for r in runs if r.best is not None), key=lambda r: r.best_j)
+        if not ok:
             last = runs[-1] if runs else None
             if last is not None and last.error is not None:
                 return None, None, last.error
             return None, None, f"ipopt failed: {last.status if last else 'not run'}"
-        traj = Trajectory.from_xy(np.vstack([start.xy, best.xy]), self._dt, frame=costmap.frame,
-                                  start_theta=start.theta)
         max_cost = self._cs.max_waypoint_cost if self._cs.max_waypoint_cost > 0 else None
-        why = verify_trajectory(traj, costmap, start, self._robot, self._dt, max_cost=max_cost)
-        if why is not None:
-            return None, None, f"verification failed: {why}"
-        return traj, best, "ok"
+        first_why = ""
+        for run in ok:  # lowest true objective first; the first verified one wins
+            best = run.best
+            assert best is not None
+            traj = Trajectory.from_xy(np.vstack([start.xy, best.xy]), self._dt, frame=costmap.frame,
+                                      start_theta=start.theta)
+            why = verify_trajectory(traj, costmap, start, self._robot, self._dt, max_cost=max_cost)
+            if why is None:
+                return traj, best, "ok"
+            first_why = first_why or why
+        return None, None, f"verification failed: {first_why}"
 
     def plan(self, costmap: CostmapGrid, start: Pose2D, goal: Pose2D,
              warm_start: Trajectory | None = None) -> PlanResult:
@@ -565,11 +652,17 @@ class CasadiPlanner:
         best: _Solve | None = None
         reason = "not run"
         init = "cold"
+        reseed = "not_run"
         if lin is not None:
             init = "warm"
             runs.append(self._sqp(self._warm_solver, costmap, start, goal, lin, self._shift_multipliers(),
                                   self._cs.sqp_iterations_warm))
+            challenger = self._challenge(costmap, start, goal, runs[0])
+            if challenger is not None:
+                runs.append(challenger)
             traj, best, reason = self._verified(runs, costmap, start)
+            if challenger is not None:
+                reseed = "won" if best is not None and best is challenger.best else "lost"
             if traj is None:
                 logger.debug("warm solve rejected (%s); retrying cold", reason)
                 init = "warm_then_cold"
@@ -580,10 +673,12 @@ class CasadiPlanner:
 
         iterations = sum(r.iterations for r in runs)
         extras: dict[str, float | str] = {
-            "status": runs[-1].status if runs else "not_run",
+            "status": next((r.status for r in runs if best is not None and r.best is best),
+                           runs[-1].status if runs else "not_run"),
             "sqp_iterations": sum(r.outer for r in runs),
             "ipopt_time_s": sum(r.ipopt_time_s for r in runs),
             "init": init,
+            "reseed": reseed,
         }
         if traj is None or best is None:
             return self._fail(reason, t0, iterations, extras)

@@ -102,8 +102,6 @@ GOAL_CLIP_M: float = 1e12
 #: Coarse cell size [m] the automatic ``goal_coarse_factor`` aims at.
 GOAL_COARSE_TARGET_M: float = 0.4
 
-GOAL_METRICS: tuple[str, ...] = ("geodesic", "euclidean")
-
 #: Extra cost of crossing a partly lethal coarse cell, per unit lethal fraction: an edge
 #: leaving a cell with lethal fraction ``a`` weighs ``length * (1 + k a)``.
 PARTIAL_CELL_PENALTY: float = 2.0
@@ -153,8 +151,8 @@ def auto_coarse_factor(resolution_m: float, footprint_radius_m: float) -> int:
     thick, which then always holds a whole coarse cell, so the (optimistic) coarse graph
     cannot step through a wall. At least 1. (0.1 m, 0.35 m footprint: 4.)
     """
-    target = max(1, int(round(GOAL_COARSE_TARGET_M / resolution_m)))
-    by_footprint = int(math.floor(footprint_radius_m / resolution_m + 1e-9)) + 1
+    target = max(1, round(GOAL_COARSE_TARGET_M / resolution_m))
+    by_footprint = math.floor(footprint_radius_m / resolution_m + 1e-9) + 1
     return max(1, min(target, by_footprint))
 
 
@@ -330,8 +328,8 @@ class NavigationFunction:
         c = self.coarse_m
         # the goal in padded lattice coordinates; the window holds every cell within one
         # coarse diagonal of it
-        ju = int(math.floor((gx - self._cx[0]) / c))
-        iu = int(math.floor((gy - self._cy[0]) / c))
+        ju = math.floor((gx - self._cx[0]) / c)
+        iu = math.floor((gy - self._cy[0]) / c)
         j0, j1 = max(0, ju - 1), min(self._mx, ju + 3)
         i0, i1 = max(0, iu - 1), min(self._my, iu + 3)
         dx = self._cx[j0:j1] - gx

@@ -1,4 +1,7 @@
-"""Goal term: zero at the goal, monotone in distance, normalised by the half-diagonal."""
+"""Euclidean goal term: zero at the goal, monotone in distance, normalised by the half-diagonal.
+
+The geodesic (default) goal term is tested in ``test_navigation_function.py``.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +20,8 @@ coord = st.floats(-50.0, 50.0)
 
 def test_goal_norm_is_the_half_diagonal_of_the_grid():
     assert math.isclose(goal_norm_m(16.0), 8.0 * math.sqrt(2.0))
-    b = CostmapBuilder(CostmapSettings(size_m=16.0, resolution_m=0.1), RobotSettings())
+    b = CostmapBuilder(CostmapSettings(size_m=16.0, resolution_m=0.1, goal_metric="euclidean"),
+                       RobotSettings())
     assert math.isclose(b.goal_norm_m, math.hypot(8.0, 8.0))
 
 

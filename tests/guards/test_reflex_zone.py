@@ -173,8 +173,10 @@ def test_a_new_point_cloud_alone_is_enough_to_brake():
     assert res.action == Action.BRAKE
 
 
-def test_tracked_person_in_the_path_does_not_brake():
-    res = guard().apply(make_input(with_points(corridor(), person_points(1.0, 0.0)),
+def test_zone_alone_ignores_a_tracked_person_in_the_path():
+    # the paper's rule: registered points do not trigger the zone (the predicted-contact
+    # check, tested below, is what brakes for them)
+    res = guard(predict_contacts=False).apply(make_input(with_points(corridor(), person_points(1.0, 0.0)),
                                    objects=(tracked(7, 1.0, 0.0, radius_m=0.2),)))
     assert res.action == Action.PASS
     assert res.evidence["points_registered_in_zone"] == 12 and res.evidence["points_in_zone"] == 0
@@ -192,8 +194,9 @@ def test_points_flagged_as_registered_do_not_brake():
 def test_object_margin_extends_registration_beyond_the_radius():
     pts = person_points(1.0, 0.0, radius_m=0.25)
     near_miss = (tracked(1, 1.0, 0.0, radius_m=0.1),)  # 0.1 + 0.2 margin covers ring radius 0.25
-    assert guard().apply(make_input(pts, objects=near_miss)).action == Action.PASS
-    assert guard(known_object_margin_m=0.0).apply(make_input(pts, objects=near_miss)).action == Action.BRAKE
+    assert guard(predict_contacts=False).apply(make_input(pts, objects=near_miss)).action == Action.PASS
+    res = guard(known_object_margin_m=0.0, predict_contacts=False).apply(make_input(pts, objects=near_miss))
+    assert res.action == Action.BRAKE and res.reason == Reason.UNREGISTERED_POINTS_IN_ZONE
 
 
 def test_point_behind_a_forward_moving_robot_does_not_brake():

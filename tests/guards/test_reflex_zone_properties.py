@@ -212,7 +212,7 @@ def test_near_field_holds_the_robot_whatever_its_motion(command, measured, ang, 
     rho = f * NEAR_FIELD_M
     c = np.array([rho * math.cos(ang), rho * math.sin(ang)])
     n = RZ.min_points
-    pts = np.column_stack([np.full(n, c[0]), np.full(n, c[1]), np.zeros(n)])
+    pts = np.column_stack([np.full(n, c[0]), np.full(n, c[1]), np.full(n, 0.8)])  # body height
     mask = np.full(RZ.min_points, tracked)  # tracked or not: the near field counts every point
     res = g.apply(make_input(pts, command=command, measured=measured, registered_mask=mask))
     assert res.action == Action.BRAKE and res.reason == Reason.NEAR_FIELD_INTRUSION

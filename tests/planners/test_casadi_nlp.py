@@ -264,6 +264,94 @@ def test_shifted_warm_start_is_last_plan_advanced_by_one_step() -> None:
     assert np.allclose(shifted[:, 1], 0.0)
 
 
+@pytest.mark.parametrize("fraction", [1.0, 0.5, 0.0])
+def test_shift_starts_where_the_robot_is_when_it_has_not_reached_the_stored_plan(fraction: float) -> None:
+    # the pipeline stores the plan without its start row; the robot then advances only
+    # ``fraction`` of a step (0: it stood still, 0.5: a control cycle of dt / 2)
+    plan = np.column_stack([np.arange(SETTINGS.steps + 1) * 0.2, np.zeros(SETTINGS.steps + 1)])
+    stored = Trajectory.from_xy(plan[1:], DT)
+    robot = Pose2D(0.2 * fraction, 0.0, 0.0)
+    shifted = shift_warm_start(stored, robot, DT, SETTINGS.steps)
+    assert shifted is not None
+    # one step of the old plan ahead of the robot, not one step ahead of the stored plan's start
+    assert np.allclose(shifted[:, 0], 0.2 * fraction + 0.2 * np.arange(1, SETTINGS.steps + 1))
+    assert np.allclose(shifted[:, 1], 0.0)
+
+
+def cost_ridge_beside_the_robot(goal_xy: tuple[float, float]) -> CostmapGrid:
+    """A long smooth ridge (peak 5) just right of the robot's straight-ahead line, plus C_goal.
+
+    A static stand-in for a person walking beside the robot: the robot at the
+    origin facing +x has the goal 90 deg to its right, beyond the ridge's near end.
+    """
+    x, y = _centres()
+    ridge = 5.0 * np.exp(-0.5 * (((x - 1.5) / 1.2) ** 2 + ((y + 0.8) / 0.45) ** 2))
+    return CostmapGrid(ridge + np.hypot(x - goal_xy[0], y - goal_xy[1]) / 8.0, RES, ORIGIN)
+
+
+def _straight_ahead_plan() -> Trajectory:
+    """The plan of a robot that has been driving straight ahead (+x) at full speed."""
+    xy = np.column_stack([np.arange(SETTINGS.steps + 1) * STEP_MAX, np.zeros(SETTINGS.steps + 1)])
+    return Trajectory.from_xy(xy, DT)
+
+
+def test_warm_started_robot_turns_to_a_goal_beside_it_instead_of_driving_on(planner: CasadiPlanner) -> None:
+    """Receding-horizon procrastination (agent-crossing demo): regression test.
+
+    The robot has been driving straight ahead; the goal is 90 deg to its right.
+    A warm solve is one trust-region step from the shifted last plan, so it keeps
+    the straight prefix and only bends towards the goal later in the horizon;
+    the robot follows the straight part, and the next plan does the same. In
+    free space the (then convex) problem converges anyway; with the non-convex
+    ridge the old planner drove on and around the wrong end, 0.5 m further from
+    the goal after 10 cycles. Re-seeding from the cold seeds must turn it.
+    """
+    goal = Pose2D(0.0, -4.0, 0.0)
+    costmap = cost_ridge_beside_the_robot((goal.x, goal.y))
+    pose, warm = START, _straight_ahead_plan()
+    d0 = float(np.linalg.norm(goal.xy - pose.xy))
+    for _ in range(10):  # follow each plan's first step, then re-plan warm from it
+        res = planner.plan(costmap, pose, goal, warm_start=warm)
+        assert res.found, res.reason
+        assert res.trajectory is not None
+        assert res.extras["init"] == "warm"
+        warm = res.trajectory
+        pose = Pose2D(*warm.poses[1])
+    bearing = math.atan2(goal.y - pose.y, goal.x - pose.x)
+    assert abs(math.remainder(bearing - pose.theta, 2 * math.pi)) < math.radians(30)  # was 90 deg
+    assert float(np.linalg.norm(goal.xy - pose.xy)) < d0 - 1.0
+
+
+def test_reseeding_replaces_a_warm_plan_stuck_in_a_poor_basin() -> None:
+    goal = Pose2D(0.0, -4.0, 0.0)
+    costmap = cost_ridge_beside_the_robot((goal.x, goal.y))
+    on = CasadiPlanner(SETTINGS, ROBOT).plan(costmap, START, goal, warm_start=_straight_ahead_plan())
+    off_settings = PlannerSettings(casadi=CasadiSettings(reseed_warm=False))
+    off = CasadiPlanner(off_settings, ROBOT).plan(costmap, START, goal, warm_start=_straight_ahead_plan())
+    assert on.found and off.found
+    assert on.trajectory is not None and off.trajectory is not None
+    assert on.extras["init"] == off.extras["init"] == "warm"
+    assert on.extras["reseed"] == "won" and off.extras["reseed"] == "not_run"
+    assert int(on.extras["sqp_iterations"]) == 2  # the warm step and the re-seeded one
+    j = CasadiPlanner(SETTINGS, ROBOT).true_objective
+    j_on = j(costmap, START, goal, on.trajectory.xy[1:])
+    j_off = j(costmap, START, goal, off.trajectory.xy[1:])
+    assert j_on < j_off - SETTINGS.casadi.reseed_margin
+    assert verify_trajectory(on.trajectory, costmap, START, ROBOT, DT) is None
+
+
+def test_no_reseed_solve_while_the_warm_plan_is_good(planner: CasadiPlanner) -> None:
+    # the warm path stays one solve per cycle when the warm plan beats every cold seed
+    costmap = lethal_disc((2.0, 0.3), 0.4, (5.0, 0.0))
+    goal = Pose2D(5.0, 0.0, 0.0)
+    res = planner.plan(costmap, START, goal)
+    for _ in range(5):
+        assert res.found and res.trajectory is not None
+        res = planner.plan(costmap, Pose2D(*res.trajectory.poses[1]), goal, warm_start=res.trajectory)
+        assert res.extras["reseed"] in ("not_run", "lost")
+    assert res.extras["reseed"] == "not_run"
+
+
 # ------------------------------------------------------------------ failures
 def test_robot_boxed_in_by_lethal_cells_gets_no_plan_and_a_reason(planner: CasadiPlanner) -> None:
     res = planner.plan(pocket_in_lethal_field(), START, Pose2D(3.0, 0.0, 0.0))
