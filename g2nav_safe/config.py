@@ -104,7 +104,7 @@ class CostmapSettings(_Validated):
     _section: typing.ClassVar[str] = "costmap"
     size_m: float = _num(16.0, 2.0, 100.0)
     resolution_m: float = _num(0.1, 0.01, 1.0)
-    w_goal: float = _num(1.0, 0.0, 100.0)
+    w_goal: float = _num(10.0, 0.0, 100.0, doc="weight of the navigation-function goal term")
     w_obs: float = _num(10.0, 0.0, 1000.0, lo_open=True)
     w_obj: float = _num(1.0, 0.0, 100.0)
     min_height_m: float = _num(0.05, -5.0, 5.0)
@@ -182,7 +182,7 @@ class GradientSettings(_Validated):
     _section: typing.ClassVar[str] = "planner.gradient"
     step_gain: float = _num(1.0, 0.0, 100.0, lo_open=True)
     smoothing: float = _num(0.5, 0.0, 0.99, doc="weight of the previous direction")
-    goal_weight: float = _num(1.0, 0.0, 100.0)
+    goal_weight: float = _num(0.2, 0.0, 100.0)
 
 
 @dataclass(frozen=True)
@@ -192,7 +192,7 @@ class CasadiSettings(_Validated):
     _section: typing.ClassVar[str] = "planner.casadi"
     w_map: float = _num(1.0, 0.0, 1000.0)
     w_smooth: float = _num(4.0, 0.0, 1000.0)
-    w_goal: float = _num(2.0, 0.0, 1000.0)
+    w_goal: float = _num(0.0, 0.0, 1000.0, doc="extra straight-line goal pull; 0: the costmap's navigation function alone")
     w_heading: float = _num(2.0, 0.0, 1000.0)
     trust_region_m: float = _num(0.6, 0.01, 10.0)
     max_lateral_accel_mps2: float = _num(1.5, 0.01, 50.0)
@@ -200,7 +200,7 @@ class CasadiSettings(_Validated):
     sqp_iterations_cold: int = _int(4, 1, 50)
     sqp_iterations_warm: int = _int(1, 1, 50)
     tol: float = _num(1e-4, 1e-12, 1.0, lo_open=True)
-    max_waypoint_cost: float = _num(9.0, 0.0, 1e6, doc="a verified plan keeps every waypoint below this total cost")
+    max_waypoint_cost: float = _num(0.0, 0.0, 1e6, doc="if > 0, a verified plan keeps every waypoint below this total cost; 0: off (lethal cells are always refused)")
     reseed_warm: bool = True  # compare each warm solve with the best cold seed (see planners/casadi_nlp.py)
     reseed_margin: float = _num(
         0.02, 0.0, 1000.0, doc="a re-seeded solve replaces the warm one only if its objective is lower by this much")

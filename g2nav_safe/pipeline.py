@@ -257,8 +257,14 @@ class ControlStack:
         if traj is not None:
             self._warm_odom = _to_odom(pose, traj.xy[1:])  # shifted by one step for the next cycle
             self._warm_backend = plan.backend if plan is not None else None
-        cost_ahead = float(costmap.value(traj.xy[1:min(len(traj), 6)]).max()) if (
-            traj is not None and costmap is not None and len(traj) > 1) else 0.0
+        cost_ahead = 0.0
+        if traj is not None and costmap is not None and len(traj) > 1:
+            # speed regulation looks at hazards (obstacles, people, terrain, reflex), not the goal term
+            hazard = costmap.cost
+            if "goal" in costmap.layers:
+                hazard = hazard - s.costmap.w_goal * costmap.layers["goal"]
+            view = CostmapGrid(hazard, costmap.resolution_m, costmap.origin_xy, costmap.frame)
+            cost_ahead = float(view.value(traj.xy[1:min(len(traj), 6)]).max())
 
         t = time.perf_counter()
         nominal = self.follower.preview(traj, inp.measured, cost_ahead=cost_ahead, goal_distance_m=goal_dist) \

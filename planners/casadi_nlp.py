@@ -65,14 +65,31 @@ multipliers of the last verified plan.
 
 **Initial guesses.** Warm: the caller's previous plan (already in this frame),
 re-timed from the point on it nearest the robot (a one-step shift when the robot
-followed it for one ``dt``) and extrapolated with its last velocity. Cold, or
+followed it for one ``dt``; no shift when it stood still; see
+:func:`shift_warm_start`) and extrapolated with its last velocity. Cold, or
 when the shifted plan now crosses a lethal cell, or when the warm solve fails or
 is not verified: a multi-start. The best of each seed family (unicycle rollouts
 with one or two turn rates; polylines through sideways via points; the straight
-line to the goal), ranked by true objective with lethal waypoints penalised, gets
-one outer iteration; the best result continues for the remaining
-``casadi.sqp_iterations_cold - 1``. Seeds away from lethal plateaus matter: the
-bilinear gradient is zero inside one, so a local model cannot see a way out.
+line to the goal; the polylines and the straight line *from rest*, whose empty
+first step lets the plan turn round), ranked by true objective with lethal
+waypoints penalised, gets one outer iteration; the best result continues for
+the remaining ``casadi.sqp_iterations_cold - 1``. Seeds away from lethal
+plateaus matter: the bilinear gradient is zero inside one, so a local model
+cannot see a way out.
+
+**Re-seeding the warm start** (``casadi.reseed_warm``). A warm solve is one
+trust-region step from the shifted last plan, so on its own it never leaves
+that plan's basin. In a non-convex costmap (a person walking beside the robot)
+that is receding-horizon procrastination: every plan keeps the straight,
+already committed prefix and only bends towards the goal later in the horizon,
+the robot follows the prefix, and the next plan does the same, so the robot
+drives away from the goal for ever although a cold solve would turn it. So
+every warm call also scores the cold seed families (one vectorised batch, about
+0.4 ms); if the best raw seed is not worse than the warm result (and differs
+from it by at least :data:`RESEED_SAME_M` somewhere), it gets one outer
+iteration, and its result replaces the warm one if its true objective is lower
+by ``casadi.reseed_margin``. While the warm plan is good the check costs no
+solve (``extras["reseed"]``: ``not_run``, ``lost`` or ``won``).
 
 **Checked, not trusted.** A solve counts only when Ipopt reports success; the
 result must then pass :func:`planners.verify.verify_trajectory` with
@@ -574,10 +591,7 @@ class CasadiPlanner:
         """
         if not self._cs.reseed_warm or warm.best is None:
             return None
-        seeds = self._seeds(costmap, start, goal)
-        if not seeds:
-            return None
-        score, seed = min(seeds, key=lambda s: s[0])
+        score, seed = min(self._seeds(costmap, start, goal), key=lambda s: s[0])
         if score > warm.best_j:
             return None  # the warm plan beats every unoptimised guess: keep it
         if float(np.max(np.abs(seed - warm.best.xy))) < RESEED_SAME_M:
@@ -622,8 +636,10 @@ class CasadiPlanner:
              warm_start: Trajectory | None = None) -> PlanResult:
         """Plan ``settings.steps`` waypoints from ``start`` towards ``goal`` (costmap frame).
 
-        A warm start is tried first; if it is unusable, or its solve fails or is
-        not verified, the cold multi-start runs in the same call.
+        A warm start is tried first, challenged by the best cold seed when that
+        seed is not worse (re-seeding, see the module docstring); if the warm
+        start is unusable, or no solve of it is verified, the cold multi-start
+        runs in the same call.
 
         Args:
             costmap: the cost grid (any origin and resolution).

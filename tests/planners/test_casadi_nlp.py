@@ -16,7 +16,9 @@ from planners.casadi_nlp import CasadiPlanner, local_cost_model, shift_warm_star
 from planners.verify import SPEED_TOLERANCE, plan_cost, verify_trajectory
 
 ROBOT = RobotSettings()
-SETTINGS = PlannerSettings()
+# the hand-made costmaps here carry no navigation-function goal term, so the planner's own
+# straight-line goal pull (off by default, where the costmap supplies the goal term) is on
+SETTINGS = PlannerSettings(casadi=CasadiSettings(w_goal=2.0))
 DT = SETTINGS.dt_s
 STEP_MAX = ROBOT.max_speed_mps * DT
 ACC_MAX = SETTINGS.casadi.max_lateral_accel_mps2 * DT ** 2
@@ -326,7 +328,7 @@ def test_reseeding_replaces_a_warm_plan_stuck_in_a_poor_basin() -> None:
     goal = Pose2D(0.0, -4.0, 0.0)
     costmap = cost_ridge_beside_the_robot((goal.x, goal.y))
     on = CasadiPlanner(SETTINGS, ROBOT).plan(costmap, START, goal, warm_start=_straight_ahead_plan())
-    off_settings = PlannerSettings(casadi=CasadiSettings(reseed_warm=False))
+    off_settings = PlannerSettings(casadi=CasadiSettings(w_goal=2.0, reseed_warm=False))
     off = CasadiPlanner(off_settings, ROBOT).plan(costmap, START, goal, warm_start=_straight_ahead_plan())
     assert on.found and off.found
     assert on.trajectory is not None and off.trajectory is not None
@@ -390,7 +392,7 @@ def test_non_finite_start_or_goal_gives_no_plan(planner: CasadiPlanner, start: P
 
 
 def test_ipopt_failure_gives_no_plan_naming_the_status() -> None:
-    pl = CasadiPlanner(PlannerSettings(casadi=CasadiSettings(max_iter=1)), ROBOT)
+    pl = CasadiPlanner(PlannerSettings(casadi=CasadiSettings(w_goal=2.0, max_iter=1)), ROBOT)
     res = pl.plan(lethal_disc((2.0, 0.0), 0.5, (4.0, 0.0)), START, Pose2D(4.0, 0.0, 0.0))
     assert not res.found
     assert "Maximum_Iterations_Exceeded" in res.reason
