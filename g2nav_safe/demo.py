@@ -146,7 +146,8 @@ def render(results: list[EpisodeResult], scenes: dict[str, Scene], path: str) ->
             c, s = math.cos(sp.theta), math.sin(sp.theta)
             wx = sp.x + c * xs - s * ys
             wy = sp.y + s * xs + c * ys
-            im = ax.pcolormesh(wx, wy, np.clip(cm.cost, -1, 12), cmap="magma", shading="auto", alpha=0.85)
+            im = ax.pcolormesh(wx, wy, np.clip(cm.cost, -1, 12), cmap="magma", shading="auto", alpha=0.85,
+                               edgecolors="none", linewidth=0, antialiased=False, rasterized=True)
             fig.colorbar(im, ax=ax, shrink=0.8, label="cost (clipped at 12)")
         for a, b in scene.walls:
             ax.plot([a[0], b[0]], [a[1], b[1]], color="cyan", lw=3)
