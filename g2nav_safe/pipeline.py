@@ -31,8 +31,18 @@ import numpy as np
 from g2nav_safe.config import StackSettings
 from g2nav_safe.costmap import CostmapBuilder
 from g2nav_safe.errors import AuditWriteError, G2NavError
-from g2nav_safe.types import (ZERO_TWIST, CostInjection, CostmapGrid, FloatArray, Pose2D, TrackedObject,
-                              Trajectory, TraversableMask, Twist2D)
+from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.types import (
+    ZERO_TWIST,
+    CostInjection,
+    CostmapGrid,
+    FloatArray,
+    Pose2D,
+    TrackedObject,
+    Trajectory,
+    TraversableMask,
+    Twist2D,
+)
 from guards import make_chain
 from guards.audit import pipeline_record
 from guards.base import Action, GuardInput, Reason
@@ -94,18 +104,6 @@ class CycleOutput:
     audit_error: str | None = None
 
 
-def _to_robot(pose: Pose2D, xy: FloatArray) -> FloatArray:
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    d = np.asarray(xy, dtype=float) - np.array([pose.x, pose.y])
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
-
-
-def _to_odom(pose: Pose2D, xy: FloatArray) -> FloatArray:
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    xy = np.asarray(xy, dtype=float)
-    return np.stack([pose.x + c * xy[..., 0] - s * xy[..., 1], pose.y + s * xy[..., 0] + c * xy[..., 1]], axis=-1)
-
-
 class ControlStack:
     """The guarded control stack for one robot."""
 
@@ -141,14 +139,14 @@ class ControlStack:
     def _warm_start(self, pose: Pose2D) -> Trajectory | None:
         if self._warm_odom is None or len(self._warm_odom) < 2:
             return None
-        xy = _to_robot(pose, self._warm_odom)
+        xy = to_robot_frame(pose, self._warm_odom)
         return Trajectory.from_xy(xy, self.settings.planner.dt_s)
 
     def _injection(self, pose: Pose2D) -> CostInjection | None:
         inj = self._injection_odom
         if inj is None:
             return None
-        return CostInjection(_to_robot(pose, inj.points_xy), inj.costs, inj.radius_m)
+        return CostInjection(to_robot_frame(pose, inj.points_xy), inj.costs, inj.radius_m)
 
     def _plan(self, costmap: CostmapGrid, goal: Pose2D, pose: Pose2D) -> tuple[PlanResult | None, list[str]]:
         start = Pose2D(0.0, 0.0, 0.0)
@@ -213,7 +211,7 @@ class ControlStack:
         s = self.settings
         pose = inp.pose
         goal_ok = pose.is_finite() and inp.goal.is_finite()
-        goal_xy = _to_robot(pose, inp.goal.xy) if goal_ok else np.array([math.nan, math.nan])
+        goal_xy = to_robot_frame(pose, inp.goal.xy) if goal_ok else np.array([math.nan, math.nan])
         goal_dist = float(np.hypot(*goal_xy)) if goal_ok else math.inf
         reached = goal_ok and goal_dist <= s.pure_pursuit.goal_tolerance_m
 
@@ -255,7 +253,7 @@ class ControlStack:
 
         traj = plan.trajectory if plan is not None else None
         if traj is not None:
-            self._warm_odom = _to_odom(pose, traj.xy[1:])  # shifted by one step for the next cycle
+            self._warm_odom = to_odom_frame(pose, traj.xy[1:])  # shifted by one step for the next cycle
             self._warm_backend = plan.backend if plan is not None else None
         cost_ahead = 0.0
         if traj is not None and costmap is not None and len(traj) > 1:
@@ -277,7 +275,7 @@ class ControlStack:
         timings["guards"] = time.perf_counter() - t
         self._pending.extend(chain.records)
         inj = chain.injection
-        self._injection_odom = (CostInjection(_to_odom(pose, inj.points_xy), inj.costs, inj.radius_m)
+        self._injection_odom = (CostInjection(to_odom_frame(pose, inj.points_xy), inj.costs, inj.radius_m)
                                 if inj is not None else None)
 
         t = time.perf_counter()

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from g2nav_safe.errors import G2NavError
+from g2nav_safe.geometry import rotate_to_robot, to_robot_frame
 from g2nav_safe.types import FloatArray, Pose2D, TrackedObject
 
 #: spacing of points sampled along walls [m] and the heights of the rings [m]
@@ -74,24 +75,18 @@ class Scene:
                 ) -> tuple[FloatArray, tuple[TrackedObject, ...], np.ndarray]:
         """Points, tracked objects and registered-point mask in the robot frame."""
         world, on_person = self.world_points(t_s)
-        c, s = math.cos(pose.theta), math.sin(pose.theta)
-        dx = world[:, 0] - pose.x
-        dy = world[:, 1] - pose.y
-        pts = np.column_stack([c * dx + s * dy, -s * dx + c * dy, world[:, 2]])
+        pts = np.column_stack([to_robot_frame(pose, world[:, :2]), world[:, 2]])
         objects: list[TrackedObject] = []
         if track_people:
             for i, person in enumerate(self.people):
-                p = person.position(t_s) - np.array([pose.x, pose.y])
-                v = np.array(person.velocity_xy)
-                rot = np.array([[c, s], [-s, c]])
-                objects.append(TrackedObject(i, rot @ p, rot @ v, person.radius_m, person.score))
+                objects.append(TrackedObject(i, to_robot_frame(pose, person.position(t_s)),
+                                             rotate_to_robot(pose, np.array(person.velocity_xy)),
+                                             person.radius_m, person.score))
         registered = on_person if track_people else np.zeros(len(pts), dtype=bool)
         return pts, tuple(objects), registered
 
     def goal_in_robot_frame(self, pose: Pose2D) -> FloatArray:
-        c, s = math.cos(pose.theta), math.sin(pose.theta)
-        dx, dy = self.goal_xy[0] - pose.x, self.goal_xy[1] - pose.y
-        return np.array([c * dx + s * dy, -s * dx + c * dy])
+        return to_robot_frame(pose, np.array(self.goal_xy))
 
 
 SCENES: dict[str, Scene] = {
