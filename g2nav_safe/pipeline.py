@@ -254,15 +254,19 @@ class ControlStack:
         traj = plan.trajectory if plan is not None else None
         if traj is not None:
             self._warm_odom = to_odom_frame(pose, traj.xy[1:])  # shifted by one step for the next cycle
-            self._warm_backend = plan.backend if plan is not None else None
+            self._warm_backend = used
         cost_ahead = 0.0
         if traj is not None and costmap is not None and len(traj) > 1:
             # speed regulation looks at hazards (obstacles, people, terrain, reflex), not the goal term
-            hazard = costmap.cost
+            # bilinear interpolation is linear in the grid, so sampling the goal layer at the
+            # few points ahead equals sampling (total - w_goal*goal), without a full-grid pass
+            ahead = traj.xy[1:min(len(traj), 6)]
+            hazard = costmap.value(ahead)
             if "goal" in costmap.layers:
-                hazard = hazard - s.costmap.w_goal * costmap.layers["goal"]
-            view = CostmapGrid(hazard, costmap.resolution_m, costmap.origin_xy, costmap.frame)
-            cost_ahead = float(view.value(traj.xy[1:min(len(traj), 6)]).max())
+                goal_layer = CostmapGrid(costmap.layers["goal"], costmap.resolution_m, costmap.origin_xy,
+                                         costmap.frame)
+                hazard = hazard - s.costmap.w_goal * goal_layer.value(ahead)
+            cost_ahead = float(hazard.max())
 
         t = time.perf_counter()
         nominal = self.follower.preview(traj, inp.measured, cost_ahead=cost_ahead, goal_distance_m=goal_dist) \
