@@ -395,6 +395,14 @@ class PursuitMode(str, enum.Enum):
     INVALID = "invalid_input"  # non-finite input: zero at once
 
 
+def _inputs_valid(trajectory: Trajectory | None, measured: Twist2D, speed_limit_mps: float,
+                  cost_ahead: float, goal_distance_m: float) -> bool:
+    """The inputs :meth:`PurePursuit.compute` and :meth:`PurePursuit.preview` accept."""
+    return (measured.is_finite() and not math.isnan(speed_limit_mps)
+            and not math.isnan(cost_ahead) and not math.isnan(goal_distance_m)
+            and (trajectory is None or len(trajectory) == 0 or trajectory.is_finite()))
+
+
 class PurePursuit:
     """Regulated Pure Pursuit with an acceleration ramp.
 
@@ -503,10 +511,8 @@ class PurePursuit:
         Returns:
             The command, within the robot's limits and the rule above.
         """
-        valid = (measured.is_finite() and math.isfinite(dt_s) and dt_s >= 0.0
-                 and not math.isnan(speed_limit_mps) and not math.isnan(cost_ahead)
-                 and not math.isnan(goal_distance_m)
-                 and (trajectory is None or len(trajectory) == 0 or trajectory.is_finite()))
+        valid = (math.isfinite(dt_s) and dt_s >= 0.0
+                 and _inputs_valid(trajectory, measured, speed_limit_mps, cost_ahead, goal_distance_m))
         if not valid:
             self._set_mode(PursuitMode.INVALID)
             self._last = ZERO_TWIST
@@ -553,10 +559,7 @@ class PurePursuit:
         Returns:
             The unramped command; the zero twist for any non-finite input.
         """
-        valid = (measured.is_finite() and not math.isnan(speed_limit_mps)
-                 and not math.isnan(cost_ahead) and not math.isnan(goal_distance_m)
-                 and (trajectory is None or len(trajectory) == 0 or trajectory.is_finite()))
-        if not valid:
+        if not _inputs_valid(trajectory, measured, speed_limit_mps, cost_ahead, goal_distance_m):
             return ZERO_TWIST
         limit = max(speed_limit_mps, 0.0)
         target, _ = self._target(trajectory, measured, limit, cost_ahead, goal_distance_m)
