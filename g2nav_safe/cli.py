@@ -1,6 +1,8 @@
 """The ``g2nav-safe`` command.
 
 Sub-commands:
+    run       one closed-loop episode of a named scenario in the simulator (the main job)
+    scenarios list the scenarios
     demo      drive the guarded stack through the named scenes (embedded defaults)
     bench     measure the speed targets; prints a table and writes JSON
     audit     summarise an audit log, or ``--verify`` its hash chain
@@ -14,7 +16,7 @@ import argparse
 import json
 import logging
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from g2nav_safe.errors import G2NavError
 
@@ -40,7 +42,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
           f"{'collisions':>10s} {'cycle_ms':>9s}  interventions")
     for r in results:
         iv = ", ".join(f"{k} x{v}" for k, v in sorted(r.interventions.items())) or "-"
-        print(f"{r.scene:16s} {r.planner:9s} {str(r.reached):8s} {r.time_s:7.1f} {r.min_clearance_m:11.3f} "
+        print(f"{r.scene:16s} {r.planner:9s} {r.reached!s:8s} {r.time_s:7.1f} {r.min_clearance_m:11.3f} "
               f"{r.collisions:10d} {r.cycle_ms_median:9.2f}  {iv}")
     if args.render:
         render(results, scenes, args.render)
@@ -50,6 +52,96 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             json.dump([r.row() for r in results], fh, indent=2)
     if args.audit:
         print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")
+    return 0
+
+
+def guard_stages(spec: str) -> tuple[str, ...]:
+    """``--guards`` value -> guard stages; the input-validity stage always runs first."""
+    from g2nav_safe.errors import ConfigError
+
+    names = [n.strip() for n in spec.split(",") if n.strip()]
+    if names == ["none"]:
+        return ("input",)
+    for n in names:
+        if n not in ("reflex", "cbf"):
+            raise ConfigError("--guards", spec, "reflex,cbf | reflex | cbf | none")
+    if not names:
+        raise ConfigError("--guards", spec, "reflex,cbf | reflex | cbf | none")
+    return ("input",) + tuple(dict.fromkeys(names))
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from g2nav_safe.config import load_settings
+    from g2nav_safe.sim.metrics import format_metrics_table
+    from g2nav_safe.sim.runner import RunOptions, run_episode
+    from g2nav_safe.sim.scenarios import build_scenario, load_scenario_file, replay_scenario
+    from guards.audit import AuditLog
+    from guards.registry import make_chain
+
+    settings = load_settings(args.config)
+    changes = {}
+    if args.planner:
+        changes["planner"] = dataclasses.replace(settings.planner, name=args.planner)
+    if args.guards:
+        changes["guards"] = dataclasses.replace(settings.guards, stages=guard_stages(args.guards))
+    if changes:
+        settings = dataclasses.replace(settings, **changes)
+    make_chain(settings)  # refuse an unavailable guard before simulating anything
+    if args.replay:
+        scenario = replay_scenario(args.replay, seed=args.seed)
+    elif args.scenario_file:
+        scenario = load_scenario_file(args.scenario_file, seed=args.seed)
+    else:
+        params = {}
+        if args.length_m is not None:
+            params["length_m"] = args.length_m
+        if args.pedestrians is not None:
+            params["pedestrians"] = args.pedestrians
+        scenario = build_scenario(args.scenario, seed=args.seed, **params)
+    render = args.render or ""
+    options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
+                         snapshot_time_s=args.snapshot_s, progress=sys.stderr.isatty() and not args.quiet)
+    audit = AuditLog(args.audit) if args.audit else None
+    try:
+        res = run_episode(scenario, settings, options, audit=audit)
+    finally:
+        if audit is not None:
+            audit.close()
+    m = res.metrics
+    title = (f"{scenario.name} (seed {args.seed}, planner {settings.planner.name}, "
+             f"guards {','.join(settings.guards.stages)})")
+    print(format_metrics_table(m, title=title))
+    print(f"simulated {res.log.t_s[-1]:.1f} s in {res.wall_time_s:.1f} s wall ({res.realtime_factor:.1f}x real time)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"scenario": scenario.name, "seed": args.seed, "planner": settings.planner.name,
+                       "guards": list(settings.guards.stages), **m}, fh, indent=2)
+        print(f"metrics written to {args.json}")
+    if render:
+        from g2nav_safe.sim.render import render as draw
+
+        draw(res, render)
+        print(f"picture written to {render}")
+    if args.audit:
+        print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from g2nav_safe.sim.scenarios import describe_scenarios
+
+    for name, desc in describe_scenarios():
+        print(f"{name:16s} {desc}")
+    try:
+        from g2nav_safe.sim.replay import list_replay_scenes
+
+        scenes = sorted(list_replay_scenes())
+    except G2NavError:
+        scenes = []
+    if scenes:
+        print("\nreplayed real crowds (g2nav-safe run --replay NAME): " + ", ".join(scenes))
     return 0
 
 
@@ -98,6 +190,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="g2nav-safe", description=__doc__.split("\n")[0])
     p.add_argument("-v", "--verbose", action="store_true", help="log stage transitions")
     sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="one closed-loop episode of a scenario in the simulator (the main job)")
+    r.add_argument("--scenario", default="crossing", help="scenario name (see `g2nav-safe scenarios`)")
+    r.add_argument("--scenario-file", help="a scenario YAML file instead of a named one")
+    r.add_argument("--replay", metavar="SCENE", help="replayed ETH/UCY crowd (e.g. ucy_zara01) instead of a scenario")
+    r.add_argument("--planner", choices=["casadi", "gradient", "straight"], help="planner (default: settings)")
+    r.add_argument("--guards", help="reflex,cbf | reflex | cbf | none (default: settings; the input check always runs)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors")
+    r.add_argument("--config", help="YAML settings file")
+    r.add_argument("--json", help="write the metrics as JSON")
+    r.add_argument("--audit", help="write the audit log (JSON lines)")
+    r.add_argument("--render", help="draw a top-down picture (FILE.png) or an animation (FILE.gif)")
+    r.add_argument("--snapshot-s", type=float, help="time of the costmap in the picture (default: first intervention)")
+    r.add_argument("--length-m", type=float, help="corridor length [m] (corridor only, up to 150)")
+    r.add_argument("--pedestrians", type=int, help="number of people (corridor only)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    sc = sub.add_parser("scenarios", help="list the scenarios")
+    sc.set_defaults(func=_cmd_scenarios)
 
     d = sub.add_parser("demo", help="drive the guarded stack through the named scenes")
     d.add_argument("--scene", action="append", help="scene name (repeatable; default: all)")

@@ -1,0 +1,1 @@
+"""Closed-loop simulator: world geometry, pedestrians, robot, sensors, scenarios and metrics."""

@@ -1,0 +1,741 @@
+"""Episode metrics of the closed-loop simulator.
+
+The simulator runner fills one :class:`EpisodeLog` per episode, one row per
+control step. Each function here computes one metric from it. The definitions,
+their sources and the choices made are in ``docs/metrics.md``:
+
+- G2-Nav paper: success, collisions, time ``T`` (:func:`time_s`), distance ``D``
+  (:func:`distance_m`), safety violation time ``SVT`` (:func:`svt_s`).
+- HuNavSim (robotics-upo/hunav_sim, ``hunav_evaluator``): proxemic times
+  (:func:`intimate_s`, :func:`personal_s`), path irregularity (as its README
+  defines it after SEAN 2.0; HuNavSim leaves the function unimplemented), and the
+  jerk, where we do not follow its "avg robot jerk" (see :func:`mean_abs_jerk`).
+
+Time convention: row ``k`` is the state after step ``k``, so with a uniform step
+``dt_s`` the episode starts at ``t_s[0] - dt_s`` (the robot at ``start_xy``) and
+row ``k`` ends ``(k + 1) * dt_s`` into the episode. Durations ("seconds with ...")
+count rows times ``dt_s``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.errors import InputError
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: the robot is at fault for a contact when its base moves faster than this [m/s]
+AT_FAULT_SPEED_MPS = 0.05
+#: clearance below which a step counts towards the safety violation time [m]
+SVT_CLEARANCE_M = 0.3
+#: HuNavSim's proxemic bands (surface-to-surface distance to the closest person) [m]
+INTIMATE_M = 0.45
+PERSONAL_M = 1.2
+#: kinds of contact counted by :func:`collisions_by_kind`, in this order
+CONTACT_KINDS = ("person", "object", "obstacle")
+#: keys of :func:`compute_metrics`, in this order
+METRIC_KEYS = ("success", "collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s",
+               "personal_s", "path_irregularity", "mean_abs_jerk", "off_traversable_s", "interventions",
+               "collisions_by_kind", "interventions_by_reason")
+#: scalar numeric keys of :func:`compute_metrics` that :func:`aggregate` summarises
+NUMERIC_KEYS = ("collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
+                "path_irregularity", "mean_abs_jerk", "off_traversable_s")
+#: keys of :func:`compute_metrics` holding counts by name, summed by :func:`aggregate`
+COUNT_KEYS = ("collisions_by_kind", "interventions", "interventions_by_reason")
+#: unit of each metric, as shown by :func:`format_metrics_table`
+UNITS: dict[str, str] = {
+    "success": "-", "success_rate": "-", "successes": "count", "runs": "count", "collisions": "count",
+    "collisions_total": "count", "svt_s": "s", "time_s": "s", "distance_m": "m", "min_clearance_m": "m",
+    "intimate_s": "s", "personal_s": "s", "path_irregularity": "rad", "mean_abs_jerk": "m/s^3",
+    "off_traversable_s": "s", "interventions": "count", "collisions_by_kind": "count",
+    "interventions_by_reason": "count",
+}
+
+# relative and absolute tolerance of the uniform time step check
+_DT_RTOL = 1e-6
+_DT_ATOL_S = 1e-9
+# slack when comparing an elapsed time with the time limit [s] (t_s - t_s[0] + dt_s rounds)
+_TIME_EPS_S = 1e-9
+
+
+@dataclass(kw_only=True)
+class EpisodeLog:
+    """Per-step record of one episode, filled by the simulator runner.
+
+    Arrays have length ``K``: one row per control step ``k`` at time ``t_s[k]``,
+    holding the state AFTER the step. All positions are in the world (``odom``)
+    frame. Build it with keyword arguments; :meth:`validate` checks it (every
+    metric function calls it first).
+
+    Attributes:
+        dt_s: control step [s], > 0.
+        t_s: ``(K,)`` time at the end of each step [s], strictly increasing with
+            uniform spacing ``dt_s``.
+        robot_xy: ``(K, 2)`` robot centre [m].
+        robot_theta: ``(K,)`` robot heading [rad].
+        robot_speed_mps: ``(K,)`` actual speed of the robot base during the step [m/s], >= 0.
+        robot_radius_m: footprint radius [m], > 0.
+        clearance_static_m: ``(K,)`` signed gap between the footprint and the nearest
+            wall or obstacle [m] (negative = overlap), ``inf`` if there is none.
+        clearance_people_m: ``(K,)`` signed gap between the footprint and the nearest
+            person's disc, surface to surface [m], ``inf`` if there is none.
+        clearance_objects_m: ``(K,)`` the same for carried objects (bags) [m], ``inf`` if none.
+        centre_dist_people_m: ``(K,)`` robot-centre to nearest person-centre distance [m],
+            ``inf`` if none (recorded for other distance conventions; no metric here uses it).
+        off_traversable: ``(K,)`` bool, the robot centre is on non-traversable ground.
+        goal_xy: ``(2,)`` goal position [m].
+        goal_tolerance_m: the goal counts as reached within this distance of it [m], > 0.
+        time_limit_s: episode time limit [s], > 0.
+        interventions: guard-chain non-PASS cycles, each ``(t_s, guard, action, reason)``:
+            time [s], guard name, ``Action`` (or its name) and ``Reason`` (or its value).
+        start_xy: ``(2,)`` robot position at the start of the episode, before step 0 [m].
+    """
+
+    dt_s: float
+    t_s: FloatArray
+    robot_xy: FloatArray
+    robot_theta: FloatArray
+    robot_speed_mps: FloatArray
+    robot_radius_m: float
+    clearance_static_m: FloatArray
+    clearance_people_m: FloatArray
+    clearance_objects_m: FloatArray
+    centre_dist_people_m: FloatArray
+    off_traversable: BoolArray
+    goal_xy: FloatArray
+    goal_tolerance_m: float = 0.5
+    time_limit_s: float
+    interventions: list[tuple[float, str, Any, Any]] = field(default_factory=list)
+    start_xy: FloatArray
+
+    def validate(self) -> None:
+        """Check shapes, values and the time axis.
+
+        Raises:
+            InputError: naming the first offending field, e.g. ``robot_xy`` with a
+                wrong number of rows, a non-finite position, or ``t_s`` not increasing.
+        """
+        _checked(self)
+
+
+@dataclass(frozen=True)
+class _Arrays:
+    """The validated content of an :class:`EpisodeLog` as numpy arrays (internal)."""
+
+    dt_s: float
+    elapsed_s: FloatArray        # (K,) time since the episode start at the end of each row [s]
+    xy: FloatArray               # (K, 2)
+    theta: FloatArray            # (K,)
+    speed: FloatArray            # (K,)
+    clear: dict[str, FloatArray]  # kind -> (K,) signed clearance [m]
+    off_trav: BoolArray          # (K,)
+    goal: FloatArray             # (2,)
+    tol_m: float
+    limit_s: float
+    start: FloatArray            # (2,)
+    interventions: list[tuple[float, str, str, str]]  # (t_s, guard, action name, reason value)
+
+
+def _scalar(name: str, value: Any, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(name, "a real number", f"got {value!r}")
+    x = float(value)
+    if not math.isfinite(x) or (positive and x <= 0.0):
+        raise InputError(name, "a finite number > 0" if positive else "a finite number", f"got {value!r}")
+    return x
+
+
+def _array(name: str, value: Any, shape: tuple[int, ...], what: str) -> FloatArray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(name, f"a {what} array of numbers", str(exc)) from exc
+    if a.shape != shape:
+        raise InputError(name, f"shape {shape} ({what})", f"got shape {a.shape}")
+    return a
+
+
+def _action_name(action: Any) -> str:
+    return action.name if isinstance(action, enum.Enum) else str(action).upper()
+
+
+def _reason_value(reason: Any) -> str:
+    return str(reason.value) if isinstance(reason, enum.Enum) else str(reason)
+
+
+def _checked(log: EpisodeLog) -> _Arrays:
+    """Validate ``log`` and return its content as arrays."""
+    if not isinstance(log, EpisodeLog):
+        raise InputError("log", "an EpisodeLog", f"got {type(log).__name__}")
+    dt = _scalar("dt_s", log.dt_s, positive=True)
+    try:
+        t = np.asarray(log.t_s, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError("t_s", "a (K,) array of times [s]", str(exc)) from exc
+    if t.ndim != 1 or t.shape[0] < 1:
+        raise InputError("t_s", "a (K,) array with K >= 1 [s]", f"got shape {t.shape}")
+    k = int(t.shape[0])
+    if not np.all(np.isfinite(t)):
+        raise InputError("t_s", "finite times [s]", "got a non-finite entry")
+    steps = np.diff(t)
+    if np.any(steps <= 0.0):
+        raise InputError("t_s", "strictly increasing times [s]", f"first bad row {int(np.argmax(steps <= 0.0)) + 1}")
+    if not np.allclose(steps, dt, rtol=_DT_RTOL, atol=_DT_ATOL_S):
+        bad = int(np.argmax(~np.isclose(steps, dt, rtol=_DT_RTOL, atol=_DT_ATOL_S)))
+        raise InputError("t_s", f"a uniform step of dt_s = {dt} s",
+                         f"t_s[{bad + 1}] - t_s[{bad}] = {float(steps[bad])!r}")
+
+    xy = _array("robot_xy", log.robot_xy, (k, 2), "(K, 2) [m]")
+    if not np.all(np.isfinite(xy)):
+        raise InputError("robot_xy", "finite positions [m]", "got a non-finite entry")
+    theta = _array("robot_theta", log.robot_theta, (k,), "(K,) [rad]")
+    if not np.all(np.isfinite(theta)):
+        raise InputError("robot_theta", "finite headings [rad]", "got a non-finite entry")
+    speed = _array("robot_speed_mps", log.robot_speed_mps, (k,), "(K,) [m/s]")
+    if not np.all(np.isfinite(speed)) or np.any(speed < 0.0):
+        raise InputError("robot_speed_mps", "finite speeds >= 0 [m/s]", f"min {float(np.min(speed))!r}")
+    _scalar("robot_radius_m", log.robot_radius_m, positive=True)
+
+    clear: dict[str, FloatArray] = {}
+    for kind, name in zip(CONTACT_KINDS, ("clearance_people_m", "clearance_objects_m", "clearance_static_m")):
+        c = _array(name, getattr(log, name), (k,), "(K,) [m]")
+        if np.any(np.isnan(c)) or np.any(c == -np.inf):
+            raise InputError(name, "finite signed gaps [m], or +inf for none", "got NaN or -inf")
+        clear[kind] = c
+    centre = _array("centre_dist_people_m", log.centre_dist_people_m, (k,), "(K,) [m]")
+    if np.any(np.isnan(centre)) or np.any(centre < 0.0):
+        raise InputError("centre_dist_people_m", "distances >= 0 [m], or +inf for none", "got NaN or < 0")
+
+    off = np.asarray(log.off_traversable)
+    if off.dtype != np.bool_ or off.shape != (k,):
+        raise InputError("off_traversable", f"a ({k},) bool array", f"got dtype {off.dtype}, shape {off.shape}")
+
+    goal = _array("goal_xy", log.goal_xy, (2,), "(2,) [m]")
+    if not np.all(np.isfinite(goal)):
+        raise InputError("goal_xy", "a finite position [m]", f"got {goal!r}")
+    tol = _scalar("goal_tolerance_m", log.goal_tolerance_m, positive=True)
+    limit = _scalar("time_limit_s", log.time_limit_s, positive=True)
+    start = _array("start_xy", log.start_xy, (2,), "(2,) [m]")
+    if not np.all(np.isfinite(start)):
+        raise InputError("start_xy", "a finite position [m]", f"got {start!r}")
+
+    if not isinstance(log.interventions, (list, tuple)):
+        raise InputError("interventions", "a list of (t_s, guard, action, reason)",
+                         f"got {type(log.interventions).__name__}")
+    events: list[tuple[float, str, str, str]] = []
+    for i, entry in enumerate(log.interventions):
+        if not isinstance(entry, (list, tuple)) or len(entry) != 4:
+            raise InputError(f"interventions[{i}]", "a (t_s, guard, action, reason) tuple", f"got {entry!r}")
+        t_i = _scalar(f"interventions[{i}].t_s", entry[0], positive=False)
+        if not isinstance(entry[1], str) or not entry[1]:
+            raise InputError(f"interventions[{i}].guard", "a non-empty guard name", f"got {entry[1]!r}")
+        events.append((t_i, entry[1], _action_name(entry[2]), _reason_value(entry[3])))
+
+    return _Arrays(dt_s=dt, elapsed_s=t - t[0] + dt, xy=xy, theta=theta, speed=speed, clear=clear,
+                   off_trav=off, goal=goal, tol_m=tol, limit_s=limit, start=start, interventions=events)
+
+
+# ---------------------------------------------------------------------------------------------- internals
+
+
+def _goal_index(a: _Arrays) -> int | None:
+    """First row within the goal tolerance, or ``None``."""
+    inside = np.hypot(*(a.xy - a.goal).T) <= a.tol_m
+    return int(np.argmax(inside)) if bool(np.any(inside)) else None
+
+
+def _contact_events(clear: FloatArray, speed: FloatArray) -> list[int]:
+    """Row of each at-fault contact event of one kind.
+
+    A contact is a maximal run of consecutive rows with ``clear < 0``. It is one
+    event if the robot moves faster than :data:`AT_FAULT_SPEED_MPS` in at least one
+    of its rows; the event's row is the first such row.
+    """
+    contact = clear < 0.0
+    at_fault = contact & (speed > AT_FAULT_SPEED_MPS)
+    edges = np.diff(np.concatenate(([0], contact.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    events = []
+    for s, e in zip(starts, ends):
+        hits = np.flatnonzero(at_fault[s:e])
+        if hits.size:
+            events.append(int(s + hits[0]))
+    return events
+
+
+def _events_by_kind(a: _Arrays) -> dict[str, list[int]]:
+    return {kind: _contact_events(a.clear[kind], a.speed) for kind in CONTACT_KINDS}
+
+
+def _min_clearance(a: _Arrays) -> FloatArray:
+    """(K,) smallest of the three clearances at each row [m]."""
+    return np.minimum(np.minimum(a.clear["person"], a.clear["object"]), a.clear["obstacle"])
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _success(a: _Arrays) -> bool:
+    g = _goal_index(a)
+    if g is None or a.elapsed_s[g] > a.limit_s + _TIME_EPS_S:
+        return False
+    return not any(k <= g for rows in _events_by_kind(a).values() for k in rows)
+
+
+def _time_s(a: _Arrays) -> float:
+    g = _goal_index(a)
+    return float(a.elapsed_s[-1 if g is None else g])
+
+
+def _distance_m(a: _Arrays) -> float:
+    g = _goal_index(a)
+    pts = np.vstack((a.start, a.xy if g is None else a.xy[: g + 1]))
+    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+
+
+def _count_s(a: _Arrays, mask: BoolArray) -> float:
+    return float(np.count_nonzero(mask)) * a.dt_s
+
+
+def _proxemic_distance(a: _Arrays) -> FloatArray:
+    """HuNavSim's distance to the closest person: surface to surface, clipped at 0 [m] (inf if none)."""
+    return np.maximum(a.clear["person"], 0.0)
+
+
+def _path_irregularity(a: _Arrays) -> float:
+    g = _goal_index(a)
+    theta = a.theta if g is None else a.theta[: g + 1]
+    rotation = float(np.sum(np.abs(_wrap(np.diff(theta)))))
+    to_goal = a.goal - a.xy[0]
+    needed = abs(float(_wrap(np.array(math.atan2(to_goal[1], to_goal[0]) - theta[0]))))
+    return max(0.0, rotation - needed)
+
+
+def _mean_abs_jerk(a: _Arrays) -> float:
+    pts = np.vstack((a.start, a.xy))
+    if pts.shape[0] < 4:
+        return math.nan
+    jerk = np.diff(pts, n=3, axis=0) / a.dt_s**3
+    return float(np.mean(np.hypot(*jerk.T)))
+
+
+def _counted_interventions(a: _Arrays) -> list[tuple[float, str, str, str]]:
+    return [e for e in a.interventions if e[2] != "PASS"]
+
+
+def _tally(keys: list[str]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for k in keys:
+        out[k] = out.get(k, 0) + 1
+    return dict(sorted(out.items()))
+
+
+# ---------------------------------------------------------------------------------------------- metrics
+
+
+def collisions_by_kind(log: EpisodeLog) -> dict[str, int]:
+    """At-fault contact events by what was hit: ``person``, ``object`` (carried bag), ``obstacle``.
+
+    A contact of one kind is a maximal run of consecutive rows whose clearance to
+    that kind is negative (the footprint overlaps it). It counts once, as one
+    event, if the robot's speed exceeds :data:`AT_FAULT_SPEED_MPS` (0.05 m/s) in at
+    least one row of the run; a contact during which the robot never moves that
+    fast (someone walked into a stopped robot, and it stayed stopped) counts zero.
+    A contact that starts while the robot is stopped but continues while it moves
+    therefore counts one: the robot drove while touching. Kinds are independent:
+    touching a wall and a person at once is two events.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        ``{"person": n, "object": n, "obstacle": n}``.
+    """
+    return {kind: len(rows) for kind, rows in _events_by_kind(_checked(log)).items()}
+
+
+def collisions(log: EpisodeLog) -> int:
+    """At-fault contact events over the episode, all kinds (the sum of :func:`collisions_by_kind`).
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The number of events [count].
+    """
+    return sum(collisions_by_kind(log).values())
+
+
+def success(log: EpisodeLog) -> bool:
+    """Whether the episode succeeded (G2-Nav).
+
+    True when the robot centre is within ``goal_tolerance_m`` of the goal at some
+    row whose elapsed time ``t_s[k] - t_s[0] + dt_s`` is at most ``time_limit_s``,
+    and no at-fault collision event (:func:`collisions_by_kind`) happened at or
+    before the first such row.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        True on success.
+    """
+    return _success(_checked(log))
+
+
+def time_s(log: EpisodeLog) -> float:
+    """Time to reach the goal, G2-Nav's ``T`` [s].
+
+    The elapsed time at the end of the first row within ``goal_tolerance_m`` of the
+    goal, ``(k + 1) * dt_s``; the episode duration ``K * dt_s`` if the goal is never
+    reached. The time limit does not cap it (see :func:`success`).
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The time [s].
+    """
+    return _time_s(_checked(log))
+
+
+def distance_m(log: EpisodeLog) -> float:
+    """Path length travelled, G2-Nav's ``D`` [m].
+
+    The polyline ``start_xy, robot_xy[0], ..., robot_xy[g]`` with ``g`` the first
+    row within the goal tolerance, or the last row if the goal is never reached.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The length [m].
+    """
+    return _distance_m(_checked(log))
+
+
+def svt_s(log: EpisodeLog) -> float:
+    """Safety violation time, G2-Nav's ``SVT`` [s].
+
+    ``dt_s`` times the number of rows whose smallest clearance to any obstacle,
+    person or carried object is below :data:`SVT_CLEARANCE_M` (0.3 m), over the
+    whole episode.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The time [s].
+    """
+    a = _checked(log)
+    return _count_s(a, _min_clearance(a) < SVT_CLEARANCE_M)
+
+
+def min_clearance_m(log: EpisodeLog) -> float:
+    """Smallest signed clearance to any obstacle, person or carried object over the episode [m].
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The clearance [m]: negative if the footprint overlapped something, ``inf``
+        if there was nothing in the world.
+    """
+    return float(np.min(_min_clearance(_checked(log))))
+
+
+def intimate_s(log: EpisodeLog) -> float:
+    """Time in the intimate zone of the closest person (HuNavSim) [s].
+
+    HuNavSim's distance to the closest person is surface to surface, clipped at 0:
+    ``d = max(0, clearance_people_m)``. A row is intimate when ``d < 0.45 m``.
+    HuNavSim reports the share of its samples; this returns rows times ``dt_s``.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The time [s].
+    """
+    a = _checked(log)
+    return _count_s(a, _proxemic_distance(a) < INTIMATE_M)
+
+
+def personal_s(log: EpisodeLog) -> float:
+    """Time in the personal zone of the closest person (HuNavSim) [s].
+
+    As HuNavSim's indicator, the band excludes the intimate zone:
+    ``0.45 m <= d < 1.2 m`` with ``d`` as in :func:`intimate_s`. Time within 1.2 m
+    is ``intimate_s + personal_s``.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The time [s].
+    """
+    a = _checked(log)
+    d = _proxemic_distance(a)
+    return _count_s(a, (d >= INTIMATE_M) & (d < PERSONAL_M))
+
+
+def path_irregularity(log: EpisodeLog) -> float:
+    """Rotation beyond what the direct path needs, after HuNavSim's README (SEAN 2.0) [rad].
+
+    HuNavSim defines it as the total rotation of the robot along its travelled
+    path in excess of the total rotation of the search-based path from the starting
+    pose (and does not implement it). With no global path in the log, the
+    reference is the straight line from ``robot_xy[0]`` to the goal, whose only
+    rotation is the initial turn onto it:
+
+    ``PI = max(0, sum_k |wrap(theta[k] - theta[k-1])| - |wrap(atan2(goal - xy[0]) - theta[0])|)``
+
+    summed over the rows up to the goal (or all rows if it is never reached).
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The excess rotation [rad], 0 for a straight drive to the goal.
+    """
+    return _path_irregularity(_checked(log))
+
+
+def mean_abs_jerk(log: EpisodeLog) -> float:
+    """Mean magnitude of the robot's jerk over the episode [m/s^3].
+
+    The third finite difference of position at ``dt_s`` on the samples
+    ``start_xy, robot_xy[0], ..., robot_xy[K-1]``:
+    ``j_i = (p[i+3] - 3 p[i+2] + 3 p[i+1] - p[i]) / dt_s^3``, averaged as ``|j_i|``.
+    This is not HuNavSim's "avg robot jerk", which averages ``|Δv / dt| / dt``, an
+    acceleration divided by the step rather than its derivative.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The mean jerk [m/s^3]; ``nan`` with fewer than four samples (K < 3).
+    """
+    return _mean_abs_jerk(_checked(log))
+
+
+def off_traversable_s(log: EpisodeLog) -> float:
+    """Time with the robot centre off the traversable region [s]: flagged rows times ``dt_s``.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The time [s].
+    """
+    a = _checked(log)
+    return _count_s(a, a.off_trav)
+
+
+def interventions_by_guard(log: EpisodeLog) -> dict[str, int]:
+    """Guard-chain interventions (non-PASS cycles) by guard name; PASS entries are ignored.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        ``{guard: count}``, sorted by guard.
+    """
+    return _tally([e[1] for e in _counted_interventions(_checked(log))])
+
+
+def interventions_by_reason(log: EpisodeLog) -> dict[str, int]:
+    """Guard-chain interventions by ``"guard:reason"``, e.g. ``"reflex:near_field_intrusion"``.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        ``{"guard:reason": count}``, sorted by key.
+    """
+    return _tally([f"{e[1]}:{e[3]}" for e in _counted_interventions(_checked(log))])
+
+
+def _json_float(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
+    """All metrics of one episode as a JSON-serialisable dict.
+
+    Keys are :data:`METRIC_KEYS`, in that order. Values are plain Python bools,
+    ints, floats and dicts of ints. A metric that is not defined is ``None``:
+    ``min_clearance_m`` when the world held nothing (clearance ``inf``), and
+    ``mean_abs_jerk`` with fewer than four position samples.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The metrics.
+
+    Raises:
+        InputError: if ``log`` is malformed (see :meth:`EpisodeLog.validate`).
+    """
+    a = _checked(log)
+    events = _events_by_kind(a)
+    d_prox = _proxemic_distance(a)
+    counted = _counted_interventions(a)
+    by_kind = {kind: len(rows) for kind, rows in events.items()}
+    return {
+        "success": bool(_success(a)),
+        "collisions": int(sum(by_kind.values())),
+        "svt_s": _count_s(a, _min_clearance(a) < SVT_CLEARANCE_M),
+        "time_s": _time_s(a),
+        "distance_m": _distance_m(a),
+        "min_clearance_m": _json_float(float(np.min(_min_clearance(a)))),
+        "intimate_s": _count_s(a, d_prox < INTIMATE_M),
+        "personal_s": _count_s(a, (d_prox >= INTIMATE_M) & (d_prox < PERSONAL_M)),
+        "path_irregularity": _path_irregularity(a),
+        "mean_abs_jerk": _json_float(_mean_abs_jerk(a)),
+        "off_traversable_s": _count_s(a, a.off_trav),
+        "interventions": _tally([e[1] for e in counted]),
+        "collisions_by_kind": by_kind,
+        "interventions_by_reason": _tally([f"{e[1]}:{e[3]}" for e in counted]),
+    }
+
+
+# ---------------------------------------------------------------------------------------------- many runs
+
+
+def _stats(values: list[float]) -> dict[str, float | int | None]:
+    if not values:
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    v = np.asarray(values, dtype=np.float64)
+    return {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(np.min(v)),
+            "max": float(np.max(v)), "n": int(v.size)}
+
+
+def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Summarise the :func:`compute_metrics` dicts of several runs (e.g. seeds).
+
+    Args:
+        runs: one metrics dict per run.
+
+    Returns:
+        A JSON-serialisable dict with ``runs`` (count), ``successes``, ``success_rate``
+        (fraction in [0, 1]), ``collisions_total``; for each of :data:`NUMERIC_KEYS`
+        the stats ``{"mean", "std", "min", "max", "n"}`` over the runs where it is not
+        ``None`` (``std`` is the population deviation, ddof = 0; all ``None`` with
+        ``n = 0`` if no run has a value); and for each of :data:`COUNT_KEYS` the
+        counts summed over the runs (kinds in :data:`CONTACT_KINDS` order, other
+        names sorted).
+
+    Raises:
+        InputError: for an empty list, or a run without ``success``/``collisions``
+            or with a non-numeric value.
+    """
+    if isinstance(runs, Mapping) or not isinstance(runs, Sequence) or len(runs) == 0:
+        raise InputError("runs", "a non-empty list of metrics dicts", f"got {runs!r}")
+    for i, r in enumerate(runs):
+        if not isinstance(r, Mapping):
+            raise InputError(f"runs[{i}]", "a metrics dict", f"got {type(r).__name__}")
+        if not isinstance(r.get("success"), bool):
+            raise InputError(f"runs[{i}].success", "a bool", f"got {r.get('success')!r}")
+    out: dict[str, Any] = {"runs": len(runs)}
+    successes = sum(1 for r in runs if r["success"])
+    out["successes"] = successes
+    out["success_rate"] = successes / len(runs)
+    for key in NUMERIC_KEYS:
+        values: list[float] = []
+        for i, r in enumerate(runs):
+            v = r.get(key)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise InputError(f"runs[{i}].{key}", "a number or None", f"got {v!r}")
+            if not math.isnan(v):
+                values.append(float(v))
+        if key == "collisions":
+            if len(values) != len(runs):
+                raise InputError("runs[].collisions", "a count in every run", f"{len(values)} of {len(runs)}")
+            out["collisions_total"] = int(sum(values))
+        out[key] = _stats(values)
+    for key in COUNT_KEYS:
+        total: dict[str, int] = {}
+        for i, r in enumerate(runs):
+            counts = r.get(key) or {}
+            if not isinstance(counts, Mapping):
+                raise InputError(f"runs[{i}].{key}", "a dict of counts", f"got {counts!r}")
+            for name, n in counts.items():
+                total[str(name)] = total.get(str(name), 0) + int(n)
+        if key == "collisions_by_kind":
+            kinds = [k for k in CONTACT_KINDS if k in total] + sorted(k for k in total if k not in CONTACT_KINDS)
+            out[key] = {k: total[k] for k in kinds}
+        else:
+            out[key] = dict(sorted(total.items()))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- table
+
+
+def _fmt_value(v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "n/a" if math.isnan(v) else f"{float(v):.3f}"
+    return str(v)
+
+
+def _is_stats(v: Any) -> bool:
+    return isinstance(v, Mapping) and {"mean", "std", "min", "max", "n"} <= set(v)
+
+
+def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
+    """A readable, aligned text table of one run's metrics or of an :func:`aggregate`.
+
+    One row per metric with its value and unit. Counts by name (collisions by
+    kind, interventions) are indented rows under their metric. For an aggregate,
+    each numeric metric shows ``mean +/- std`` and ``[min, max]`` over the runs that
+    have it. ``n/a`` marks an undefined value.
+
+    Args:
+        metrics: a :func:`compute_metrics` or :func:`aggregate` dict.
+        title: optional first line.
+
+    Returns:
+        The table, lines joined by ``\\n`` (no trailing newline).
+    """
+    rows: list[tuple[str, str, str]] = []
+    for key, value in metrics.items():
+        unit = UNITS.get(key, "")
+        if _is_stats(value):
+            if value["n"] == 0:
+                text = "n/a"
+            else:
+                text = (f"{_fmt_value(value['mean'])} +/- {_fmt_value(value['std'])}  "
+                        f"[{_fmt_value(value['min'])}, {_fmt_value(value['max'])}]  n={value['n']}")
+            rows.append((key, text, unit))
+        elif isinstance(value, Mapping):
+            rows.append((key, str(sum(int(n) for n in value.values())) if value else "0", unit))
+            rows.extend((f"  {name}", _fmt_value(n), unit) for name, n in value.items())
+        else:
+            rows.append((key, _fmt_value(value), unit))
+    header = ("metric", "value", "unit")
+    w_name = max(len(r[0]) for r in [header, *rows])
+    w_value = max(len(r[1]) for r in [header, *rows])
+    lines = [title] if title else []
+    lines.append(f"{header[0]:<{w_name}}  {header[1]:>{w_value}}  {header[2]}")
+    lines.append("-" * (w_name + w_value + 4 + max(len(r[2]) for r in [header, *rows])))
+    lines.extend(f"{n:<{w_name}}  {v:>{w_value}}  {u}".rstrip() for n, v, u in rows)
+    return "\n".join(lines)

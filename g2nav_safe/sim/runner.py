@@ -1,0 +1,447 @@
+"""One closed-loop episode: the simulated world, its sensors, and the guarded control stack.
+
+:class:`Simulation` owns the world state (robot, crowd, sensors) and produces raw
+sensor data each control period (:class:`SensorFrame`: a LiDAR frame, camera boxes,
+odometry); :func:`ground_truth_tracks` stands in for the perception stage until it
+exists: it turns the people the LiDAR actually sees into tracked objects (robot
+frame) with sensor-like noise and the default score, and marks their points as
+registered. :func:`run_episode` wires both to a :class:`~g2nav_safe.pipeline.ControlStack`
+and records an :class:`~g2nav_safe.sim.metrics.EpisodeLog`.
+
+Clocks: one control period ``dt = 1 / control_rate_hz`` (10 Hz by default, the
+LiDAR's rate). In a period the stack sees the sensors at ``t``, its command acts
+on the robot over ``[t, t + dt)`` and the crowd moves over the same interval.
+
+Localisation: the goal is given in the world; the stack receives it in its
+drifting ``odom`` frame through the exact ``map -> odom`` correction (the
+simulator's stand-in for a localiser), so odometry noise acts as it does on the
+robot (noisy measured twist and pose) without the goal wandering away.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from g2nav_safe.config import StackSettings
+from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput
+from g2nav_safe.sim.camera import Camera, CameraBox, CameraSpec
+from g2nav_safe.sim.lidar import Lidar, LidarFrame, LidarSpec
+from g2nav_safe.sim.metrics import EpisodeLog, compute_metrics
+from g2nav_safe.sim.pedestrians import Crowd
+from g2nav_safe.sim.robot import OdometryNoise, SimRobot
+from g2nav_safe.sim.scenarios import ROBOT_HEIGHT_M, Scenario
+from g2nav_safe.sim.shapes import DynamicShapes
+from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TrackedObject, TraversableMask, Twist2D
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CrowdLike", "EpisodeResult", "RunOptions", "SensorFrame", "Simulation", "ground_truth_tracks",
+           "run_episode"]
+
+
+class CrowdLike(Protocol):
+    def step(self, dt_s: float, t_s: float, robot_xy: Any, robot_velocity_xy: Any, robot_radius_m: float) -> None: ...
+    def shapes(self, t_s: float) -> DynamicShapes: ...
+
+
+@dataclass(frozen=True)
+class TrackNoise:
+    """Noise of the ground-truth stand-in for perception.
+
+    Attributes:
+        position_m: position noise (std) [m].
+        velocity_mps: velocity noise (std) [m/s].
+        min_points: a person is tracked once the LiDAR returns this many points on them.
+        max_range_m: and they are within this range [m].
+    """
+
+    position_m: float = 0.05
+    velocity_mps: float = 0.1
+    min_points: int = 5
+    max_range_m: float = 15.0
+
+
+@dataclass
+class SensorFrame:
+    """Raw sensor data of one control period (robot frame unless named).
+
+    Attributes:
+        time_s: acquisition time [s].
+        lidar: the LiDAR frame (points in the robot frame, ground-truth hit ids).
+        boxes: camera boxes (empty if the camera is off).
+        odom_pose: odometry pose (``odom`` frame).
+        measured: measured body twist.
+        shapes: the moving shapes at ``time_s`` (ground truth, world frame).
+    """
+
+    time_s: float
+    lidar: LidarFrame
+    boxes: tuple[CameraBox, ...]
+    odom_pose: Pose2D
+    measured: Twist2D
+    shapes: DynamicShapes
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run one episode.
+
+    Attributes:
+        seed: seeds the sensors, the odometry and the perception stand-in.
+        lidar: LiDAR model.
+        camera: camera model, or ``None`` to skip the camera (boxes are not used by
+            the stack until the perception stage lands; off by default for speed).
+        odometry_noise: odometry noise, or ``None`` for perfect odometry.
+        track_noise: noise of the perception stand-in.
+        snapshot_time_s: when to keep a costmap for the picture [s].
+        record_frames: keep per-step state for an animation.
+        progress: show a progress bar.
+        robot_height_m: the robot body's height band top for contact checks [m].
+        max_time_s: stop earlier than the scenario's time limit (``None``: its limit).
+    """
+
+    seed: int = 0
+    lidar: LidarSpec = field(default_factory=LidarSpec)
+    camera: CameraSpec | None = None
+    odometry_noise: OdometryNoise | None = field(default_factory=OdometryNoise)
+    track_noise: TrackNoise = field(default_factory=TrackNoise)
+    snapshot_time_s: float | None = None
+    record_frames: bool = False
+    progress: bool = False
+    robot_height_m: float = ROBOT_HEIGHT_M
+    max_time_s: float | None = None
+
+
+def _make_crowd(sc: Scenario, rng: np.random.Generator) -> CrowdLike:
+    crowds: list[CrowdLike] = []
+    if sc.agents:
+        crowds.append(Crowd(sc.agents, sc.world, rng=rng))
+    if sc.replay is not None:
+        from g2nav_safe.sim.replay import ReplayCrowd, busiest_time, list_replay_scenes, load_trajectories
+
+        scenes = list_replay_scenes()
+        traj = load_trajectories(scenes[sc.replay.scene])
+        t0 = sc.replay.t0_s if sc.replay.t0_s is not None else busiest_time(traj)
+        crowds.append(ReplayCrowd(traj, t0_s=t0, offset_xy=sc.replay.offset_xy, rotation_rad=sc.replay.rotation_rad,
+                                  max_agents=sc.replay.max_agents))
+    if len(crowds) == 1:
+        return crowds[0]
+    return _Crowds(crowds)
+
+
+class _Crowds:
+    """Several crowds moving side by side (owners renumbered so they stay unique)."""
+
+    def __init__(self, crowds: list[CrowdLike]) -> None:
+        self.crowds = crowds
+
+    def step(self, dt_s: float, t_s: float, robot_xy: Any, robot_velocity_xy: Any, robot_radius_m: float) -> None:
+        for c in self.crowds:
+            c.step(dt_s, t_s, robot_xy, robot_velocity_xy, robot_radius_m)
+
+    def shapes(self, t_s: float) -> DynamicShapes:
+        parts, base = [], 0
+        for c in self.crowds:
+            s = c.shapes(t_s)
+            if len(s):
+                parts.append(DynamicShapes(s.xy, s.radius_m, s.z_m, s.velocity_xy, s.kind, s.label, s.owner + base))
+                base += int(s.owner.max()) + 1
+            else:
+                base += 100000
+        return DynamicShapes.concat(parts)
+
+
+class Simulation:
+    """World state and sensors of one scenario.
+
+    Args:
+        scenario: what to simulate.
+        settings: the robot's limits and footprint come from ``settings.robot``.
+        options: sensors, noise and seed.
+    """
+
+    def __init__(self, scenario: Scenario, settings: StackSettings, options: RunOptions) -> None:
+        self.scenario = scenario
+        self.options = options
+        seq = np.random.SeedSequence([int(options.seed), 0x6E6176])
+        r_crowd, r_lidar, r_cam, r_odom, r_track = (np.random.default_rng(s) for s in seq.spawn(5))
+        self.robot = SimRobot(settings.robot, scenario.start, r_odom, options.odometry_noise)
+        self.crowd = _make_crowd(scenario, r_crowd)
+        self.lidar = Lidar(options.lidar, r_lidar)
+        spec = options.camera
+        if spec is not None and scenario.camera_wrong_depth_prob > 0.0 and spec.wrong_depth_prob == 0.0:
+            import dataclasses
+
+            spec = dataclasses.replace(spec, wrong_depth_prob=scenario.camera_wrong_depth_prob)
+        self.camera = Camera(spec, r_cam) if spec is not None else None
+        self.track_rng = r_track
+        self.time_s = 0.0
+        self._shapes = self.crowd.shapes(0.0)
+
+    @property
+    def shapes(self) -> DynamicShapes:
+        """The moving shapes now (world frame)."""
+        return self._shapes
+
+    def sense(self, timings: dict[str, float] | None = None) -> SensorFrame:
+        """Sensor data at the current time."""
+        t0 = time.perf_counter()
+        frame = self.lidar.scan(self.scenario.world, self.robot.pose, self._shapes)
+        t1 = time.perf_counter()
+        boxes = self.camera.observe(self.scenario.world, self.robot.pose, self._shapes) if self.camera else ()
+        t2 = time.perf_counter()
+        if timings is not None:
+            timings["lidar"] = timings.get("lidar", 0.0) + t1 - t0
+            timings["camera"] = timings.get("camera", 0.0) + t2 - t1
+        odom, measured = self.robot.odometry()
+        return SensorFrame(self.time_s, frame, tuple(boxes), odom, measured, self._shapes)
+
+    def advance(self, command: Twist2D, dt_s: float, timings: dict[str, float] | None = None) -> None:
+        """Apply ``command`` to the robot and move the crowd over one period."""
+        t0 = time.perf_counter()
+        # the crowd reacts to the robot as it is at the start of the period
+        xy, vel = self.robot.pose.xy, self.robot.velocity_xy
+        self.robot.step(command, dt_s)
+        t1 = time.perf_counter()
+        self.crowd.step(dt_s, self.time_s, xy, vel, self.robot.radius_m)
+        self.time_s += dt_s
+        self._shapes = self.crowd.shapes(self.time_s)
+        t2 = time.perf_counter()
+        if timings is not None:
+            timings["robot"] = timings.get("robot", 0.0) + t1 - t0
+            timings["crowd"] = timings.get("crowd", 0.0) + t2 - t1
+
+    def traversable_mask(self, size_m: float, resolution_m: float) -> TraversableMask | None:
+        """Ground-truth traversable ground around the robot (robot frame), or ``None`` if all is."""
+        if not has_untraversable(self.scenario.world):
+            return None
+        return self.scenario.world.traversable_mask(self.robot.pose, size_m, resolution_m)
+
+
+def has_untraversable(world: Any) -> bool:
+    """Whether any ground of ``world`` is not traversable (else no mask is needed)."""
+    from g2nav_safe.sim.world import REGION_TRAVERSABLE
+
+    kinds = [r.kind for r in world.regions] + [world.default_ground]
+    return not all(REGION_TRAVERSABLE[k] for k in kinds)
+
+
+def ground_truth_tracks(frame: SensorFrame, pose: Pose2D, noise: TrackNoise, rng: np.random.Generator
+                        ) -> tuple[tuple[TrackedObject, ...], np.ndarray]:
+    """Tracked people and the registered-point mask, from what the LiDAR saw.
+
+    A person is tracked when at least ``noise.min_points`` LiDAR points hit them within
+    ``noise.max_range_m``; their position and velocity (robot frame) get Gaussian
+    noise; the score is left unset (the default score until social context exists).
+    Bags and other carried objects are not tracked: their points stay unregistered.
+    """
+    shapes = frame.shapes
+    hit = frame.lidar.hit
+    person = np.array([k == "person" for k in shapes.kind], dtype=bool)
+    counts = np.bincount(hit[hit >= 0], minlength=len(shapes)) if len(shapes) else np.zeros(0, dtype=np.int64)
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    rot = np.array([[c, s], [-s, c]])  # world -> robot rotation
+    objects: list[TrackedObject] = []
+    tracked = np.zeros(len(shapes), dtype=bool)
+    for i in np.flatnonzero(person & (counts >= noise.min_points)):
+        rel = rot @ (shapes.xy[i] - pose.xy)
+        if float(np.hypot(*rel)) > noise.max_range_m:
+            continue
+        e = rng.standard_normal(4)
+        p = rel + noise.position_m * e[:2]
+        v = rot @ shapes.velocity_xy[i] + noise.velocity_mps * e[2:]
+        objects.append(TrackedObject(int(shapes.owner[i]), p, v, float(shapes.radius_m[i]), None, shapes.label[i]))
+        tracked[i] = True
+    registered = np.zeros(len(hit), dtype=bool)
+    if tracked.any():
+        ok = hit >= 0
+        registered[ok] = tracked[hit[ok]]
+    return tuple(objects), registered
+
+
+@dataclass
+class Frame_:
+    """What an animation frame shows (world frame)."""
+
+    time_s: float
+    pose: Pose2D
+    shapes: DynamicShapes
+    points_xy: np.ndarray
+    action: str
+
+
+@dataclass
+class EpisodeResult:
+    """Everything one episode produced.
+
+    Attributes:
+        scenario: the scenario run.
+        metrics: :func:`g2nav_safe.sim.metrics.compute_metrics` of the log.
+        log: the per-step record.
+        people_xy: per agent (owner id) its positions over time, NaN where absent ``(K, 2)``.
+        people_kind: per owner id, ``"person"``.
+        snapshot: the costmap kept for the picture, and the world pose it was built at.
+        frames: per-step animation state (if recorded).
+        timings_s: wall time per phase over the whole episode [s].
+        wall_time_s: wall time of the whole episode [s].
+        cycle_ms: per-cycle wall time of the control stack [ms].
+        planner: planner the stack was built with.
+        guards: guard stages that ran.
+    """
+
+    scenario: Scenario
+    metrics: dict[str, Any]
+    log: EpisodeLog
+    people_xy: dict[int, np.ndarray]
+    snapshot: tuple[CostmapGrid, Pose2D] | None
+    frames: list[Frame_]
+    timings_s: dict[str, float]
+    wall_time_s: float
+    cycle_ms: np.ndarray
+    planner: str
+    guards: tuple[str, ...]
+    intervention_xy: np.ndarray
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time over wall time."""
+        return float(self.log.t_s[-1] / self.wall_time_s) if len(self.log.t_s) and self.wall_time_s > 0 else 0.0
+
+
+def _clearances(world: Any, shapes: DynamicShapes, xy: np.ndarray, radius: float, height: float
+                ) -> tuple[float, float, float, float]:
+    static = float(world.clearance(xy.reshape(1, 2), radius, (0.0, height))[0])
+    people = objects = centre = math.inf
+    if len(shapes):
+        d = np.hypot(shapes.xy[:, 0] - xy[0], shapes.xy[:, 1] - xy[1])
+        gap = d - shapes.radius_m - radius
+        # only shapes whose height band overlaps the robot's body can touch it
+        low = shapes.z_m[:, 0] < height
+        is_person = np.array([k == "person" for k in shapes.kind], dtype=bool)
+        if (is_person & low).any():
+            people = float(gap[is_person & low].min())
+            centre = float(d[is_person].min())
+        if (~is_person & low).any():
+            objects = float(gap[~is_person & low].min())
+    return static, people, objects, centre
+
+
+def run_episode(scenario: Scenario, settings: StackSettings | None = None, options: RunOptions | None = None,
+                audit: AuditSink | None = None) -> EpisodeResult:
+    """Run ``scenario`` in closed loop until the goal, the time limit, or the end of ``max_time_s``."""
+    settings = settings or StackSettings()
+    options = options or RunOptions()
+    wall0 = time.perf_counter()
+    sim = Simulation(scenario, settings, options)
+    stack = ControlStack(settings, audit=audit)
+    dt = stack.dt_s
+    limit = scenario.time_limit_s if options.max_time_s is None else min(options.max_time_s, scenario.time_limit_s)
+    steps = math.ceil(limit / dt - 1e-9)
+    goal_xy = np.array(scenario.goal_xy, dtype=float)
+    radius, height = sim.robot.radius_m, options.robot_height_m
+    cm = settings.costmap
+    timings: dict[str, float] = {}
+    rows: dict[str, list[Any]] = {k: [] for k in ("t", "xy", "th", "v", "cs", "cp", "co", "cc", "off")}
+    interventions: list[tuple[float, str, str, str]] = []
+    iv_xy: list[np.ndarray] = []
+    people: dict[int, list[tuple[int, np.ndarray]]] = {}
+    frames: list[Frame_] = []
+    cycle_ms: list[float] = []
+    snapshot = provisional = None
+    snap_t = options.snapshot_time_s
+
+    def record(k: int) -> None:
+        s = sim.shapes
+        p = sim.robot.pose
+        cs, cp, co, cc = _clearances(scenario.world, s, p.xy, radius, height)
+        rows["t"].append(sim.time_s)
+        rows["xy"].append(p.xy)
+        rows["th"].append(p.theta)
+        rows["v"].append(sim.robot.speed_mps)
+        rows["cs"].append(cs)
+        rows["cp"].append(cp)
+        rows["co"].append(co)
+        rows["cc"].append(cc)
+        rows["off"].append(not bool(scenario.world.traversable_at(p.xy.reshape(1, 2))[0]))
+        for j in np.flatnonzero(s.of_kind("person")) if len(s) else ():
+            people.setdefault(int(s.owner[j]), []).append((k, s.xy[j].copy()))
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=steps, desc=scenario.name, unit="cycle", disable=not options.progress, leave=False)
+    try:
+        for k in range(steps):
+            t = sim.time_s
+            frame = sim.sense(timings)
+            t0 = time.perf_counter()
+            objects, registered = ground_truth_tracks(frame, sim.robot.pose, options.track_noise, sim.track_rng)
+            trav = sim.traversable_mask(cm.size_m, cm.resolution_m)
+            goal_odom = sim.robot.world_to_odom(goal_xy)
+            t1 = time.perf_counter()
+            out = stack.step(CycleInput(
+                time_s=t, pose=frame.odom_pose, measured=frame.measured, odom_stamp_s=t,
+                goal=Pose2D(float(goal_odom[0]), float(goal_odom[1]), 0.0, Frame.ODOM),
+                points_xyz=frame.lidar.points_xyz, points_stamp_s=t, objects=objects,
+                registered_mask=registered, traversable=trav))
+            t2 = time.perf_counter()
+            timings["perception_stand_in"] = timings.get("perception_stand_in", 0.0) + t1 - t0
+            timings["stack"] = timings.get("stack", 0.0) + t2 - t1
+            for key, val in out.timings_s.items():
+                if key != "total":
+                    timings[f"stack.{key}"] = timings.get(f"stack.{key}", 0.0) + val
+            cycle_ms.append((t2 - t1) * 1e3)
+            if out.guard is not None and out.guard.action.name != "PASS":
+                interventions.append((t, out.guard.guard, out.guard.action.name, out.guard.reason.value))
+                iv_xy.append(sim.robot.pose.xy)
+            if out.costmap is not None and snapshot is None:
+                # the chosen moment; by default the first intervention, else t = 2 s
+                if snap_t is not None:
+                    if t >= snap_t:
+                        snapshot = (out.costmap, sim.robot.pose)
+                elif out.guard is not None and out.guard.action.name != "PASS":
+                    snapshot = (out.costmap, sim.robot.pose)
+                elif provisional is None and t >= 2.0:
+                    provisional = (out.costmap, sim.robot.pose)
+            if options.record_frames:
+                pts = frame.lidar.points_xyz
+                keep = pts[(pts[:, 2] > cm.min_height_m) & (pts[:, 2] < cm.max_height_m), :2][::8]
+                c, s_ = math.cos(sim.robot.pose.theta), math.sin(sim.robot.pose.theta)
+                world_pts = keep @ np.array([[c, s_], [-s_, c]]) + sim.robot.pose.xy
+                frames.append(Frame_(t, sim.robot.pose, sim.shapes, world_pts,
+                                     out.guard.action.name if out.guard is not None else "PASS"))
+            sim.advance(out.command, dt, timings)
+            record(k)
+            bar.update(1)
+            if float(np.hypot(*(sim.robot.pose.xy - goal_xy))) <= 0.5 or out.goal_reached:
+                break
+    finally:
+        bar.close()
+    if snapshot is None:
+        snapshot = provisional
+    t3 = time.perf_counter()
+    ep = EpisodeLog(
+        dt_s=dt, t_s=np.array(rows["t"]), robot_xy=np.array(rows["xy"]), robot_theta=np.array(rows["th"]),
+        robot_speed_mps=np.array(rows["v"]), robot_radius_m=radius,
+        clearance_static_m=np.array(rows["cs"]), clearance_people_m=np.array(rows["cp"]),
+        clearance_objects_m=np.array(rows["co"]), centre_dist_people_m=np.array(rows["cc"]),
+        off_traversable=np.array(rows["off"], dtype=bool), goal_xy=goal_xy, goal_tolerance_m=0.5,
+        time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy)
+    metrics = compute_metrics(ep)
+    timings["metrics"] = time.perf_counter() - t3
+    n = len(rows["t"])
+    people_xy: dict[int, np.ndarray] = {}
+    for owner, obs in people.items():
+        arr = np.full((n, 2), np.nan)
+        for k, xy in obs:
+            arr[k] = xy
+        people_xy[owner] = arr
+    wall = time.perf_counter() - wall0
+    return EpisodeResult(scenario, metrics, ep, people_xy, snapshot, frames, timings, wall,
+                         np.array(cycle_ms), settings.planner.name, tuple(settings.guards.stages),
+                         np.array(iv_xy).reshape(-1, 2))
