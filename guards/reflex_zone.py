@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -360,6 +360,22 @@ def _travel_frame(command: Twist2D, measured: Twist2D) -> _TravelFrame:
     return _TravelFrame(speed, False, heading, math.cos(heading), math.sin(heading), 1.0)
 
 
+def _planned_speed(traj: Any, horizon_s: float, max_speed_mps: float) -> float:
+    """Fastest planned speed within the horizon, at most ``max_speed_mps`` (0 if there is no usable plan)."""
+    if traj is None:
+        return 0.0
+    try:
+        times = np.asarray(traj.times_s, dtype=float)
+        speeds = np.abs(np.asarray(traj.speeds_mps, dtype=float))
+    except (AttributeError, TypeError, ValueError):
+        return 0.0
+    if times.shape != speeds.shape or not times.size:
+        return 0.0
+    sel = speeds[times <= horizon_s]
+    sel = sel[np.isfinite(sel)]
+    return float(min(sel.max(), max_speed_mps)) if sel.size else 0.0
+
+
 class _Scan(NamedTuple):
     n_zone: int
     n_near: int
@@ -410,7 +426,11 @@ class ReflexZoneGuard:
 
     Hold: after a trigger the guard keeps BRAKE (reason HOLDING) until the zone
     has been clear (no trigger) for ``release_delay_s``, measured from the first
-    clear frame's ``time_s``. A STOP for bad input in between restarts that clear
+    clear frame's ``time_s``. While holding, the zone (and the predicted-contact
+    check) uses at least the fastest speed the plan reaches within the horizon
+    (at most ``max_speed_mps``): a stopped robot's own zone is empty, and a
+    release that looked only at it would drive off into an object coming toward
+    it (a swinging bag, untracked, approaching head on). A STOP for bad input in between restarts that clear
     period. Time running backwards is refused (STOP TIME_WENT_BACKWARDS); call
     :meth:`reset` between runs.
 
@@ -502,6 +522,10 @@ class ReflexZoneGuard:
                     reg_mask = reg_mask[band]
 
         frame = _travel_frame(inp.command, inp.measured)
+        v_release = _planned_speed(inp.trajectory, s.horizon_s, self.robot.max_speed_mps) if self._holding else 0.0
+        if v_release > frame.speed:
+            # a held (stopped) robot's own zone is empty: check the motion it is about to make
+            frame = frame._replace(speed=v_release)
         omega_cmd = frame.turn_sign * float(inp.command.omega)
         omega_meas = frame.turn_sign * float(inp.measured.omega)
         scan = self._scan(as_points(pts_checked), reg_mask, table, frame, omega_cmd, omega_meas)
@@ -521,6 +545,7 @@ class ReflexZoneGuard:
             "omega_measured_used": float(inp.measured.omega),
             "reverse": int(frame.mirror),
             "travel_heading_rad": frame.heading_rad,
+            "v_release_check": v_release,
         }
         if n_hit >= s.min_points:
             reason = (Reason.NEAR_FIELD_INTRUSION if scan.n_near >= s.min_points

@@ -152,6 +152,8 @@ class AgentSpec:
         loop: after the last waypoint walk the list again (needs at least two waypoints).
         bag: a bag carried at the agent's side, or ``None``.
         label: semantic label of the person's shape.
+        pauses: scripted agents only: ``(waypoint index, seconds)`` pairs; the agent stands
+            still that long on reaching that waypoint (a person who steps into the path and stops).
     """
 
     start: tuple[float, float]
@@ -166,6 +168,7 @@ class AgentSpec:
     loop: bool = False
     bag: BagSpec | None = None
     label: str = "person"
+    pauses: tuple[tuple[int, float], ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", finite_pair(self.start, "agent.start"))
@@ -188,6 +191,20 @@ class AgentSpec:
                              f"got {len(self.waypoints)}")
         if self.bag is not None and not isinstance(self.bag, BagSpec):
             raise InputError("agent.bag", "a BagSpec or None", type(self.bag).__name__)
+        pauses = []
+        for i, pause in enumerate(self.pauses):
+            try:
+                idx, dur = pause
+            except (TypeError, ValueError):
+                raise InputError(f"agent.pauses[{i}]", "a (waypoint index, seconds) pair", repr(pause)) from None
+            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(self.waypoints):
+                raise InputError(f"agent.pauses[{i}]", f"a waypoint index in [0, {len(self.waypoints) - 1}]",
+                                 repr(idx))
+            pauses.append((idx, check_number(dur, f"agent.pauses[{i}]", 0.0, 1e6)))
+        if pauses and (not self.scripted or self.loop):
+            raise InputError("agent.pauses", "pauses only on a scripted agent that does not loop",
+                             repr(self.pauses))
+        object.__setattr__(self, "pauses", tuple(sorted(pauses)))
 
 
 @dataclass(frozen=True)
@@ -267,11 +284,32 @@ class _ScriptedPaths:
         self.loop = np.array([s.loop for s in specs], dtype=bool)
         self.speed_mps = np.array([s.desired_speed_mps for s in specs], dtype=np.float64)
         self.start_time_s = np.array([s.start_time_s for s in specs], dtype=np.float64)
+        # pauses: arc length where each begins and its length, padded with zero-length pauses
+        n_p = max((len(s.pauses) for s in specs), default=0)
+        self.pause_at_m = np.zeros((n, n_p))
+        self.pause_s = np.zeros((n, n_p))
+        for i, s in enumerate(specs):
+            for k, (idx, dur) in enumerate(s.pauses):
+                self.pause_at_m[i, k] = polylines[i][1][idx + 1]
+                self.pause_s[i, k] = dur
+
+    def _walking_time(self, elapsed_s: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Elapsed time minus the time spent standing at pauses so far [s], and who stands now."""
+        if not self.pause_s.size:
+            return elapsed_s, np.zeros(len(elapsed_s), dtype=bool)
+        # pause k starts once the agent has walked to it and stood through the earlier ones
+        reach = self.pause_at_m / self.speed_mps[:, None] + np.cumsum(self.pause_s, axis=1) - self.pause_s
+        e = elapsed_s[:, None]
+        stood = np.clip(e - reach, 0.0, self.pause_s).sum(axis=1)
+        standing = ((e >= reach) & (e < reach + self.pause_s)).any(axis=1)
+        return elapsed_s - stood, standing
 
     def evaluate(self, t_s: float) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Positions [m], velocities [m/s] and "arrived" flags at time ``t_s`` [s]."""
-        moving = t_s >= self.start_time_s
-        s = self.speed_mps * np.maximum(t_s - self.start_time_s, 0.0)
+        elapsed = np.maximum(t_s - self.start_time_s, 0.0)
+        walking, standing = self._walking_time(elapsed)
+        moving = (t_s >= self.start_time_s) & ~standing
+        s = self.speed_mps * walking
         arrived = ~self.loop & (s >= self.total_m)
         wrap = self.loop & (s > self.first_m) & (self.cycle_m > 0.0)
         cycle = np.where(self.cycle_m > 0.0, self.cycle_m, 1.0)

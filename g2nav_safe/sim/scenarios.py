@@ -191,19 +191,22 @@ def doorway(rng: np.random.Generator, door_m: float = 1.4) -> Scenario:
                     _pose(0.0, 0.0), (10.0, 0.0), 45.0, params={"door_m": door_m})
 
 
-def step_in(rng: np.random.Generator) -> Scenario:
-    """A person steps out from behind a corner into the robot's path at a set time."""
+def step_in(rng: np.random.Generator, pause_s: float = 2.5) -> Scenario:
+    """A person steps out from behind a corner into the robot's path, stops there, then walks on."""
+    if not 0.0 <= pause_s <= 30.0:
+        raise ConfigError("step-in.pause_s", pause_s, "a time in [0, 30] s")
     # an occluding block right of the path; the person waits behind its far corner
     block = World.box(3.5, -3.5, 6.0, -0.9, label="block")
     walls = block + (Segment((-3.0, 3.0), (18.0, 3.0)),)
     x = 6.6 + float(rng.uniform(-0.15, 0.15))
-    speed = float(rng.uniform(0.8, 1.0))
-    # the robot reaches x - 1.3 m (at 1 m/s, 0.5 s to accelerate) when the person is at the path
-    t_step = (x - 1.3) + 0.5 - 2.0 / speed + float(rng.uniform(-0.2, 0.2))
-    agents = [AgentSpec(start=(x, -2.0), waypoints=((x, 2.5),), desired_speed_mps=speed, scripted=True,
-                        start_time_s=max(t_step, 0.0))]
+    speed = float(rng.uniform(1.0, 1.3))
+    # at full speed the robot is at x(t) = t - 0.5 s; the person reaches the path centre when
+    # the robot is about 1.2 m short of it: too late for a robot that does not brake for them
+    t_step = (x - 1.2) + 0.5 - 1.5 / speed + float(rng.uniform(-0.2, 0.2))
+    agents = [AgentSpec(start=(x, -1.5), waypoints=((x, 0.0), (x, 2.5)), desired_speed_mps=speed, scripted=True,
+                        start_time_s=max(t_step, 0.0), pauses=((0, float(pause_s)),))]
     return Scenario("step-in", "", World(walls, regions=(_floor(-3, -4, 18, 3),)), tuple(agents),
-                    _pose(0.0, 0.0), (14.0, 0.0), 40.0, params={"step_time_s": max(t_step, 0.0)})
+                    _pose(0.0, 0.0), (14.0, 0.0), 40.0, params={"step_time_s": max(t_step, 0.0), "pause_s": pause_s})
 
 
 def swinging_bag(rng: np.random.Generator) -> Scenario:
@@ -272,7 +275,7 @@ SCENARIOS: dict[str, tuple[str, _Builder]] = {
     "overtaking": ("slow walkers ahead to overtake, and a runner overtaking the robot close by", overtaking),
     "head-on-group": ("a group walking side by side toward the robot in a corridor", head_on_group),
     "doorway": ("a wall with a 1.4 m door; a person comes through it the other way", doorway),
-    "step-in": ("a person steps out from behind a corner into the robot's path", step_in),
+    "step-in": ("a person steps out from behind a corner into the robot's path and stops there", step_in),
     "swinging-bag": ("a person passes close by with a bag swinging toward the robot's path", swinging_bag),
     "protruding-pipe": ("a pipe sticks 0.3 m out of the wall at the robot's chest height by its path", protruding_pipe),
     "car-park": ("an L-shaped footpath round a car park the straight line would cut across", car_park),
