@@ -122,6 +122,8 @@ class CostmapSettings(_Validated):
     score_max: float = _num(5.0, 5.0, 5.0)
     trav_penalty: float = _num(3.0, 0.0, 1000.0)
     trav_ramp_m: float = _num(0.5, 0.0, 10.0, lo_open=True)
+    trav_margin_m: float = _num(0.3, 0.0, 5.0, doc="erode the traversable mask by this much, so the footprint "
+                                "(not only the centre) stays on traversable ground")
     reflex_cost_max: float = _num(8.0, 0.0, 1000.0)
     reflex_radius_m: float = _num(0.4, 0.0, 5.0)
     goal_metric: str = _choice(

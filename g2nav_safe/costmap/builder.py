@@ -164,7 +164,8 @@ class CostmapBuilder:
         self.footprint_cells: float = robot.footprint_radius_m / res
         self.reach_cells: float = (robot.footprint_radius_m + settings.inflation_radius_m) / res
         self._social = SocialLayer(settings, self.origin_xy, res, self.shape)
-        self._trav = TraversableLayer(self.xs, self.ys, res, settings.trav_penalty, settings.trav_ramp_m)
+        self._trav = TraversableLayer(self.xs, self.ys, res, settings.trav_penalty, settings.trav_ramp_m,
+                                      settings.trav_margin_m)
         self.last_dropped_points: int = 0
 
     def build(self, goal_xy: Any, points_xyz: Any = None, objects: Sequence[TrackedObject] = (),

@@ -17,6 +17,13 @@ the mask cell containing its centre (nearest cell). Costmap cells whose centre l
 outside the mask's extent count as traversable: unknown ground carries no penalty
 (LiDAR obstacles still do), so a narrow mask can never make the whole map expensive.
 A mask with no traversable cell on the grid gives ``trav_penalty`` everywhere.
+
+Margin: ``C_trav`` is about the robot's centre, but its footprint must stay on the
+ground too. With ``trav_margin_m > 0`` the mask is first eroded: a traversable cell
+whose centre lies within ``trav_margin_m`` of the region's boundary counts as outside, so the ramp starts that far inside the region (about the footprint radius
+keeps the whole body on the path). If erosion would leave no traversable cell on the
+grid (a path narrower than twice the margin), the uneroded mask is used: a
+slope toward the path beats a flat penalty everywhere.
 """
 
 from __future__ import annotations
@@ -89,8 +96,22 @@ def resample_mask(mask: TraversableMask, xs: FloatArray, ys: FloatArray) -> NDAr
     return out
 
 
+def erode(traversable: NDArray[np.bool_], resolution_m: float, margin_m: float) -> NDArray[np.bool_]:
+    """Traversable cells whose centre is at least ``margin_m`` from the region's boundary.
+
+    Returns the input unchanged if ``margin_m <= 0``, if all of it is traversable, or if
+    erosion would leave no traversable cell.
+    """
+    if margin_m <= 0.0 or traversable.all() or not traversable.any():
+        return traversable
+    # centre-to-centre distance to the nearest outside cell; the boundary lies half a cell nearer
+    d_in = distance_to_cells(~traversable, margin_m / resolution_m + 1.0) * resolution_m - 0.5 * resolution_m
+    eroded = traversable & (d_in >= margin_m - 1e-9)
+    return eroded if eroded.any() else traversable
+
+
 def traversable_cost(traversable: NDArray[np.bool_], resolution_m: float, penalty: float,
-                     ramp_m: float) -> FloatArray:
+                     ramp_m: float, margin_m: float = 0.0) -> FloatArray:
     """``C_trav`` from a traversable grid already in costmap geometry.
 
     Args:
@@ -98,11 +119,13 @@ def traversable_cost(traversable: NDArray[np.bool_], resolution_m: float, penalt
         resolution_m: cell size [m].
         penalty: ``trav_penalty``.
         ramp_m: ``trav_ramp_m`` [m].
+        margin_m: ``trav_margin_m`` [m]: erode the mask by this much first (see the module doc).
     """
     if traversable.all() or penalty == 0.0:
         return np.zeros(traversable.shape)
     if not traversable.any():
         return np.full(traversable.shape, float(penalty))
+    traversable = erode(traversable, resolution_m, margin_m)
     # beyond the ramp the cost saturates, so exact distances are needed only up to it
     d_out_m = distance_to_cells(traversable, ramp_m / resolution_m) * resolution_m
     return trav_cost(d_out_m, penalty, ramp_m)
@@ -118,15 +141,17 @@ class TraversableLayer:
         resolution_m: cell size [m].
         penalty: ``trav_penalty``.
         ramp_m: ``trav_ramp_m`` [m].
+        margin_m: ``trav_margin_m`` [m].
     """
 
     def __init__(self, xs: FloatArray, ys: FloatArray, resolution_m: float, penalty: float,
-                 ramp_m: float) -> None:
+                 ramp_m: float, margin_m: float = 0.0) -> None:
         self._xs = xs
         self._ys = ys
         self._res = resolution_m
         self._penalty = penalty
         self._ramp = ramp_m
+        self._margin = margin_m
         self._last_key: NDArray[np.bool_] | None = None
         self._last_cost: FloatArray | None = None
 
@@ -137,6 +162,6 @@ class TraversableLayer:
         resampled = resample_mask(mask, self._xs, self._ys)
         if self._last_key is None or self._last_cost is None or not np.array_equal(resampled, self._last_key):
             self._last_key = resampled
-            self._last_cost = traversable_cost(resampled, self._res, self._penalty, self._ramp)
+            self._last_cost = traversable_cost(resampled, self._res, self._penalty, self._ramp, self._margin)
         # a copy: callers own the returned layer and may edit it without poisoning the cache
         return self._last_cost.copy()

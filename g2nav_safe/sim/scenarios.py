@@ -238,9 +238,11 @@ def car_park(rng: np.random.Generator) -> Scenario:
                Region(((-3.0, 1.2), (9.8, 1.2), (9.8, 13.0), (-3.0, 13.0)), "car-park"))
     cars = tuple(Post((float(cx), float(cy)), 0.9, z_max_m=1.5, label="car")
                  for cx, cy in ((2.0, 9.0), (5.5, 11.0)))
-    # a few people on the path, walking the other way
-    agents = [_walk((11.0 + rng.uniform(-0.3, 0.3), 12.0), (0.0, rng.uniform(-0.5, 0.5)),
-                    desired_speed_mps=float(rng.uniform(1.0, 1.2)), start_time_s=float(rng.uniform(0.0, 4.0)))]
+    # a person on the path walking the other way, round the corner as the path goes
+    lane = float(rng.uniform(-0.5, 0.5))
+    agents = [AgentSpec(start=(float(11.0 + rng.uniform(-0.3, 0.3)), 12.5), waypoints=((11.0 + lane, 0.0 + lane),
+                                                                                        (-2.0, lane)),
+                        desired_speed_mps=float(rng.uniform(1.0, 1.2)), start_time_s=float(rng.uniform(0.0, 4.0)))]
     world = World(posts=cars, regions=regions, default_ground="grass")
     return Scenario("car-park", "", world, tuple(agents), _pose(0.0, 0.0), (11.0, 11.0), 50.0)
 

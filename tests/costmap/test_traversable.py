@@ -16,7 +16,8 @@ from g2nav_safe.costmap.traversable import TraversableLayer, resample_mask, trav
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import TraversableMask
 
-SETTINGS = CostmapSettings(size_m=8.0, resolution_m=0.1, trav_penalty=3.0, trav_ramp_m=0.5)
+# margin 0: these tests pin the ramp itself; the margin has its own tests below
+SETTINGS = CostmapSettings(size_m=8.0, resolution_m=0.1, trav_penalty=3.0, trav_ramp_m=0.5, trav_margin_m=0.0)
 
 
 def builder(settings: CostmapSettings = SETTINGS) -> CostmapBuilder:
@@ -141,3 +142,39 @@ def test_trav_layer_is_within_bounds_and_zero_on_traversable_cells(mask, res, ox
     assert (trav[resampled] == 0.0).all()
     if penalty > 0:
         assert (trav[~resampled] > 0.0).all()
+
+
+# ---------------------------------------------------------------- margin (footprint on the ground)
+
+
+def test_margin_moves_the_ramp_inside_the_region_by_the_margin():
+    from dataclasses import replace
+
+    b = builder(replace(SETTINGS, trav_margin_m=0.3))
+    m = corridor(b, half_width_cells=10)  # 2 m wide: rows mid-10 .. mid+9
+    trav = b.build((1.0, 0.0), traversable=same_geometry_mask(b, m)).layers["trav"]
+    mid = b.shape[0] // 2
+    # the corridor edge is at row mid+9.5; cells whose centre is >= 0.3 m inside it cost 0
+    assert trav[mid, 10] == 0.0 and trav[mid + 6, 10] == 0.0
+    # the last three rows inside are within 0.3 m of the edge and now pay, rising outward
+    assert 0.0 < trav[mid + 7, 10] < trav[mid + 8, 10] < trav[mid + 9, 10] < 3.0
+    assert trav[mid + 9 + 6, 10] == 3.0
+
+
+def test_margin_wider_than_half_the_path_falls_back_to_the_plain_mask():
+    from dataclasses import replace
+
+    b = builder(replace(SETTINGS, trav_margin_m=1.0))
+    m = corridor(b, half_width_cells=3)  # 0.7 m wide: erosion by 1 m would remove it all
+    trav = b.build((1.0, 0.0), traversable=same_geometry_mask(b, m)).layers["trav"]
+    assert (trav[m] == 0.0).all()
+    assert trav.max() == 3.0
+
+
+def test_erode_keeps_cells_at_least_the_margin_from_the_edge():
+    from g2nav_safe.costmap.traversable import erode
+
+    m = np.zeros((1, 21), bool)
+    m[0, 5:16] = True  # cells 5..15 traversable, edges at 4.5 and 15.5 cells
+    e = erode(m, 0.1, 0.2)  # keep centres >= 2 cells from an edge: 6.5 .. 13.5
+    assert np.flatnonzero(e[0]).tolist() == list(range(7, 14))
