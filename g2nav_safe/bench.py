@@ -146,6 +146,26 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     cases.append(("full cycle (costmap+plan+guards+pursuit), 20k pts, 30 agents", cycle, 15e-3, None,
                   max(10, runs // 4)))
 
+    # simulator parts, on the corridor the episode figure uses
+    from g2nav_safe.sim.lidar import Lidar, LidarSpec
+    from g2nav_safe.sim.pedestrians import Crowd
+    from g2nav_safe.sim.scenarios import build_scenario
+    from g2nav_safe.types import Frame
+
+    corridor = build_scenario("corridor", 0)
+    sim_crowd = Crowd(corridor.agents, corridor.world, rng=np.random.default_rng(0))
+    sim_lidar = Lidar(LidarSpec(), np.random.default_rng(0))
+    shapes = sim_crowd.shapes(0.0)
+    sim_state = {"t": 0.0}
+
+    def crowd_step():
+        sim_crowd.step(0.1, sim_state["t"], np.array([0.0, 0.0]), np.array([1.0, 0.0]), 0.35)
+        sim_state["t"] += 0.1
+    cases.append(("sim: LiDAR scan, 20k rays, corridor with 50 people",
+                  lambda: sim_lidar.scan(corridor.world, Pose2D(5.0, 0.0, 0.0, Frame.ODOM), shapes), 3e-3, None,
+                  max(10, runs // 4)))
+    cases.append(("sim: crowd step 0.1 s, 50 people, corridor walls", crowd_step, 0.3e-3, None, max(10, runs // 2)))
+
     results: list[Figure] = []
     ref = None
     it = tqdm(cases, desc="bench", disable=not progress, leave=False)
@@ -158,6 +178,62 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
         p90 = float(np.percentile(ts, 90))
         results.append(Figure(name, med, p90, n, target, med / ref, ratio_target))
     return results
+
+
+@dataclass(frozen=True)
+class EpisodeFigure:
+    """Speed of one closed-loop simulator episode.
+
+    Attributes:
+        scenario: scenario name and size.
+        simulated_s: simulated time [s].
+        wall_s: wall time [s].
+        target_factor: required simulated/wall ratio.
+        phases_s: wall time per phase [s] (simulator parts and the stack's stages).
+        metrics: the episode's metrics (to show the run was a real one).
+    """
+
+    scenario: str
+    simulated_s: float
+    wall_s: float
+    target_factor: float
+    phases_s: dict[str, float]
+    metrics: dict[str, Any]
+
+    @property
+    def factor(self) -> float:
+        return self.simulated_s / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.factor >= self.target_factor
+
+
+def run_episode_bench(quick: bool = False, progress: bool = False) -> EpisodeFigure:
+    """One ``corridor`` episode (60 m, 50 people, full stack): simulated over wall time."""
+    from g2nav_safe.sim.runner import RunOptions, run_episode
+    from g2nav_safe.sim.scenarios import build_scenario
+
+    sc = build_scenario("corridor", 0, length_m=60.0, pedestrians=50)
+    res = run_episode(sc, StackSettings(), RunOptions(seed=0, progress=progress,
+                                                       max_time_s=15.0 if quick else None))
+    return EpisodeFigure(f"corridor 60 m, 50 people, seed 0{' (first 15 s)' if quick else ''}",
+                         float(res.log.t_s[-1]), res.wall_time_s, 10.0, dict(res.timings_s), res.metrics)
+
+
+def format_episode(fig: EpisodeFigure) -> str:
+    lines = [f"episode: {fig.scenario}: simulated {fig.simulated_s:.1f} s in {fig.wall_s:.2f} s wall = "
+             f"{fig.factor:.1f}x real time (target >= {fig.target_factor:g}x) {'yes' if fig.ok else 'NO'}",
+             f"  success={fig.metrics.get('success')} collisions={fig.metrics.get('collisions')}",
+             "  where the time goes (share of wall time):"]
+    top = {k: v for k, v in fig.phases_s.items() if not k.startswith("stack.")}
+    for k, v in sorted(top.items(), key=lambda kv: -kv[1]):
+        lines.append(f"    {k:24s} {v:7.3f} s {100.0 * v / fig.wall_s:5.1f}%")
+        if k == "stack":
+            for sk, sv in sorted(((k2, v2) for k2, v2 in fig.phases_s.items() if k2.startswith("stack.")),
+                                 key=lambda kv: -kv[1]):
+                lines.append(f"      {sk[6:]:22s} {sv:7.3f} s {100.0 * sv / fig.wall_s:5.1f}%")
+    return "\n".join(lines)
 
 
 def format_table(figs: list[Figure]) -> str:
@@ -178,16 +254,21 @@ def _fmt(s: float) -> str:
     return f"{s * 1e6:.1f} us" if s < 1e-3 else f"{s * 1e3:.2f} ms"
 
 
-def to_json(figs: list[Figure]) -> dict[str, Any]:
-    return {
+def to_json(figs: list[Figure], episode: EpisodeFigure | None = None) -> dict[str, Any]:
+    out: dict[str, Any] = {
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                     "numpy": np.__version__},
         "figures": [{"name": f.name, "median_s": f.median_s, "p90_s": f.p90_s, "runs": f.runs,
                      "target_s": f.target_s, "ratio_to_copy": f.ratio_to_copy,
                      "ratio_target": f.ratio_target, "ok": f.ok} for f in figs],
     }
+    if episode is not None:
+        out["episode"] = {"scenario": episode.scenario, "simulated_s": episode.simulated_s, "wall_s": episode.wall_s,
+                          "realtime_factor": episode.factor, "target_factor": episode.target_factor,
+                          "ok": episode.ok, "phases_s": episode.phases_s}
+    return out
 
 
-def write_json(figs: list[Figure], path: str) -> None:
+def write_json(figs: list[Figure], path: str, episode: EpisodeFigure | None = None) -> None:
     with open(path, "w") as fh:
-        json.dump(to_json(figs), fh, indent=2)
+        json.dump(to_json(figs, episode), fh, indent=2)

@@ -146,11 +146,15 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from g2nav_safe.bench import format_table, run_bench, write_json
+    from g2nav_safe.bench import format_episode, format_table, run_bench, run_episode_bench, write_json
 
     figs = run_bench(runs=args.runs, quick=args.quick, progress=sys.stderr.isatty())
     print(format_table(figs))
-    write_json(figs, args.json)
+    episode = None
+    if not args.no_episode:
+        episode = run_episode_bench(quick=args.quick, progress=sys.stderr.isatty())
+        print(format_episode(episode))
+    write_json(figs, args.json, episode)
     print(f"results written to {args.json}")
     return 0
 
@@ -224,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=200, help="timed batches per figure")
     b.add_argument("--quick", action="store_true", help="few repeats (a smoke check, not a measurement)")
     b.add_argument("--json", default="bench.json", help="where to write the results")
+    b.add_argument("--no-episode", action="store_true", help="skip the closed-loop corridor episode")
     b.set_defaults(func=_cmd_bench)
 
     a = sub.add_parser("audit", help="summarise or verify an audit log")

@@ -294,6 +294,74 @@ def test_others_avoid_a_scripted_agent_crossing_their_path():
     assert gap > 0.4 and dev > 0.3  # the walker gives way
 
 
+def scripted_walk(pauses=(), waypoints=((4.0, 0.0), (4.0, 3.0)), duration_s=14.0):
+    """A scripted agent from the origin at 1 m/s: times, positions, velocities and active flags after each step."""
+    spec = AgentSpec(start=(0.0, 0.0), waypoints=waypoints, desired_speed_mps=1.0, scripted=True, pauses=pauses)
+    pos, vel, act = run(Crowd([spec]), duration_s)
+    return (np.arange(len(pos)) + 1) * DT_S, pos[:, 0], vel[:, 0], act[:, 0]
+
+
+def arrival_time(times, active):
+    """Time of the first state at which the agent is gone."""
+    assert not active.all()
+    return times[np.argmin(active)]
+
+
+def test_scripted_pause_stands_at_its_waypoint_then_walks_on_and_arrives_later():
+    times, pos, vel, act = scripted_walk(pauses=((0, 2.0),))
+    t_ref, pos_ref, _, act_ref = scripted_walk()
+    # 4 m to waypoint 0 at 1 m/s: standing, active, with zero velocity from t = 4 s to t = 6 s
+    standing = act & np.all(vel == 0.0, axis=1)
+    assert standing.sum() == 20  # 2 s at 10 Hz
+    assert times[standing].min() == pytest.approx(4.0) and times[standing].max() == pytest.approx(5.9)
+    assert np.allclose(pos[standing], [4.0, 0.0], atol=1e-9)
+    # the same as without the pause before it, and 2 s behind it afterwards
+    before = times < 4.0 - 1e-9
+    assert np.allclose(pos[before], pos_ref[before], atol=1e-9)
+    after = np.flatnonzero((times > 6.0 + 1e-9) & act)
+    assert after.size > 20
+    assert np.allclose(pos[after], pos_ref[after - 20], atol=1e-9)
+    assert np.allclose(np.hypot(*vel[after].T), 1.0)
+    assert arrival_time(times, act) - arrival_time(t_ref, act_ref) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("pauses, stands", [
+    (((0, 1.0), (1, 1.5)), [(4.0, 5.0), (8.0, 9.5)]),      # at waypoint 0 (4 m) and waypoint 1 (7 m + 1 s)
+    (((1, 1.5), (0, 1.0)), [(4.0, 5.0), (8.0, 9.5)]),      # given in any order
+    (((0, 1.0), (0, 1.5)), [(4.0, 6.5)]),                  # two pauses at one waypoint: one long stop
+])
+def test_two_pauses_add_up(pauses, stands):
+    waypoints = ((4.0, 0.0), (4.0, 3.0), (1.0, 3.0))
+    times, _, vel, act = scripted_walk(pauses=pauses, waypoints=waypoints)
+    t_ref, _, _, act_ref = scripted_walk(waypoints=waypoints)
+    assert arrival_time(times, act) - arrival_time(t_ref, act_ref) == pytest.approx(2.5)
+    standing = act & np.all(vel == 0.0, axis=1)
+    expected = np.zeros_like(standing)
+    for t_from, t_to in stands:
+        expected |= (times > t_from - 1e-6) & (times < t_to - 1e-6)
+    assert np.array_equal(standing, expected)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"pauses": ((2, 1.0),)}, "agent.pauses[0]"),                        # only waypoints 0 and 1
+    ({"pauses": ((-1, 1.0),)}, "agent.pauses[0]"),
+    ({"pauses": ((0, 1.0), (5, 1.0))}, "agent.pauses[1]"),
+    ({"pauses": ((0.5, 1.0),)}, "agent.pauses[0]"),                      # not an index
+    ({"pauses": ((True, 1.0),)}, "agent.pauses[0]"),
+    ({"pauses": ((0, -1.0),)}, "agent.pauses[0]"),                       # negative duration
+    ({"pauses": ((0, math.nan),)}, "agent.pauses[0]"),
+    ({"pauses": ((0,),)}, "agent.pauses[0]"),                            # not a pair
+    ({"pauses": ((0, 1.0),), "scripted": False}, "agent.pauses"),        # a force-driven agent
+    ({"pauses": ((0, 1.0),), "loop": True}, "agent.pauses"),             # a looping scripted agent
+])
+def test_invalid_pauses_are_rejected_naming_agent_pauses(kwargs, field):
+    args = {"start": (0.0, 0.0), "waypoints": ((1.0, 0.0), (2.0, 0.0)), "scripted": True}
+    args.update(kwargs)
+    with pytest.raises(InputError) as info:
+        AgentSpec(**args)
+    assert info.value.field == field
+
+
 # ------------------------------------------------------------------ shapes and bags
 def test_shapes_list_active_persons_then_their_bags():
     specs = [AgentSpec(start=(0.0, 0.0), waypoints=((20.0, 0.0),), bag=BagSpec(side="right")),
