@@ -74,7 +74,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from g2nav_safe.config import load_settings
-    from g2nav_safe.sim.metrics import format_metrics_table
+    from g2nav_safe.errors import ConfigError
+    from g2nav_safe.sim.metrics import aggregate, format_metrics_table
     from g2nav_safe.sim.runner import RunOptions, run_episode
     from g2nav_safe.sim.scenarios import build_scenario, load_scenario_file, replay_scenario
     from guards.audit import AuditLog
@@ -89,20 +90,47 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if changes:
         settings = dataclasses.replace(settings, **changes)
     make_chain(settings)  # refuse an unavailable guard before simulating anything
-    if args.replay:
-        scenario = replay_scenario(args.replay, seed=args.seed)
-    elif args.scenario_file:
-        scenario = load_scenario_file(args.scenario_file, seed=args.seed)
-    else:
+    def build(seed: int):
+        if args.replay:
+            return replay_scenario(args.replay, seed=seed)
+        if args.scenario_file:
+            return load_scenario_file(args.scenario_file, seed=seed)
         params = {}
         if args.length_m is not None:
             params["length_m"] = args.length_m
         if args.pedestrians is not None:
             params["pedestrians"] = args.pedestrians
-        scenario = build_scenario(args.scenario, seed=args.seed, **params)
+        return build_scenario(args.scenario, seed=seed, **params)
+
+    if args.seeds < 1:
+        raise ConfigError("--seeds", args.seeds, "an integer >= 1")
+    scenario = build(args.seed)
     render = args.render or ""
+    progress = sys.stderr.isatty() and not args.quiet
+    header = f"planner {settings.planner.name}, guards {','.join(settings.guards.stages)}"
+    if args.seeds > 1:
+        from tqdm import tqdm
+
+        if args.audit or render:
+            raise ConfigError("--seeds", args.seeds, "1 when --audit or --render is given (one episode)")
+        seeds = list(range(args.seed, args.seed + args.seeds))
+        runs, wall, sim_t = [], 0.0, 0.0
+        for seed in tqdm(seeds, desc=scenario.name, unit="episode", disable=not progress):
+            res = run_episode(build(seed), settings, RunOptions(seed=seed))
+            runs.append(res.metrics)
+            wall += res.wall_time_s
+            sim_t += float(res.log.t_s[-1])
+        agg = aggregate(runs)
+        print(format_metrics_table(agg, title=f"{scenario.name} (seeds {seeds[0]}..{seeds[-1]}, {header})"))
+        print(f"simulated {sim_t:.1f} s in {wall:.1f} s wall ({sim_t / wall:.1f}x real time)")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump({"scenario": scenario.name, "seeds": seeds, "planner": settings.planner.name,
+                           "guards": list(settings.guards.stages), "aggregate": agg, "runs": runs}, fh, indent=2)
+            print(f"metrics written to {args.json}")
+        return 0
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
-                         snapshot_time_s=args.snapshot_s, progress=sys.stderr.isatty() and not args.quiet)
+                         snapshot_time_s=args.snapshot_s, progress=progress)
     audit = AuditLog(args.audit) if args.audit else None
     try:
         res = run_episode(scenario, settings, options, audit=audit)
@@ -110,9 +138,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if audit is not None:
             audit.close()
     m = res.metrics
-    title = (f"{scenario.name} (seed {args.seed}, planner {settings.planner.name}, "
-             f"guards {','.join(settings.guards.stages)})")
-    print(format_metrics_table(m, title=title))
+    print(format_metrics_table(m, title=f"{scenario.name} (seed {args.seed}, {header})"))
     print(f"simulated {res.log.t_s[-1]:.1f} s in {res.wall_time_s:.1f} s wall ({res.realtime_factor:.1f}x real time)")
     if args.json:
         with open(args.json, "w") as fh:
@@ -202,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--planner", choices=["casadi", "gradient", "straight"], help="planner (default: settings)")
     r.add_argument("--guards", help="reflex,cbf | reflex | cbf | none (default: settings; the input check always runs)")
     r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors")
+    r.add_argument("--seeds", type=int, default=1, help="run this many seeds from --seed on and aggregate")
     r.add_argument("--config", help="YAML settings file")
     r.add_argument("--json", help="write the metrics as JSON")
     r.add_argument("--audit", help="write the audit log (JSON lines)")

@@ -426,11 +426,14 @@ class ReflexZoneGuard:
 
     Hold: after a trigger the guard keeps BRAKE (reason HOLDING) until the zone
     has been clear (no trigger) for ``release_delay_s``, measured from the first
-    clear frame's ``time_s``. While holding, the zone (and the predicted-contact
-    check) uses at least the fastest speed the plan reaches within the horizon
-    (at most ``max_speed_mps``): a stopped robot's own zone is empty, and a
-    release that looked only at it would drive off into an object coming toward
-    it (a swinging bag, untracked, approaching head on). A STOP for bad input in between restarts that clear
+    clear frame's ``time_s``. While holding, the zone uses at least the fastest
+    speed the plan reaches within the horizon (at most ``max_speed_mps``): a
+    stopped robot's own zone is empty, and a release that looked only at it
+    would drive off into an untracked object coming toward it (a swinging bag
+    approaching head on). The predicted-contact check keeps the robot's own
+    speed: tracked people are the planner's to avoid, and checking them at the
+    planned speed along the current heading held the robot for ever in front of
+    a person it meant to pass (the ``doorway`` scenario). A STOP for bad input in between restarts that clear
     period. Time running backwards is refused (STOP TIME_WENT_BACKWARDS); call
     :meth:`reset` between runs.
 
@@ -522,13 +525,14 @@ class ReflexZoneGuard:
                     reg_mask = reg_mask[band]
 
         frame = _travel_frame(inp.command, inp.measured)
+        zone_frame = frame
         v_release = _planned_speed(inp.trajectory, s.horizon_s, self.robot.max_speed_mps) if self._holding else 0.0
         if v_release > frame.speed:
             # a held (stopped) robot's own zone is empty: check the motion it is about to make
-            frame = frame._replace(speed=v_release)
+            zone_frame = frame._replace(speed=v_release)
         omega_cmd = frame.turn_sign * float(inp.command.omega)
         omega_meas = frame.turn_sign * float(inp.measured.omega)
-        scan = self._scan(as_points(pts_checked), reg_mask, table, frame, omega_cmd, omega_meas)
+        scan = self._scan(as_points(pts_checked), reg_mask, table, zone_frame, omega_cmd, omega_meas)
 
         n_hit = int(scan.points_xy.shape[0])
         evidence: dict[str, float | int | str] = {

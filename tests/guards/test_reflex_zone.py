@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from g2nav_safe.errors import InputError
-from g2nav_safe.types import ZERO_TWIST, Twist2D
+from g2nav_safe.types import ZERO_TWIST, Trajectory, Twist2D
 from guards.base import Action, Reason
 from guards.reflex_zone import ReflexZoneGuard, near_field_mask, reflex_zone_mask
 from tests.guards.inputs import (COSTMAP, NEAR_FIELD_M, ROBOT, RZ, T0, corridor, make_input, person_points,
@@ -342,6 +342,118 @@ def test_time_running_backwards_stops():
     g.apply(make_input(time_s=10.0))
     res = g.apply(make_input(time_s=9.0))
     assert res.action == Action.STOP and res.reason == Reason.TIME_WENT_BACKWARDS
+
+
+# --- the guard: release checks the planned motion ------------------------------------------------------
+
+AHEAD = person_points(1.0, 0.0, radius_m=0.05)  # unregistered, 0.95 to 1.05 m straight ahead
+
+
+def plan_at(speed_mps: float, n: int = 16, dt_s: float = 0.2) -> Trajectory:
+    """A straight plan at ``speed_mps`` (the last pose has speed 0, as from_xy gives)."""
+    return Trajectory.from_xy(np.column_stack([np.arange(n) * speed_mps * dt_s, np.zeros(n)]), dt_s)
+
+
+def held_at_rest(g: ReflexZoneGuard, time_s: float = T0) -> None:
+    """Trigger ``g`` while driving at 1 m/s into AHEAD; the robot then stands (zero command and odometry)."""
+    res = g.apply(make_input(AHEAD, time_s=time_s))
+    assert res.action == Action.BRAKE and res.reason == Reason.UNREGISTERED_POINTS_IN_ZONE and g.holding
+
+
+def at_rest(time_s: float, trajectory, points=AHEAD, **kw):
+    return make_input(points, time_s=time_s, command=ZERO_TWIST, measured=ZERO_TWIST, trajectory=trajectory, **kw)
+
+
+def test_a_held_robot_at_rest_stays_braked_while_its_plan_would_drive_into_points_ahead():
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    for k in range(1, 31):  # 3 s at 10 Hz, ten times the release delay
+        res = g.apply(at_rest(T0 + 0.1 * k, plan_at(1.0)))
+        assert res.action == Action.BRAKE, k
+        assert res.reason in (Reason.HOLDING, Reason.UNREGISTERED_POINTS_IN_ZONE)
+        assert res.command == ZERO_TWIST and res.speed_limit_mps == 0.0
+        assert res.evidence["v_release_check"] == pytest.approx(1.0)
+        assert res.evidence["v_used"] == pytest.approx(1.0)  # the zone reaches 1.5 m, past the points
+    assert g.holding
+
+
+def test_a_held_robot_at_rest_releases_when_its_plan_is_too_slow_to_reach_the_points():
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    first_clear = g.apply(at_rest(T0 + 0.25, plan_at(0.2)))  # zone 0.2 m/s * 1.5 s = 0.3 m: clear
+    assert (first_clear.action, first_clear.reason) == (Action.BRAKE, Reason.HOLDING)
+    assert first_clear.evidence["v_release_check"] == pytest.approx(0.2)
+    assert first_clear.evidence["v_used"] == pytest.approx(0.2)
+    assert first_clear.evidence["points_in_zone"] == 0
+    assert g.apply(at_rest(T0 + 0.5, plan_at(0.2))).reason == Reason.HOLDING  # clear for 0.25 s < 0.3 s
+    released = g.apply(at_rest(T0 + 0.75, plan_at(0.2)))  # clear for 0.5 s
+    assert released.action == Action.PASS and not g.holding
+
+
+def test_a_held_robot_at_rest_without_a_plan_releases_as_before():
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    first_clear = g.apply(at_rest(T0 + 0.25, None))
+    assert (first_clear.action, first_clear.reason) == (Action.BRAKE, Reason.HOLDING)
+    assert first_clear.evidence["v_release_check"] == 0.0 and first_clear.evidence["v_used"] == 0.0
+    assert g.apply(at_rest(T0 + 0.5, None)).reason == Reason.HOLDING
+    assert g.apply(at_rest(T0 + 0.75, None)).action == Action.PASS and not g.holding
+
+
+def test_the_planned_speed_rule_does_not_brake_a_robot_that_is_not_holding():
+    res = guard().apply(at_rest(T0, plan_at(1.0)))
+    assert res.action == Action.PASS and res.reason == Reason.CLEAR
+    assert res.evidence["v_release_check"] == 0.0 and res.evidence["v_used"] == 0.0
+
+
+def test_the_planned_speed_rule_ends_with_the_hold():
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    for t in (0.25, 0.5, 0.75):
+        g.apply(at_rest(T0 + t, plan_at(0.2)))
+    assert not g.holding
+    res = g.apply(at_rest(T0 + 1.0, plan_at(1.0)))  # released: a fast plan no longer widens the zone
+    assert res.action == Action.PASS and res.evidence["v_release_check"] == 0.0
+
+
+def test_the_release_check_uses_the_fastest_speed_within_the_horizon_capped_at_max_speed():
+    times = np.arange(16) * 0.2
+    n = times.size
+
+    def plan(speeds):
+        return Trajectory(np.column_stack([np.cumsum(speeds) * 0.2, np.zeros(n), np.zeros(n)]), times,
+                          np.asarray(speeds, dtype=float))
+
+    slow_then_fast = np.where(times <= RZ.horizon_s, 0.2, 1.0)  # fast only beyond the horizon
+    too_fast = np.full(n, 3.0 * ROBOT.max_speed_mps)
+    for speeds, expected in ((slow_then_fast, 0.2), (too_fast, ROBOT.max_speed_mps)):
+        g = guard()
+        held_at_rest(g)
+        res = g.apply(at_rest(T0 + 0.1, plan(speeds), points=corridor()))
+        assert res.evidence["v_release_check"] == pytest.approx(expected)
+
+
+def test_a_held_robot_at_rest_checks_predicted_contact_at_the_planned_speed():
+    # a tracked person standing 1.2 m ahead: registered, so only the predicted-contact check sees them
+    person = (tracked(5, 1.2, 0.0, radius_m=0.3),)
+    pts = person_points(1.2, 0.0, radius_m=0.2)
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    res = g.apply(at_rest(T0 + 0.1, plan_at(1.0), points=pts, objects=person))
+    assert res.action == Action.BRAKE and res.reason == Reason.PREDICTED_CONTACT
+    assert res.evidence["contact_object_id"] == 5
+    g = guard(release_delay_s=0.3)
+    held_at_rest(g)
+    for t in (0.25, 0.5):
+        assert g.apply(at_rest(T0 + t, plan_at(0.2), points=pts, objects=person)).reason == Reason.HOLDING
+    assert g.apply(at_rest(T0 + 0.75, plan_at(0.2), points=pts, objects=person)).action == Action.PASS
+
+
+def test_evidence_always_reports_the_release_check_speed():
+    assert guard().apply(make_input()).evidence["v_release_check"] == 0.0
+    g = guard()
+    res = g.apply(make_input(AHEAD))
+    assert res.action == Action.BRAKE and res.evidence["v_release_check"] == 0.0  # not holding before it
 
 
 # --- the guard: injection -----------------------------------------------------------------------------
