@@ -753,6 +753,22 @@ class Crowd:
                 into = np.minimum((v_new * wn).sum(axis=1), 0.0) * (push > 0.0)
                 v_new -= wn * into[:, None]
 
+        if robot is not None:
+            # bodies: nobody walks INTO the robot (reactive or not); a robot that drives into
+            # someone still overlaps them, so contacts stay attributable to whoever moved
+            rc = np.array([robot[0], robot[1]])
+            reach = self._r + robot[2]
+            d_old = np.hypot(x[:, 0] - rc[0], x[:, 1] - rc[1])
+            rel = x_new - rc
+            d_new = np.hypot(rel[:, 0], rel[:, 1])
+            blocked = movers & (d_new < reach) & (d_old >= reach - 1e-9)
+            if blocked.any():
+                nrm = rel[blocked] / np.maximum(d_new[blocked], 1e-9)[:, None]
+                # just outside contact, so rounding never reads as an overlap
+                x_new[blocked] = rc + nrm * (reach[blocked] + 1e-6)[:, None]
+                inward = np.minimum((v_new[blocked] * nrm).sum(axis=1), 0.0)
+                v_new[blocked] -= nrm * inward[:, None]
+
         if movers.all():
             self._x = x = x_new  # the new arrays replace the state (no copy)
             self._v = v = v_new

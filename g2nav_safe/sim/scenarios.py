@@ -128,17 +128,25 @@ def corridor(rng: np.random.Generator, length_m: float = 60.0, width_m: float = 
 
 
 def crossing(rng: np.random.Generator, crossers: int = 3) -> Scenario:
-    """People cross the robot's path from both sides, timed to meet it."""
+    """People cross the robot's path from both sides, timed to meet it; the first is distracted.
+
+    The first crosser does not react to the robot (looking at a phone): a robot that does
+    not yield to them collides.
+    """
     agents = []
     xs = np.linspace(4.0, 9.0, max(int(crossers), 1))[: int(crossers)]
     for i, x in enumerate(xs):
         side = -1.0 if i % 2 == 0 else 1.0
         speed = float(rng.uniform(1.0, 1.3))
         x = float(x + rng.uniform(-0.4, 0.4))
-        # the robot (about 0.9 m/s on average) reaches x at about x/0.9 s; the person leaves
-        # 5 m to the side so as to be at the path about then
-        delay = max(0.0, x / 0.9 - 5.0 / speed + float(rng.uniform(-0.8, 0.8)))
-        agents.append(_walk((x, 5.0 * side), (x, -7.0 * side), desired_speed_mps=speed, start_time_s=delay))
+        if i == 0:  # the distracted one: a steady walker, wherever the robot meets them
+            speed, x = float(rng.uniform(0.9, 1.0)), float(xs[0] + 0.5)
+        # the robot (1 m/s after 0.5 s of acceleration) reaches x at about x + 0.5 s; the person
+        # leaves 5 m to the side so as to be at the path about then (the first one exactly then)
+        jitter = 0.0 if i == 0 else float(rng.uniform(-0.8, 0.8))
+        delay = max(0.0, x + 0.5 - 5.0 / speed + jitter)
+        agents.append(_walk((x, 5.0 * side), (x, -7.0 * side), desired_speed_mps=speed, start_time_s=delay,
+                            reactive_to_robot=i != 0))
     world = World(regions=(_floor(-3, -8, 16, 8),))
     return Scenario("crossing", "", world, tuple(agents), _pose(0.0, 0.0), (13.0, 0.0), 40.0,
                     params={"crossers": crossers})
@@ -192,7 +200,7 @@ def doorway(rng: np.random.Generator, door_m: float = 1.4) -> Scenario:
 
 
 def step_in(rng: np.random.Generator, pause_s: float = 2.5) -> Scenario:
-    """A person steps out from behind a corner into the robot's path, stops there, then walks on."""
+    """A person steps out from behind a corner into the robot's path, stops there, then steps back."""
     if not 0.0 <= pause_s <= 30.0:
         raise ConfigError("step-in.pause_s", pause_s, "a time in [0, 30] s")
     # an occluding block right of the path; the person waits behind its far corner
@@ -203,8 +211,10 @@ def step_in(rng: np.random.Generator, pause_s: float = 2.5) -> Scenario:
     # at full speed the robot is at x(t) = t - 0.5 s; the person reaches the path centre when
     # the robot is about 1.2 m short of it: too late for a robot that does not brake for them
     t_step = (x - 1.2) + 0.5 - 1.5 / speed + float(rng.uniform(-0.2, 0.2))
-    agents = [AgentSpec(start=(x, -1.5), waypoints=((x, 0.0), (x, 2.5)), desired_speed_mps=speed, scripted=True,
-                        start_time_s=max(t_step, 0.0), pauses=((0, float(pause_s)),))]
+    # ... and after the pause steps back behind the corner (scripted: it cannot dodge a robot
+    # that went round it, so it leaves the way it came)
+    agents = [AgentSpec(start=(x, -1.5), waypoints=((x, 0.0), (x + 0.3, -2.5)), desired_speed_mps=speed,
+                        scripted=True, start_time_s=max(t_step, 0.0), pauses=((0, float(pause_s)),))]
     return Scenario("step-in", "", World(walls, regions=(_floor(-3, -4, 18, 3),)), tuple(agents),
                     _pose(0.0, 0.0), (14.0, 0.0), 40.0, params={"step_time_s": max(t_step, 0.0), "pause_s": pause_s})
 
@@ -224,10 +234,14 @@ def swinging_bag(rng: np.random.Generator) -> Scenario:
 def protruding_pipe(rng: np.random.Generator) -> Scenario:
     """A pipe sticks 0.3 m out of the wall at the robot's chest height, right next to its path."""
     x = 6.0 + float(rng.uniform(-0.5, 0.5))
-    walls = (Segment((-3.0, -1.0), (16.0, -1.0)), Segment((-3.0, 1.6), (16.0, 1.6)),
+    # the straight line to the goal runs 0.6 m from the wall: the footprint (0.35 m) clears
+    # the wall by 0.25 m but overlaps the pipe's last 5 cm; past the pipe the hall widens,
+    # so the goal lies in the open
+    walls = (Segment((-3.0, -1.0), (8.0, -1.0)), Segment((8.0, -1.0), (8.0, -2.5)),
+             Segment((8.0, -2.5), (16.0, -2.5)), Segment((-3.0, 1.6), (16.0, 1.6)),
              Segment((x, -1.0), (x, -0.7), z_min_m=0.30, z_max_m=0.45, label="pipe"))
-    world = World(walls, regions=(_floor(-3, -1, 16, 1.6),))
-    return Scenario("protruding-pipe", "", world, (), _pose(0.0, -0.5), (12.0, -0.5), 40.0,
+    world = World(walls, regions=(_floor(-3, -2.5, 16, 1.6),))
+    return Scenario("protruding-pipe", "", world, (), _pose(0.0, -0.4), (12.0, -0.4), 40.0,
                     params={"pipe_x_m": x})
 
 
@@ -273,7 +287,7 @@ _Builder = Callable[..., Scenario]
 #: name -> (one-line description, builder)
 SCENARIOS: dict[str, tuple[str, _Builder]] = {
     "corridor": ("a long bidirectional campus corridor (length_m up to 150, 50 people)", corridor),
-    "crossing": ("people cross the robot's path from both sides", crossing),
+    "crossing": ("people cross the robot's path from both sides, the first one not looking", crossing),
     "overtaking": ("slow walkers ahead to overtake, and a runner overtaking the robot close by", overtaking),
     "head-on-group": ("a group walking side by side toward the robot in a corridor", head_on_group),
     "doorway": ("a wall with a 1.4 m door; a person comes through it the other way", doorway),

@@ -372,8 +372,8 @@ def test_a_held_robot_at_rest_stays_braked_while_its_plan_would_drive_into_point
         assert res.action == Action.BRAKE, k
         assert res.reason in (Reason.HOLDING, Reason.UNREGISTERED_POINTS_IN_ZONE)
         assert res.command == ZERO_TWIST and res.speed_limit_mps == 0.0
-        assert res.evidence["v_release_check"] == pytest.approx(1.0)
-        assert res.evidence["v_used"] == pytest.approx(1.0)  # the zone reaches 1.5 m, past the points
+        assert res.evidence["v_release_check"] == pytest.approx(1.0)  # the zone reaches 1.5 m, past the points
+        assert res.evidence["v_used"] == 0.0  # the robot's own speed
     assert g.holding
 
 
@@ -383,7 +383,7 @@ def test_a_held_robot_at_rest_releases_when_its_plan_is_too_slow_to_reach_the_po
     first_clear = g.apply(at_rest(T0 + 0.25, plan_at(0.2)))  # zone 0.2 m/s * 1.5 s = 0.3 m: clear
     assert (first_clear.action, first_clear.reason) == (Action.BRAKE, Reason.HOLDING)
     assert first_clear.evidence["v_release_check"] == pytest.approx(0.2)
-    assert first_clear.evidence["v_used"] == pytest.approx(0.2)
+    assert first_clear.evidence["v_used"] == 0.0
     assert first_clear.evidence["points_in_zone"] == 0
     assert g.apply(at_rest(T0 + 0.5, plan_at(0.2))).reason == Reason.HOLDING  # clear for 0.25 s < 0.3 s
     released = g.apply(at_rest(T0 + 0.75, plan_at(0.2)))  # clear for 0.5 s
@@ -433,20 +433,21 @@ def test_the_release_check_uses_the_fastest_speed_within_the_horizon_capped_at_m
         assert res.evidence["v_release_check"] == pytest.approx(expected)
 
 
-def test_a_held_robot_at_rest_checks_predicted_contact_at_the_planned_speed():
-    # a tracked person standing 1.2 m ahead: registered, so only the predicted-contact check sees them
+def test_a_held_robot_at_rest_does_not_check_predicted_contact_at_the_planned_speed():
+    # a tracked person standing 1.2 m ahead, on the plan: registered, so the zone ignores their points, and
+    # the predicted-contact check keeps the robot's own speed (0 here): they are the planner's to pass
     person = (tracked(5, 1.2, 0.0, radius_m=0.3),)
     pts = person_points(1.2, 0.0, radius_m=0.2)
     g = guard(release_delay_s=0.3)
     held_at_rest(g)
-    res = g.apply(at_rest(T0 + 0.1, plan_at(1.0), points=pts, objects=person))
-    assert res.action == Action.BRAKE and res.reason == Reason.PREDICTED_CONTACT
-    assert res.evidence["contact_object_id"] == 5
-    g = guard(release_delay_s=0.3)
-    held_at_rest(g)
     for t in (0.25, 0.5):
-        assert g.apply(at_rest(T0 + t, plan_at(0.2), points=pts, objects=person)).reason == Reason.HOLDING
-    assert g.apply(at_rest(T0 + 0.75, plan_at(0.2), points=pts, objects=person)).action == Action.PASS
+        res = g.apply(at_rest(T0 + t, plan_at(1.0), points=pts, objects=person))
+        assert res.reason == Reason.HOLDING and res.evidence["v_release_check"] == pytest.approx(1.0)
+        assert res.evidence["points_registered_in_zone"] == 12 and "predicted_min_gap_m" not in res.evidence
+    assert g.apply(at_rest(T0 + 0.75, plan_at(1.0), points=pts, objects=person)).action == Action.PASS
+    # the same person while driving at 1 m/s: the predicted-contact check brakes
+    res = guard().apply(make_input(pts, objects=person))
+    assert res.action == Action.BRAKE and res.reason == Reason.PREDICTED_CONTACT
 
 
 def test_evidence_always_reports_the_release_check_speed():

@@ -182,7 +182,7 @@ def test_world_query_without_a_hit_means_no_wall():
     assert np.isfinite(pos).all() and np.abs(pos[:, 0, 1]).max() == 0.0
 
 
-def test_reactive_agent_deviates_around_a_standing_robot_and_non_reactive_walks_through():
+def test_reactive_agent_deviates_around_a_standing_robot_and_non_reactive_walks_into_it():
     robot = (5.0, 0.0)
     reactive = Crowd([AgentSpec(start=(0.0, 0.0), waypoints=((10.0, 0.0),))])
     pos_r, _, _ = run(reactive, 10.0, robot_xy=robot)
@@ -190,7 +190,8 @@ def test_reactive_agent_deviates_around_a_standing_robot_and_non_reactive_walks_
     pos_o, _, _ = run(oblivious, 10.0, robot_xy=robot)
     gap_r = np.hypot(pos_r[:, 0, 0] - robot[0], pos_r[:, 0, 1] - robot[1]).min()
     gap_o = np.hypot(pos_o[:, 0, 0] - robot[0], pos_o[:, 0, 1] - robot[1]).min()
-    assert np.abs(pos_o[:, 0, 1]).max() == 0.0 and gap_o < 0.1  # straight through the robot
+    # straight on until it touches the robot's body, and no further: bodies do not overlap
+    assert np.abs(pos_o[:, 0, 1]).max() == 0.0 and 0.6 - 1e-9 <= gap_o < 0.61
     assert np.abs(pos_r[:, 0, 1]).max() > 0.5 and gap_r > 0.6  # 0.25 + 0.35 = touching
 
 
@@ -211,7 +212,6 @@ def test_reactive_agent_keeps_clear_of_a_robot_driving_across_its_path(robot_spe
     assert gap.min() > 0.6  # 0.25 + 0.35 = touching
     oblivious = AgentSpec(start=(0.0, -5.0), waypoints=((0.0, 5.0),), reactive_to_robot=False)
     pos_o, gap_o = run_with_moving_robot(Crowd([oblivious]), 10.0, (-4.0, 0.0), (robot_speed_mps, 0.0))
-    assert np.abs(pos_o[:, 0, 0]).max() == 0.0
     assert gap_o.min() < gap.min()
 
 
@@ -494,3 +494,20 @@ def test_bench_reports_the_median_step_time():
     assert result["runs"] == 5 and result["n_agents"] == 12 and result["substeps"] == 2
     assert 0.0 < result["median_ms"] <= result["max_ms"]
     assert result["ok"] == (result["median_ms"] <= result["target_ms"])
+
+
+def test_a_walker_never_walks_into_a_standing_robot_but_a_moving_robot_can_hit_a_standing_walker():
+    # the walker's own motion is stopped at the robot's body ...
+    walker = AgentSpec(start=(0.0, 0.0), waypoints=((10.0, 0.3),), reactive_to_robot=False)
+    pos, _, _ = run(Crowd([walker]), 8.0, robot_xy=(4.0, 0.0))
+    gaps = np.hypot(pos[:, 0, 0] - 4.0, pos[:, 0, 1])
+    assert gaps.min() >= 0.6 - 1e-9
+    # ... but a robot driving onto a person who stands still overlaps them (the robot's fault)
+    still = Crowd([AgentSpec(start=(2.0, 0.0), waypoints=((2.0, 0.0),), start_time_s=100.0)])
+    robot = np.array([0.0, 0.0])
+    gaps = []
+    for k in range(30):
+        robot = robot + np.array([0.1, 0.0])
+        still.step(0.1, k * 0.1, robot, (1.0, 0.0), 0.35)
+        gaps.append(np.hypot(*(still.positions[0] - robot)))
+    assert min(gaps) < 0.1
