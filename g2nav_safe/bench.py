@@ -9,12 +9,12 @@ the same 20k points), because absolute timings on shared machines are noisy.
 from __future__ import annotations
 
 import json
-import math
 import platform
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -222,8 +222,8 @@ def run_episode_bench(quick: bool = False, progress: bool = False) -> EpisodeFig
 
 
 def format_episode(fig: EpisodeFigure) -> str:
-    lines = [f"episode: {fig.scenario}: simulated {fig.simulated_s:.1f} s in {fig.wall_s:.2f} s wall = "
-             f"{fig.factor:.1f}x real time (target >= {fig.target_factor:g}x) {'yes' if fig.ok else 'NO'}",
+    lines = [(f"episode: {fig.scenario}: simulated {fig.simulated_s:.1f} s in {fig.wall_s:.2f} s wall = "
+             f"{fig.factor:.1f}x real time (target >= {fig.target_factor:g}x) {'yes' if fig.ok else 'NO'}"),
              f"  success={fig.metrics.get('success')} collisions={fig.metrics.get('collisions')}",
              "  where the time goes (share of wall time):"]
     top = {k: v for k, v in fig.phases_s.items() if not k.startswith("stack.")}

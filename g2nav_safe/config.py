@@ -11,9 +11,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import Any, TypeVar
 
 from g2nav_safe.errors import ConfigError
 from g2nav_safe.types import RobotModel
@@ -67,9 +68,8 @@ class _Validated:
                 if bad:
                     raise ConfigError(name, value, _describe(lo, hi, lo_open, hi_open))
                 object.__setattr__(self, f.name, int(value) if is_int else float(value))
-            elif "choices" in meta:
-                if value not in meta["choices"]:
-                    raise ConfigError(name, value, "one of " + ", ".join(meta["choices"]))
+            elif "choices" in meta and value not in meta["choices"]:
+                raise ConfigError(name, value, "one of " + ", ".join(meta["choices"]))
         self._check()
 
     def _check(self) -> None:
@@ -146,7 +146,7 @@ class CostmapSettings(_Validated):
     @property
     def cells(self) -> int:
         """Cells along each side of the square grid."""
-        return int(round(self.size_m / self.resolution_m))
+        return round(self.size_m / self.resolution_m)
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,8 @@ class ReflexZoneSettings(_Validated):
     max_points_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
     max_odom_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
     drop_nonfinite_points: bool = False
+    min_frame_points: int = _int(1, 0, 1000000, doc="a LiDAR frame with fewer points is missing data (STOP "
+                                 "NO_POINTS): a 3D LiDAR always sees the ground; 0 for a planar scanner in the open")
     max_inject_points: int = _int(64, 1, 100000)
     predict_contacts: bool = True
     contact_margin_m: float = _num(0.05, 0.0, 2.0, doc="gap to a tracked object's predicted path counted as contact")

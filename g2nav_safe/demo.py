@@ -83,7 +83,7 @@ def run_episode(scene: Scene, settings: StackSettings | None = None, planner: st
     snapshot = None
     snap_pose = None
     t = 0.0
-    steps = int(round(scene.time_limit_s / dt))
+    steps = round(scene.time_limit_s / dt)
     for _ in range(steps):
         pts, objects, registered = scene.observe(pose, t)
         out = stack.step(CycleInput(time_s=t, pose=pose, measured=twist, odom_stamp_s=t, goal=goal,
@@ -134,13 +134,13 @@ def render(results: list[EpisodeResult], scenes: dict[str, Scene], path: str) ->
 
     n = len(results)
     cols = min(n, 2)
-    rows = int(math.ceil(n / cols))
+    rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 5.0 * rows), squeeze=False)
     for ax, res in zip(axes.ravel(), results):
         scene = scenes[res.scene]
         if res.snapshot is not None and res.snapshot_pose is not None:
             cm, sp = res.snapshot, res.snapshot_pose
-            x0, x1, y0, y1 = cm.extent
+            _x0, _x1, _y0, _y1 = cm.extent
             # the snapshot is in the robot frame at sp; draw it rotated into the world
             xs, ys = cm.cell_centres()
             c, s = math.cos(sp.theta), math.sin(sp.theta)

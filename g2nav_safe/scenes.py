@@ -50,7 +50,7 @@ class Scene:
     def __post_init__(self) -> None:
         pts = []
         for (x0, y0), (x1, y1) in self.walls:
-            n = max(2, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / _WALL_SPACING_M)) + 1)
+            n = max(2, math.ceil(math.hypot(x1 - x0, y1 - y0) / _WALL_SPACING_M) + 1)
             s = np.linspace(0.0, 1.0, n)
             seg = np.column_stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0)])
             for z in _RING_HEIGHTS_M:

@@ -123,7 +123,7 @@ class Trajectory:
 
     @staticmethod
     def from_xy(xy: FloatArray, dt_s: float, frame: Frame = Frame.ROBOT,
-                start_theta: float | None = None) -> "Trajectory":
+                start_theta: float | None = None) -> Trajectory:
         """Build a trajectory from waypoints spaced ``dt_s`` apart in time.
 
         Headings follow the segment directions; speeds are segment length / dt.

@@ -5,8 +5,16 @@ STOPs with its own reason. :func:`make_chain` builds the chain the stack runs
 from ``settings.guards.stages``.
 """
 
-from guards.audit import (AuditLog, AuditSummary, MemoryAuditSink, VerifyReport, format_summary, make_record,
-                          summarise_log, verify_log)
+from guards.audit import (
+                          AuditLog,
+                          AuditSummary,
+                          MemoryAuditSink,
+                          VerifyReport,
+                          format_summary,
+                          make_record,
+                          summarise_log,
+                          verify_log,
+)
 from guards.base import Action, CostInjection, Guard, GuardInput, GuardResult, Reason
 from guards.chain import ChainResult, GuardChain, limit_command
 from guards.input_check import InputCheckGuard
@@ -14,10 +22,30 @@ from guards.reflex_zone import ReflexZoneGuard, near_field_mask, reflex_zone_mas
 from guards.registry import GuardNotAvailable, GuardNotFound, available_guards, make_chain, make_guard
 
 __all__ = [
-    "Action", "Reason", "CostInjection", "GuardInput", "GuardResult", "Guard",
-    "InputCheckGuard", "ReflexZoneGuard", "reflex_zone_mask", "near_field_mask",
-    "GuardChain", "ChainResult", "limit_command",
-    "AuditLog", "MemoryAuditSink", "make_record", "verify_log", "VerifyReport", "summarise_log",
-    "AuditSummary", "format_summary",
-    "make_guard", "make_chain", "available_guards", "GuardNotFound", "GuardNotAvailable",
+                          "Action",
+                          "AuditLog",
+                          "AuditSummary",
+                          "ChainResult",
+                          "CostInjection",
+                          "Guard",
+                          "GuardChain",
+                          "GuardInput",
+                          "GuardNotAvailable",
+                          "GuardNotFound",
+                          "GuardResult",
+                          "InputCheckGuard",
+                          "MemoryAuditSink",
+                          "Reason",
+                          "ReflexZoneGuard",
+                          "VerifyReport",
+                          "available_guards",
+                          "format_summary",
+                          "limit_command",
+                          "make_chain",
+                          "make_guard",
+                          "make_record",
+                          "near_field_mask",
+                          "reflex_zone_mask",
+                          "summarise_log",
+                          "verify_log",
 ]

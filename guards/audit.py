@@ -34,9 +34,10 @@ import logging
 import math
 import os
 from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, NamedTuple
+from typing import Any, NamedTuple, Self
 
 import numpy as np
 
@@ -45,9 +46,25 @@ from g2nav_safe.types import Twist2D
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SCHEMA", "ZERO_HASH", "json_safe", "canonical_json", "record_hash", "make_record",
-           "pipeline_record", "AuditLog", "MemoryAuditSink", "VerifyReport", "verify_lines", "verify_log",
-           "Intervention", "AuditSummary", "summarise_records", "summarise_log", "format_summary"]
+__all__ = [
+    "SCHEMA",
+    "ZERO_HASH",
+    "AuditLog",
+    "AuditSummary",
+    "Intervention",
+    "MemoryAuditSink",
+    "VerifyReport",
+    "canonical_json",
+    "format_summary",
+    "json_safe",
+    "make_record",
+    "pipeline_record",
+    "record_hash",
+    "summarise_log",
+    "summarise_records",
+    "verify_lines",
+    "verify_log",
+]
 
 SCHEMA = 1
 ZERO_HASH = "0" * 64
@@ -172,7 +189,7 @@ class MemoryAuditSink:
         self.lines.append(line)
         return sealed
 
-    def verify(self) -> "VerifyReport":
+    def verify(self) -> VerifyReport:
         return verify_lines(self.lines)
 
     def close(self) -> None:
@@ -329,7 +346,7 @@ class AuditLog:
             if self._pending:
                 logger.error("audit log %s closed with %d unwritten record(s)", self.path, len(self.pending))
 
-    def __enter__(self) -> "AuditLog":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

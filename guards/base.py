@@ -9,15 +9,16 @@ bad input gives ``Action.STOP`` with its own :class:`Reason`.
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.types import CostInjection, Trajectory, TrackedObject, Twist2D
+from g2nav_safe.types import CostInjection, TrackedObject, Trajectory, Twist2D
 
-__all__ = ["Action", "Reason", "CostInjection", "GuardInput", "GuardResult", "Guard"]
+__all__ = ["Action", "CostInjection", "Guard", "GuardInput", "GuardResult", "Reason"]
 
 
 class Action(enum.IntEnum):

@@ -21,8 +21,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from guards.base import Action, Guard, GuardInput, GuardResult, Reason
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["GuardChain", "ChainResult", "limit_command", "merge_injections"]
+__all__ = ["ChainResult", "GuardChain", "limit_command", "merge_injections"]
 
 
 def limit_command(cmd: Twist2D, speed_limit_mps: float) -> Twist2D:

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Mapping, NamedTuple
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,9 +29,23 @@ from guards.base import Action, GuardInput, GuardResult, Reason
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["InputProblem", "PointsCheck", "InputCheckGuard", "is_real", "check_time", "check_cycle",
-           "check_speed_limit", "check_twist", "check_stamp", "check_points", "check_registered_mask",
-           "check_objects", "objects_table", "check_trajectory", "stop_result"]
+__all__ = [
+    "InputCheckGuard",
+    "InputProblem",
+    "PointsCheck",
+    "check_cycle",
+    "check_objects",
+    "check_points",
+    "check_registered_mask",
+    "check_speed_limit",
+    "check_stamp",
+    "check_time",
+    "check_trajectory",
+    "check_twist",
+    "is_real",
+    "objects_table",
+    "stop_result",
+]
 
 
 class InputProblem(NamedTuple):
@@ -124,13 +139,15 @@ def check_stamp(time_s: float, stamp_s: Any, max_age_s: float, field: str, stale
 
 
 def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
-                 drop_nonfinite: bool) -> PointsCheck:
+                 drop_nonfinite: bool, min_points: int = 0) -> PointsCheck:
     """The cloud exists, is an ``(N, >=2)`` real array, is fresh, and is finite.
 
     A point (row) is non-finite if any of its coordinates is. With
     ``drop_nonfinite`` such rows are dropped and counted; otherwise they STOP.
     A cloud with no finite point at all STOPs either way (a broken sensor is
-    not an empty scene).
+    not an empty scene). Fewer than ``min_points`` points STOP with NO_POINTS: a
+    3D LiDAR always sees the ground, so an empty frame is missing data (a blocked
+    or failed sensor, or one inside an object), not a clear scene.
     """
     if points is None:
         return PointsCheck(InputProblem(Reason.NO_POINTS, "points_xyz", "no point cloud"))
@@ -151,6 +168,9 @@ def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
         if stamp_s is None:
             stale = stale._replace(detail="points given without a stamp")
         return PointsCheck(stale)
+    if arr.shape[0] < min_points:
+        return PointsCheck(InputProblem(Reason.NO_POINTS, "points_xyz", f"fewer than {min_points} points",
+                                        {"n_points": int(arr.shape[0])}))
     finite = np.isfinite(arr)
     if finite.all():
         return PointsCheck(None, arr)
@@ -291,7 +311,7 @@ class InputCheckGuard:
         pts = PointsCheck(None)
         if problem is None:
             pts = check_points(inp.points_xyz, inp.points_stamp_s, inp.time_s, s.max_points_age_s,
-                               s.drop_nonfinite_points)
+                               s.drop_nonfinite_points, s.min_frame_points)
             problem = pts.problem
         if problem is None:
             n = 0 if inp.points_xyz is None else int(np.shape(inp.points_xyz)[0])

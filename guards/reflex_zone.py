@@ -32,15 +32,32 @@ from numpy.typing import NDArray
 from g2nav_safe.config import CostmapSettings, ReflexZoneSettings, RobotSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Twist2D
-from guards.predicted_contact import predicted_contact
 from guards.base import Action, GuardInput, GuardResult, Reason
-from guards.input_check import (InputProblem, check_points, check_registered_mask, check_speed_limit,
-                                check_stamp, check_time, check_twist, objects_table, stop_result)
+from guards.input_check import (
+    InputProblem,
+    check_points,
+    check_registered_mask,
+    check_speed_limit,
+    check_stamp,
+    check_time,
+    check_twist,
+    objects_table,
+    stop_result,
+)
+from guards.predicted_contact import predicted_contact
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["reflex_zone_mask", "near_field_mask", "ReflexZoneGuard", "ZoneBox", "zone_bbox", "zone_exact",
-           "prefilter", "as_points"]
+__all__ = [
+    "ReflexZoneGuard",
+    "ZoneBox",
+    "as_points",
+    "near_field_mask",
+    "prefilter",
+    "reflex_zone_mask",
+    "zone_bbox",
+    "zone_exact",
+]
 
 TWO_PI = 2.0 * math.pi
 # Bounding boxes are grown by this much (plus a relative part) so that rounding
@@ -58,7 +75,7 @@ class ZoneBox(NamedTuple):
     ymin: float
     ymax: float
 
-    def union(self, other: "ZoneBox") -> "ZoneBox":
+    def union(self, other: ZoneBox) -> ZoneBox:
         return ZoneBox(min(self.xmin, other.xmin), max(self.xmax, other.xmax),
                        min(self.ymin, other.ymin), max(self.ymax, other.ymax))
 
@@ -499,7 +516,8 @@ class ReflexZoneGuard:
                                   Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
         if problem is not None:
             return self._stop(problem, inp)
-        pc = check_points(inp.points_xyz, inp.points_stamp_s, t, s.max_points_age_s, s.drop_nonfinite_points)
+        pc = check_points(inp.points_xyz, inp.points_stamp_s, t, s.max_points_age_s, s.drop_nonfinite_points,
+                          s.min_frame_points)
         if pc.problem is not None or pc.points is None:
             return self._stop(pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"), inp)
         n_in = int(pc.points.shape[0]) + pc.n_dropped

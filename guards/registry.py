@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import G2NavError
@@ -11,7 +11,7 @@ from guards.chain import GuardChain
 from guards.input_check import InputCheckGuard
 from guards.reflex_zone import ReflexZoneGuard
 
-__all__ = ["GuardNotFound", "GuardNotAvailable", "available_guards", "make_guard", "make_chain"]
+__all__ = ["GuardNotAvailable", "GuardNotFound", "available_guards", "make_chain", "make_guard"]
 
 _FACTORIES: dict[str, Callable[[StackSettings], Guard]] = {
     "input": lambda s: InputCheckGuard(s.reflex_zone),

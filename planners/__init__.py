@@ -66,4 +66,4 @@ def make_planner(name: str, settings: StackSettings | tuple[PlannerSettings, Rob
     return planner
 
 
-__all__ = ["Planner", "PlanResult", "available_planners", "make_planner"]
+__all__ = ["PlanResult", "Planner", "available_planners", "make_planner"]

@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from g2nav_safe.config import (ReflexZoneSettings, StackSettings, from_mapping, load_settings,
-                               to_mapping)
+from g2nav_safe.config import ReflexZoneSettings, StackSettings, from_mapping, load_settings, to_mapping
 from g2nav_safe.errors import ConfigError
 
 

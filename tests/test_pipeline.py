@@ -19,7 +19,9 @@ from planners.base import PlanResult
 
 GOAL = Pose2D(6.0, 0.0, 0.0)
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
-EMPTY = np.zeros((0, 3))
+# free space: a 3D LiDAR still sees the ground (z = 0, below the obstacle height band)
+_g = np.linspace(-6.0, 6.0, 13)
+EMPTY = np.column_stack([np.repeat(_g, 13), np.tile(_g, 13), np.zeros(169)])
 
 
 def cycle_input(t: float, *, points=EMPTY, measured=Twist2D(0.0, 0.0), pose=ORIGIN, goal=GOAL,
@@ -141,3 +143,12 @@ def test_guards_not_the_blind_planner_prevent_the_wall_collision(stages, collide
     assert (res.collisions > 0) == collides
     if not collides:
         assert res.min_clearance_m > 0.0
+
+
+def test_an_empty_lidar_frame_is_missing_data_and_stops():
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink)
+    out = stack.step(cycle_input(1.0, points=np.zeros((0, 3)), measured=Twist2D(0.5, 0.0)))
+    assert out.command == Twist2D(0.0, 0.0, 0.0)
+    assert out.guard.action == Action.STOP and out.guard.reason == Reason.NO_POINTS
+    assert any(r["reason"] == Reason.NO_POINTS.value for r in sink.records)

@@ -197,8 +197,10 @@ class AgentSpec:
                 idx, dur = pause
             except (TypeError, ValueError):
                 raise InputError(f"agent.pauses[{i}]", "a (waypoint index, seconds) pair", repr(pause)) from None
-            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(self.waypoints):
-                raise InputError(f"agent.pauses[{i}]", f"a waypoint index in [0, {len(self.waypoints) - 1}]",
+            # not at the destination: an agent leaves the scene on arriving there
+            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(self.waypoints) - 1:
+                raise InputError(f"agent.pauses[{i}]",
+                                 f"a waypoint index in [0, {len(self.waypoints) - 2}] (not the destination)",
                                  repr(idx))
             pauses.append((idx, check_number(dur, f"agent.pauses[{i}]", 0.0, 1e6)))
         if pauses and (not self.scripted or self.loop):

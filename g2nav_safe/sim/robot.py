@@ -124,12 +124,15 @@ class SimRobot:
         vy = _ramp(self.twist.vy, vy_t, r.max_accel_mps2, r.max_decel_mps2, dt_s)
         w = _ramp(self.twist.omega, w_t, r.max_angular_accel_rps2, r.max_angular_accel_rps2, dt_s)
         # the average twist over the step moves the base (trapezoidal in speed)
-        v_avg, vy_avg, w_avg = 0.5 * (v + self.twist.v), 0.5 * (vy + self.twist.vy), 0.5 * (w + self.twist.omega)
+        prev = self.twist
+        v_avg, vy_avg, w_avg = 0.5 * (v + prev.v), 0.5 * (vy + prev.vy), 0.5 * (w + prev.omega)
         self.pose = integrate(self.pose, v_avg, vy_avg, w_avg, dt_s)
         self.twist = Twist2D(v, w, vy)
-        self._measured = self._noisy(self.twist)
-        m = self._measured
-        self.odom_pose = integrate(self.odom_pose, m.v, m.vy, m.omega, dt_s)
+        before = self._measured if self._noise is not None else prev
+        self._measured = m = self._noisy(self.twist)
+        # odometry integrates the measured twist the same way (trapezoidal): no drift without noise
+        self.odom_pose = integrate(self.odom_pose, 0.5 * (m.v + before.v), 0.5 * (m.vy + before.vy),
+                                   0.5 * (m.omega + before.omega), dt_s)
 
     def _noisy(self, t: Twist2D) -> Twist2D:
         n = self._noise

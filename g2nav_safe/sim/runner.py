@@ -125,7 +125,7 @@ def _make_crowd(sc: Scenario, rng: np.random.Generator) -> CrowdLike:
     if sc.replay is not None:
         from g2nav_safe.sim.replay import ReplayCrowd, busiest_time, list_replay_scenes, load_trajectories
 
-        scenes = list_replay_scenes()
+        scenes = list_replay_scenes(sc.replay.data_root)
         traj = load_trajectories(scenes[sc.replay.scene])
         t0 = sc.replay.t0_s if sc.replay.t0_s is not None else busiest_time(traj)
         crowds.append(ReplayCrowd(traj, t0_s=t0, offset_xy=sc.replay.offset_xy, rotation_rad=sc.replay.rotation_rad,
@@ -145,15 +145,16 @@ class _Crowds:
         for c in self.crowds:
             c.step(dt_s, t_s, robot_xy, robot_velocity_xy, robot_radius_m)
 
+    #: owner ids of crowd k are offset by k * OWNER_STRIDE, so they stay stable as people come and go
+    OWNER_STRIDE = 1_000_000
+
     def shapes(self, t_s: float) -> DynamicShapes:
-        parts, base = [], 0
-        for c in self.crowds:
+        parts = []
+        for k, c in enumerate(self.crowds):
             s = c.shapes(t_s)
             if len(s):
-                parts.append(DynamicShapes(s.xy, s.radius_m, s.z_m, s.velocity_xy, s.kind, s.label, s.owner + base))
-                base += int(s.owner.max()) + 1
-            else:
-                base += 100000
+                parts.append(DynamicShapes(s.xy, s.radius_m, s.z_m, s.velocity_xy, s.kind, s.label,
+                                           s.owner + k * self.OWNER_STRIDE))
         return DynamicShapes.concat(parts)
 
 

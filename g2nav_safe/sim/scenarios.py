@@ -48,6 +48,8 @@ class ReplaySpec:
         offset_xy: translation applied to the recorded positions [m].
         rotation_rad: rotation applied before the translation [rad].
         max_agents: at most this many pedestrians (``None``: all).
+        data_root: where the replay data lies (``None``: the default search, see
+            :func:`g2nav_safe.sim.replay.default_data_dir`).
     """
 
     scene: str
@@ -55,6 +57,7 @@ class ReplaySpec:
     offset_xy: tuple[float, float] = (0.0, 0.0)
     rotation_rad: float = 0.0
     max_agents: int | None = None
+    data_root: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -337,10 +340,10 @@ def _with(sc: Scenario, **changes: Any) -> Scenario:
 
 def replay_scenario(scene: str, seed: int = 0, duration_s: float = 40.0, max_agents: int | None = None,
                     data_root: Path | None = None) -> Scenario:
-    """Open floor with a replayed ETH/UCY crowd; the robot crosses the crowd's busiest area.
+    """Open floor with a replayed ETH/UCY crowd, from its busiest moment; the robot crosses it.
 
-    The robot starts on one side of the recorded area (at the busiest moment) and its goal lies
-    across it; ``seed`` picks the crossing direction.
+    The robot starts on one side of the recording's bounding box and its goal lies across
+    its centre; ``seed`` picks the crossing direction.
     """
     from g2nav_safe.sim.replay import busiest_time, list_replay_scenes, load_trajectories, replay_extent
 
@@ -359,7 +362,7 @@ def replay_scenario(scene: str, seed: int = 0, duration_s: float = 40.0, max_age
     pad = 4.0
     world = World(regions=(_floor(x0 - pad, y0 - pad, x1 + pad, y1 + pad),))
     return Scenario(f"replay:{scene}", f"replayed {scene} crowd (non-reactive)", world, (), _pose(sx, sy, ang),
-                    (gx, gy), duration_s, replay=ReplaySpec(scene, t0, max_agents=max_agents),
+                    (gx, gy), duration_s, replay=ReplaySpec(scene, t0, max_agents=max_agents, data_root=data_root),
                     params={"scene": scene, "t0_s": t0})
 
 
@@ -414,6 +417,10 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
            "default_ground", "agents", "replay", "base", "params", "camera_wrong_depth_prob"}
     m = _keys(data, top, source)
     if "base" in m:
+        extra = sorted(set(m) - {"base", "params", "goal", "time_limit_s", "name"})
+        if extra:
+            raise ConfigError(f"{source}.{extra[0]}", m[extra[0]],
+                              "no other keys next to base: (only params, goal, time_limit_s, name)")
         params = dict(_keys(m.get("params", {}) or {}, set(_builder_params(str(m["base"]))), f"{source}.params"))
         sc = build_scenario(str(m["base"]), seed, **params)
         changes: dict[str, Any] = {}
@@ -448,7 +455,7 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
     for i, a in enumerate(m.get("agents", []) or []):
         f = f"{source}.agents[{i}]"
         a = _keys(a, {"start", "waypoints", "desired_speed_mps", "radius_m", "reactive_to_robot", "group",
-                      "scripted", "start_time_s", "loop", "bag"}, f)
+                      "scripted", "start_time_s", "loop", "bag", "pauses"}, f)
         wps = a.get("waypoints")
         if not isinstance(wps, (list, tuple)) or not wps:
             raise ConfigError(f + ".waypoints", wps, "a non-empty list of [x, y] waypoints")
@@ -470,7 +477,7 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
             group=None if a.get("group") is None else int(a["group"]),
             scripted=bool(a.get("scripted", False)),
             start_time_s=_num(a, "start_time_s", f, 0.0, 0.0, 3600.0),
-            loop=bool(a.get("loop", False)), bag=bag))
+            loop=bool(a.get("loop", False)), bag=bag, pauses=_pauses(a.get("pauses"), f + ".pauses")))
     replay = None
     if m.get("replay"):
         f = f"{source}.replay"
@@ -490,6 +497,20 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
                     tuple(agents), _pose(sx, sy, th), _xy(m["goal"], f"{source}.goal"),
                     _num(m, "time_limit_s", source, 60.0, 1.0, 3600.0), replay=replay,
                     camera_wrong_depth_prob=_num(m, "camera_wrong_depth_prob", source, 0.0, 0.0, 1.0))
+
+
+def _pauses(value: Any, name: str) -> tuple[tuple[int, float], ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(name, value, "a list of [waypoint index, seconds] pairs")
+    out = []
+    for i, pair in enumerate(value):
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2 or isinstance(pair[0], bool) \
+                or not isinstance(pair[0], int):
+            raise ConfigError(f"{name}[{i}]", pair, "a [waypoint index, seconds] pair")
+        out.append((int(pair[0]), _num({"s": pair[1]}, "s", f"{name}[{i}]", lo=0.0, hi=1e6)))
+    return tuple(out)
 
 
 def _builder_params(name: str) -> list[str]:

@@ -12,9 +12,20 @@ import pytest
 
 from g2nav_safe.errors import AuditVerifyError, AuditWriteError, G2NavError
 from g2nav_safe.types import Twist2D
-from guards.audit import (ZERO_HASH, AuditLog, MemoryAuditSink, canonical_json, format_summary, json_safe,
-                          make_record, record_hash, summarise_log, summarise_records, verify_lines,
-                          verify_log)
+from guards.audit import (
+    ZERO_HASH,
+    AuditLog,
+    MemoryAuditSink,
+    canonical_json,
+    format_summary,
+    json_safe,
+    make_record,
+    record_hash,
+    summarise_log,
+    summarise_records,
+    verify_lines,
+    verify_log,
+)
 from guards.base import Action, Reason
 
 

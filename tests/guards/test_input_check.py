@@ -40,43 +40,44 @@ def _odom_plan() -> Trajectory:
 
 
 CASES = {
-    "nan time": (dict(time_s=math.nan), Reason.MALFORMED_INPUT, "time_s"),
-    "fractional cycle": (dict(cycle=1.5), Reason.MALFORMED_INPUT, "cycle"),
-    "nan speed limit": (dict(speed_limit_mps=math.nan), Reason.MALFORMED_INPUT, "speed_limit_mps"),
-    "negative speed limit": (dict(speed_limit_mps=-1.0), Reason.MALFORMED_INPUT, "speed_limit_mps"),
-    "nan command": (dict(command=Twist2D(math.nan, 0.0), measured=Twist2D(0.0, 0.0)),
+    "nan time": ({"time_s": math.nan}, Reason.MALFORMED_INPUT, "time_s"),
+    "fractional cycle": ({"cycle": 1.5}, Reason.MALFORMED_INPUT, "cycle"),
+    "nan speed limit": ({"speed_limit_mps": math.nan}, Reason.MALFORMED_INPUT, "speed_limit_mps"),
+    "negative speed limit": ({"speed_limit_mps": -1.0}, Reason.MALFORMED_INPUT, "speed_limit_mps"),
+    "nan command": ({"command": Twist2D(math.nan, 0.0), "measured": Twist2D(0.0, 0.0)},
                     Reason.NONFINITE_COMMAND, "command.v"),
-    "inf command yaw": (dict(command=Twist2D(0.5, math.inf), measured=Twist2D(0.0, 0.0)),
+    "inf command yaw": ({"command": Twist2D(0.5, math.inf), "measured": Twist2D(0.0, 0.0)},
                         Reason.NONFINITE_COMMAND, "command.omega"),
-    "command not a twist": (dict(command=(1.0, 0.0), measured=Twist2D(0.0, 0.0)), Reason.MALFORMED_INPUT,
+    "command not a twist": ({"command": (1.0, 0.0), "measured": Twist2D(0.0, 0.0)}, Reason.MALFORMED_INPUT,
                             "command"),
-    "nan measured": (dict(measured=Twist2D(0.0, 0.0, math.nan)), Reason.NONFINITE_ODOMETRY, "measured.vy"),
-    "stale odometry": (dict(odom_age_s=RZ.max_odom_age_s * 2), Reason.STALE_ODOMETRY, "odom_stamp_s"),
-    "odometry from the future": (dict(odom_age_s=-RZ.max_odom_age_s * 2), Reason.STALE_ODOMETRY,
+    "nan measured": ({"measured": Twist2D(0.0, 0.0, math.nan)}, Reason.NONFINITE_ODOMETRY, "measured.vy"),
+    "stale odometry": ({"odom_age_s": RZ.max_odom_age_s * 2}, Reason.STALE_ODOMETRY, "odom_stamp_s"),
+    "odometry from the future": ({"odom_age_s": -RZ.max_odom_age_s * 2}, Reason.STALE_ODOMETRY,
                                  "odom_stamp_s"),
-    "no odometry": (dict(odom_stamp_s=None), Reason.STALE_ODOMETRY, "odom_stamp_s"),
-    "no cloud": (dict(points=None), Reason.NO_POINTS, "points_xyz"),
-    "stale cloud": (dict(points_age_s=RZ.max_points_age_s * 2), Reason.STALE_POINTS, "points_stamp_s"),
-    "cloud without stamp": (dict(points_stamp_s=None), Reason.MALFORMED_INPUT, "points_stamp_s"),
-    "nan point": (dict(points=_with(lambda p: p.__setitem__((3, 0), math.nan))), Reason.NONFINITE_POINTS,
+    "no odometry": ({"odom_stamp_s": None}, Reason.STALE_ODOMETRY, "odom_stamp_s"),
+    "no cloud": ({"points": None}, Reason.NO_POINTS, "points_xyz"),
+    "empty frame": ({"points": np.zeros((0, 3))}, Reason.NO_POINTS, "points_xyz"),
+    "stale cloud": ({"points_age_s": RZ.max_points_age_s * 2}, Reason.STALE_POINTS, "points_stamp_s"),
+    "cloud without stamp": ({"points_stamp_s": None}, Reason.MALFORMED_INPUT, "points_stamp_s"),
+    "nan point": ({"points": _with(lambda p: p.__setitem__((3, 0), math.nan))}, Reason.NONFINITE_POINTS,
                   "points_xyz"),
-    "inf height": (dict(points=_with(lambda p: p.__setitem__((3, 2), math.inf))), Reason.NONFINITE_POINTS,
+    "inf height": ({"points": _with(lambda p: p.__setitem__((3, 2), math.inf))}, Reason.NONFINITE_POINTS,
                    "points_xyz"),
-    "one column cloud": (dict(points=np.zeros((5, 1))), Reason.MALFORMED_INPUT, "points_xyz"),
-    "complex cloud": (dict(points=np.zeros((5, 3), dtype=complex)), Reason.MALFORMED_INPUT, "points_xyz"),
-    "ragged cloud": (dict(points=[[1.0, 2.0], [3.0]]), Reason.MALFORMED_INPUT, "points_xyz"),
-    "short mask": (dict(registered_mask=np.zeros(2, dtype=bool)), Reason.MALFORMED_INPUT, "registered_mask"),
-    "integer mask": (dict(registered_mask=np.zeros(400, dtype=int)), Reason.MALFORMED_INPUT,
+    "one column cloud": ({"points": np.zeros((5, 1))}, Reason.MALFORMED_INPUT, "points_xyz"),
+    "complex cloud": ({"points": np.zeros((5, 3), dtype=complex)}, Reason.MALFORMED_INPUT, "points_xyz"),
+    "ragged cloud": ({"points": [[1.0, 2.0], [3.0]]}, Reason.MALFORMED_INPUT, "points_xyz"),
+    "short mask": ({"registered_mask": np.zeros(2, dtype=bool)}, Reason.MALFORMED_INPUT, "registered_mask"),
+    "integer mask": ({"registered_mask": np.zeros(400, dtype=int)}, Reason.MALFORMED_INPUT,
                      "registered_mask"),
-    "nan object": (dict(objects=(TrackedObject(4, np.array([math.nan, 0.0]), np.zeros(2)),)),
+    "nan object": ({"objects": (TrackedObject(4, np.array([math.nan, 0.0]), np.zeros(2)),)},
                    Reason.NONFINITE_OBJECTS, "objects[0]"),
-    "negative radius": (dict(objects=(TrackedObject(4, np.zeros(2), np.zeros(2), -0.1),)),
+    "negative radius": ({"objects": (TrackedObject(4, np.zeros(2), np.zeros(2), -0.1),)},
                         Reason.MALFORMED_INPUT, "objects[0].radius_m"),
-    "objects not a tuple": (dict(objects="people"), Reason.MALFORMED_INPUT, "objects"),
-    "nan plan": (dict(trajectory=_nan_plan()), Reason.NONFINITE_TRAJECTORY, "trajectory"),
-    "plan times decrease": (dict(trajectory=_backwards_plan()), Reason.MALFORMED_INPUT, "trajectory.times_s"),
-    "plan in odom frame": (dict(trajectory=_odom_plan()), Reason.MALFORMED_INPUT, "trajectory.frame"),
-    "moving without a plan": (dict(trajectory=None), Reason.NO_PLAN, "trajectory"),
+    "objects not a tuple": ({"objects": "people"}, Reason.MALFORMED_INPUT, "objects"),
+    "nan plan": ({"trajectory": _nan_plan()}, Reason.NONFINITE_TRAJECTORY, "trajectory"),
+    "plan times decrease": ({"trajectory": _backwards_plan()}, Reason.MALFORMED_INPUT, "trajectory.times_s"),
+    "plan in odom frame": ({"trajectory": _odom_plan()}, Reason.MALFORMED_INPUT, "trajectory.frame"),
+    "moving without a plan": ({"trajectory": None}, Reason.NO_PLAN, "trajectory"),
 }
 
 
@@ -130,3 +131,14 @@ def test_a_cloud_with_no_finite_point_stops_even_when_dropping_is_allowed():
 def test_garbage_instead_of_an_input_stops_without_raising():
     res = GUARD.apply(None)  # type: ignore[arg-type]
     assert res.action == Action.STOP and res.reason == Reason.GUARD_ERROR
+
+
+def test_an_empty_frame_passes_only_when_the_settings_allow_empty_frames():
+    from guards.reflex_zone import ReflexZoneGuard
+    from tests.guards.inputs import COSTMAP, ROBOT
+
+    allow = dataclasses.replace(RZ, min_frame_points=0)
+    assert InputCheckGuard(allow).apply(make_input(np.zeros((0, 3)))).action == Action.PASS
+    assert ReflexZoneGuard(allow, ROBOT, COSTMAP).apply(make_input(np.zeros((0, 3)))).action == Action.PASS
+    res = ReflexZoneGuard(RZ, ROBOT, COSTMAP).apply(make_input(np.zeros((0, 3))))
+    assert res.action == Action.STOP and res.reason == Reason.NO_POINTS

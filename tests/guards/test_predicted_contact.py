@@ -45,7 +45,7 @@ def test_person_that_has_crossed_already_is_not_a_contact():
 
 def test_earliest_of_several_contacts_is_reported():
     objs = np.vstack([row(1.4, 0.0), row(0.8, 0.0)])
-    j, t, _ = predicted_contact(objs, 1.0, 0.0, 0.0, R, 0.05, 1.5)
+    j, _t, _ = predicted_contact(objs, 1.0, 0.0, 0.0, R, 0.05, 1.5)
     assert j == 1
 
 

@@ -12,8 +12,18 @@ from g2nav_safe.errors import InputError
 from g2nav_safe.types import ZERO_TWIST, Trajectory, Twist2D
 from guards.base import Action, Reason
 from guards.reflex_zone import ReflexZoneGuard, near_field_mask, reflex_zone_mask
-from tests.guards.inputs import (COSTMAP, NEAR_FIELD_M, ROBOT, RZ, T0, corridor, make_input, person_points,
-                                 tracked, with_points)
+from tests.guards.inputs import (
+    COSTMAP,
+    NEAR_FIELD_M,
+    ROBOT,
+    RZ,
+    T0,
+    corridor,
+    make_input,
+    person_points,
+    tracked,
+    with_points,
+)
 
 T, W = 1.5, 0.8
 
@@ -518,14 +528,14 @@ def _nan_point():
 
 
 BAD_INPUTS = {
-    "no cloud": (dict(points=None), Reason.NO_POINTS),
-    "stale cloud": (dict(points_age_s=RZ.max_points_age_s + 0.05), Reason.STALE_POINTS),
-    "stale odometry": (dict(odom_age_s=RZ.max_odom_age_s + 0.05), Reason.STALE_ODOMETRY),
-    "nan point": (dict(points=_nan_point()), Reason.NONFINITE_POINTS),
-    "nan command": (dict(command=Twist2D(math.nan, 0.0), measured=Twist2D(1.0, 0.0)),
+    "no cloud": ({"points": None}, Reason.NO_POINTS),
+    "stale cloud": ({"points_age_s": RZ.max_points_age_s + 0.05}, Reason.STALE_POINTS),
+    "stale odometry": ({"odom_age_s": RZ.max_odom_age_s + 0.05}, Reason.STALE_ODOMETRY),
+    "nan point": ({"points": _nan_point()}, Reason.NONFINITE_POINTS),
+    "nan command": ({"command": Twist2D(math.nan, 0.0), "measured": Twist2D(1.0, 0.0)},
                     Reason.NONFINITE_COMMAND),
-    "inf measured": (dict(measured=Twist2D(1.0, math.inf)), Reason.NONFINITE_ODOMETRY),
-    "flat cloud": (dict(points=np.zeros(12)), Reason.MALFORMED_INPUT),
+    "inf measured": ({"measured": Twist2D(1.0, math.inf)}, Reason.NONFINITE_ODOMETRY),
+    "flat cloud": ({"points": np.zeros(12)}, Reason.MALFORMED_INPUT),
 }
 
 

@@ -63,7 +63,11 @@ def test_step_in_without_the_reflex_the_straight_planner_hits_the_person(seed):
     m = res.metrics
     assert m["collisions"] >= 1 and m["collisions_by_kind"]["person"] >= 1, summary(res)
     assert m["success"] is False
-    assert m["interventions"] == {}  # nothing but the input check ran, and it had nothing to refuse
+    # nothing but the input check ran; it refused only the frames with no points once the robot
+    # had driven into the person (the LiDAR inside their body sees nothing)
+    assert set(m["interventions_by_reason"]) <= {"input:no_point_cloud"}
+    first_contact = float(res.log.t_s[np.flatnonzero(res.log.clearance_people_m < 0.0)[0]])
+    assert all(t >= first_contact - res.log.dt_s for t, _, _, _ in res.log.interventions)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -148,12 +152,7 @@ def _replay_scenes() -> list[str]:
 REPLAY_SCENES = _replay_scenes()
 REPLAY_TIME_S = 15.0
 #: known failures, each with its diagnosis (strict: an unexpected pass fails, so the mark is removed once fixed)
-REPLAY_XFAIL = {
-    "biwi_hotel": "a replayed (non-reactive) person walks into the stopped robot until the LiDAR sits inside the "
-                  "person's cylinder (t = 11.4 s); every ray then starts inside it and returns at range 0 < "
-                  "range_min_m, so the frame is EMPTY; the reflex guard takes an empty cloud as clear, releases "
-                  "its hold after release_delay_s and the robot drives off while overlapping the person",
-}
+REPLAY_XFAIL: dict[str, str] = {}
 
 
 def _replay_params() -> list:

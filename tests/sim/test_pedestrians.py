@@ -211,7 +211,7 @@ def test_reactive_agent_keeps_clear_of_a_robot_driving_across_its_path(robot_spe
     _, gap = run_with_moving_robot(Crowd([walker]), 10.0, (-4.0, 0.0), (robot_speed_mps, 0.0))
     assert gap.min() > 0.6  # 0.25 + 0.35 = touching
     oblivious = AgentSpec(start=(0.0, -5.0), waypoints=((0.0, 5.0),), reactive_to_robot=False)
-    pos_o, gap_o = run_with_moving_robot(Crowd([oblivious]), 10.0, (-4.0, 0.0), (robot_speed_mps, 0.0))
+    _pos_o, gap_o = run_with_moving_robot(Crowd([oblivious]), 10.0, (-4.0, 0.0), (robot_speed_mps, 0.0))
     assert gap_o.min() < gap.min()
 
 

@@ -156,9 +156,6 @@ def test_perfect_odometry_follows_the_true_pose_at_constant_twist():
     assert measured == r.twist
 
 
-@pytest.mark.xfail(strict=True, reason="sim/robot.py SimRobot.step: the true pose integrates the step's average "
-                   "twist, the odometry the end-of-step twist, so 'perfect' odometry (noise None) drifts "
-                   "while the base accelerates or brakes")
 def test_perfect_odometry_follows_the_true_pose_while_accelerating():
     r = robot(noise=None)
     for _ in range(50):
