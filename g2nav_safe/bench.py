@@ -162,9 +162,10 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
         sim_crowd.step(0.1, sim_state["t"], np.array([0.0, 0.0]), np.array([1.0, 0.0]), 0.35)
         sim_state["t"] += 0.1
     cases.append(("sim: LiDAR scan, 20k rays, corridor with 50 people",
-                  lambda: sim_lidar.scan(corridor.world, Pose2D(5.0, 0.0, 0.0, Frame.ODOM), shapes), 3e-3, None,
+                  lambda: sim_lidar.scan(corridor.world, Pose2D(5.0, 0.0, 0.0, Frame.ODOM), shapes), None, None,
                   max(10, runs // 4)))
-    cases.append(("sim: crowd step 0.1 s, 50 people, corridor walls", crowd_step, 0.3e-3, None, max(10, runs // 2)))
+    # no target of their own: the episode's real-time factor below is the simulator's target
+    cases.append(("sim: crowd step 0.1 s, 50 people, corridor walls", crowd_step, None, None, max(10, runs // 2)))
 
     results: list[Figure] = []
     ref = None
