@@ -3,6 +3,7 @@
 Sub-commands:
     run       one closed-loop episode of a named scenario in the simulator (the main job)
     scenarios list the scenarios
+    certify   property tests, z3 proofs and a guard-efficacy sweep -> a report
     demo      drive the guarded stack through the named scenes (embedded defaults)
     bench     measure the speed targets; prints a table and writes JSON
     audit     summarise an audit log, or ``--verify`` its hash chain
@@ -155,6 +156,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from g2nav_safe.certify import certify
+    from g2nav_safe.errors import ConfigError
+
+    if args.seeds < 1:
+        raise ConfigError("--seeds", args.seeds, "an integer >= 1")
+    ok, checks, (md, js, png) = certify(Path(args.out), seeds=args.seeds, jobs=args.jobs,
+                                        progress=sys.stderr.isatty(), skip_tests=args.skip_tests)
+    parts: dict[str, list] = {}
+    for c in checks:
+        parts.setdefault(c.part, []).append(c)
+    for part, cs in parts.items():
+        print(f"{part:11s} {sum(c.passed for c in cs):4d}/{len(cs):<4d} passed")
+        for c in cs:
+            if not c.passed:
+                print(f"  FAIL {c.name}: {c.detail}")
+    print(f"certification {'PASSED' if ok else 'FAILED'}; report: {md} {js} {png}")
+    return 0 if ok else 1
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from g2nav_safe.sim.scenarios import describe_scenarios
 
@@ -238,6 +261,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--pedestrians", type=int, help="number of people (corridor only)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
+
+    ce = sub.add_parser("certify", help="property tests, z3 proofs and a guard-efficacy sweep -> a report")
+    ce.add_argument("--out", default="certify-report", help="directory for certify.md, certify.json and the plot")
+    ce.add_argument("--seeds", type=int, default=20, help="seeds per scenario and guard set")
+    ce.add_argument("--jobs", type=int, help="parallel episodes (default: the CPU count)")
+    ce.add_argument("--skip-tests", action="store_true", help="skip the property tests (proofs and sweep only)")
+    ce.set_defaults(func=_cmd_certify)
 
     sc = sub.add_parser("scenarios", help="list the scenarios")
     sc.set_defaults(func=_cmd_scenarios)
