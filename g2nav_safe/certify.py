@@ -110,7 +110,7 @@ def run_proofs() -> list[Check]:
     out = []
     try:
         results = run_all()
-    except Exception as exc:  # a crashing prover is a failed part, with the reason
+    except Exception as exc:  # noqa: BLE001 - a crashing prover is a failed part, with the reason
         return [Check("proofs", "proofs", False, f"{type(exc).__name__}: {exc}")]
     for r in results:
         detail = "" if r.proved else str(getattr(r, "counterexample", None) or getattr(r, "detail", ""))
@@ -130,7 +130,7 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
                             guards=dataclasses.replace(s.guards, stages=guard_stages(GUARD_SETS[guard_set])))
     try:
         res = run_episode(build_scenario(scenario, seed), s, RunOptions(seed=seed))
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - a crashed episode is an error cell, never a pass
         return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "error": f"{type(exc).__name__}: {exc}"}
     m = res.metrics
     return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "collisions": m["collisions"],
@@ -252,8 +252,8 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
         lines.append("")
     if cells:
         lines += ["## efficacy sweep (planner `straight`)", "",
-                  "| scenario | guards | seeds | collisions | colliding episodes | successes | min clearance [m] | "
-                  "interventions by reason |", "|---|---|---|---|---|---|---|---|"]
+                  ("| scenario | guards | seeds | collisions | colliding episodes | successes | min clearance [m] | "
+                   "interventions by reason |"), "|---|---|---|---|---|---|---|---|"]
         for (sc, g), c in cells.items():
             iv = ", ".join(f"{k} {v}" for k, v in sorted(c.interventions_by_reason.items())) or "-"
             mc = "n/a" if c.error or not math.isfinite(c.min_clearance_m) else f"{c.min_clearance_m:.3f}"
