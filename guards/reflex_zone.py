@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
+from functools import reduce
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -49,14 +51,25 @@ from guards.predicted_contact import predicted_contact
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "NUMPY_OPS",
     "ReflexZoneGuard",
+    "Sweep",
     "ZoneBox",
+    "arc_contains",
     "as_points",
+    "box_contains",
+    "counted_points",
+    "near_field_contains",
     "near_field_mask",
+    "near_field_outer",
     "prefilter",
+    "prefilter_bounds",
     "reflex_zone_mask",
     "zone_bbox",
+    "zone_contains",
     "zone_exact",
+    "zone_is_box",
+    "zone_sweep",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -98,8 +111,150 @@ def _check_params(**values: float) -> None:
             raise InputError(name, "a finite number", f"got {value!r}")
 
 
+# --- the pure formulas ---------------------------------------------------------------------------------
+#
+# The zone, the near field and the counting rule are written once, as pure functions of plain
+# arithmetic (+ - * /, abs, comparisons) and a small ``ops`` backend for the logic: ``and_``,
+# ``or_``, ``not_`` and ``branch(cond, then, else_)`` (a choice on a parameter; ``then`` and
+# ``else_`` are called lazily). The masks below run them on numpy arrays with NUMPY_OPS; the z3
+# proofs in ``proofs/`` run the very same functions on symbolic reals with a z3 backend.
+
+class _NumpyOps:
+    """Elementwise logic on numpy arrays and Python scalars (the backend the guard runs)."""
+
+    @staticmethod
+    def and_(*terms: Any) -> Any:
+        return reduce(np.logical_and, terms)
+
+    @staticmethod
+    def or_(*terms: Any) -> Any:
+        return reduce(np.logical_or, terms)
+
+    @staticmethod
+    def not_(term: Any) -> Any:
+        return np.logical_not(term)
+
+    @staticmethod
+    def branch(cond: Any, then: Callable[[], Any], else_: Callable[[], Any]) -> Any:
+        """``then()`` if the scalar ``cond`` holds, else ``else_()`` (only one of them is evaluated)."""
+        return then() if cond else else_()
+
+
+#: The numpy backend of the pure zone and near-field formulas.
+NUMPY_OPS = _NumpyOps()
+
+
+class Sweep(NamedTuple):
+    """The arc's sweep angle ``phi = |omega|*T`` as the zone test uses it (no angle itself).
+
+    ``cos_phi``, ``sin_phi``: its cosine and sine; ``within_half_turn``: ``phi <= pi``;
+    ``full_turn``: ``phi >= 2*pi``.
+    """
+
+    cos_phi: Any
+    sin_phi: Any
+    within_half_turn: Any
+    full_turn: Any
+
+
+def zone_sweep(omega: float, horizon_s: float) -> Sweep:
+    """:class:`Sweep` of ``phi = |omega| * horizon_s`` (floats)."""
+    phi = abs(omega) * horizon_s
+    return Sweep(math.cos(phi), math.sin(phi), phi <= math.pi, phi >= TWO_PI)
+
+
+def zone_is_box(omega: Any, eps: Any, ops: Any = NUMPY_OPS) -> Any:
+    """The zone is the rectangle: ``omega == 0`` or ``|omega| < eps``."""
+    return ops.or_(omega == 0.0, abs(omega) < eps)
+
+
+def box_contains(x: Any, y: Any, length: Any, half_width: Any, ops: Any = NUMPY_OPS) -> Any:
+    """Rectangle test ``0 < x < length and |y| < half_width``."""
+    return ops.and_(x > 0.0, x < length, abs(y) < half_width)
+
+
+def arc_contains(x: Any, y: Any, r: Any, left: Any, half_width: Any, sweep: Sweep,
+                 ops: Any = NUMPY_OPS) -> Any:
+    """Annular-sector test about the turn centre ``(0, r)`` (left turn) or ``(0, -r)`` (right turn).
+
+    With ``den = r - y*sgn(omega)`` and ``(x, den) = d*(sin(theta), cos(theta))``:
+
+    * ``|d - r| < W/2`` as ``d^2 < (r + W/2)^2`` and, if ``r >= W/2``, ``d^2 > (r - W/2)^2``;
+    * ``0 < theta < phi`` (theta in [0, 2*pi)): for ``phi <= pi``, ``x > 0`` and
+      ``d*sin(phi - theta) = sin(phi)*den - cos(phi)*x > 0``; for ``pi < phi < 2*pi`` the
+      complement of the wedge ``[phi, 2*pi)`` and the ray ``theta = 0``: not (``x <= 0`` and
+      ``d*sin(phi - theta) <= 0``); for ``phi >= 2*pi`` every angle.
+
+    Args:
+        x, y: point(s) in the zone's frame [m].
+        r: turn radius ``|v/omega|`` [m].
+        left: ``omega > 0``.
+        half_width: ``W/2`` [m].
+        sweep: the sweep angle's :class:`Sweep`.
+        ops: logic backend.
+    """
+    den = ops.branch(left, lambda: r - y, lambda: r + y)  # r - y*sgn(omega): the paper's atan2 denominator
+    d2 = x * x + den * den
+    outer = r + half_width
+    inner = r - half_width
+    band = ops.and_(d2 < outer * outer,
+                    ops.branch(r >= half_width, lambda: d2 > inner * inner, lambda: True))
+    ahead = sweep.sin_phi * den - sweep.cos_phi * x  # = d*sin(phi - theta)
+
+    def within() -> Any:
+        return ops.branch(sweep.within_half_turn,
+                          lambda: ops.and_(x > 0.0, ahead > 0.0),
+                          lambda: ops.not_(ops.and_(x <= 0.0, ahead <= 0.0)))
+
+    return ops.and_(band, ops.branch(sweep.full_turn, lambda: True, within))
+
+
+def zone_contains(x: Any, y: Any, v: Any, omega: Any, horizon_s: Any, width_m: Any, eps: Any,
+                  sweep: Sweep, ops: Any = NUMPY_OPS) -> Any:
+    """The reflex zone's exact test (see :func:`reflex_zone_mask`) as one pure formula.
+
+    Empty for ``v <= 0``, ``T <= 0`` or ``W <= 0``; the rectangle :func:`box_contains`
+    (length ``v*T``) when :func:`zone_is_box`; otherwise the annular sector
+    :func:`arc_contains` with ``r = |v/omega|``. ``sweep`` must be the :class:`Sweep` of
+    ``|omega|*T`` (:func:`zone_sweep`); it is only used for the arc.
+    """
+    hw = 0.5 * width_m
+
+    def moving() -> Any:
+        return ops.branch(zone_is_box(omega, eps, ops),
+                          lambda: box_contains(x, y, v * horizon_s, hw, ops),
+                          lambda: arc_contains(x, y, abs(v / omega), omega > 0.0, hw, sweep, ops))
+
+    return ops.branch(ops.or_(v <= 0.0, horizon_s <= 0.0, hw <= 0.0), lambda: False, moving)
+
+
+def near_field_outer(footprint_radius_m: Any, margin_m: Any) -> Any:
+    """Outer radius of the near field: footprint plus margin [m]."""
+    return footprint_radius_m + margin_m
+
+
+def near_field_contains(x: Any, y: Any, outer_m: Any, self_filter_radius_m: Any,
+                        ops: Any = NUMPY_OPS) -> Any:
+    """Near-field test ``self_filter < |p| <= outer`` (no lower bound for a self filter of 0)."""
+    d2 = x * x + y * y
+    return ops.and_(d2 <= outer_m * outer_m,
+                    ops.branch(self_filter_radius_m > 0.0,
+                               lambda: d2 > self_filter_radius_m * self_filter_radius_m, lambda: True))
+
+
+def counted_points(in_zone: Any, registered: Any, in_near_field: Any, ops: Any = NUMPY_OPS) -> Any:
+    """Points that count towards a trigger: unregistered zone points, and every near-field point."""
+    return ops.or_(ops.and_(in_zone, ops.not_(registered)), in_near_field)
+
+
 def _is_box(omega: float, eps: float) -> bool:
-    return omega == 0.0 or abs(omega) < eps
+    return bool(zone_is_box(omega, eps))
+
+
+def _as_mask(result: Any, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """A pure formula's result (an array, or a scalar for a constant answer) as a writable bool array."""
+    out = np.asarray(result, dtype=bool)
+    return out if out.shape == shape else np.broadcast_to(out, shape).copy()
 
 
 def zone_bbox(v: float, omega: float, horizon_s: float, width_m: float, eps: float) -> ZoneBox | None:
@@ -138,8 +293,9 @@ def zone_exact(xs: NDArray[np.float64], ys: NDArray[np.float64], v: float, omega
                want_distance: bool = False) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None]:
     """Exact zone test on (few) candidate points, in the zone's own frame.
 
-    The arc test is the paper's, evaluated without sqrt and atan2 where the
-    same set can be had from products (identical up to rounding at the border):
+    The test is :func:`zone_contains` (the formula the z3 proofs check). The arc
+    test is the paper's, evaluated without sqrt and atan2 where the same set can be
+    had from products (identical up to rounding at the border):
 
     * ``|d - r| < W/2`` as ``(r - W/2)^2 < d^2 < (r + W/2)^2`` (no lower bound if ``r < W/2``);
     * with ``(x, r - y*sgn(omega)) = d*(sin(theta), cos(theta))`` and ``phi = |omega|*T``,
@@ -162,32 +318,23 @@ def zone_exact(xs: NDArray[np.float64], ys: NDArray[np.float64], v: float, omega
     hw = 0.5 * width_m
     if v <= 0.0 or horizon_s <= 0.0 or hw <= 0.0:
         return np.zeros(xs.shape, dtype=bool), (np.full(xs.shape, np.inf) if want_distance else None)
+    inside = _as_mask(zone_contains(xs, ys, v, omega, horizon_s, width_m, eps, zone_sweep(omega, horizon_s)),
+                      xs.shape)
     if _is_box(omega, eps):
-        inside = xs > 0.0
-        inside &= xs < v * horizon_s
-        inside &= np.abs(ys) < hw
         return inside, (np.where(inside, xs, np.inf) if want_distance else None)
-    r = abs(v / omega)
-    phi = abs(omega) * horizon_s
-    den = r - ys if omega > 0.0 else r + ys   # r - y*sgn(omega): the paper's atan2 denominator
-    d2 = xs * xs
-    d2 += den * den
-    inside = d2 < (r + hw) * (r + hw)
-    if r >= hw:
-        inside &= d2 > (r - hw) * (r - hw)
-    if phi < TWO_PI:
-        sin_ahead = math.sin(phi) * den
-        sin_ahead -= math.cos(phi) * xs         # = d*sin(phi - theta)
-        if phi <= math.pi:
-            inside &= xs > 0.0
-            inside &= sin_ahead > 0.0
-        else:
-            inside &= ~((xs <= 0.0) & (sin_ahead <= 0.0))
     if not want_distance:
         return inside, None
+    r = abs(v / omega)
+    den = r - ys if omega > 0.0 else r + ys
     theta = np.arctan2(xs, den)
     theta[theta < 0.0] += TWO_PI
     return inside, np.where(inside, r * theta, np.inf)
+
+
+def prefilter_bounds(box: ZoneBox, minimum: Callable[[Any, Any], Any] = min,
+                     maximum: Callable[[Any, Any], Any] = max) -> tuple[Any, Any]:
+    """``(lo, hi)``: :func:`prefilter` keeps the rows with x and y both in ``[lo, hi]``."""
+    return minimum(box.xmin, box.ymin), maximum(box.xmax, box.ymax)
 
 
 def prefilter(points: NDArray[np.float64], box: ZoneBox) -> NDArray[np.intp]:
@@ -198,8 +345,7 @@ def prefilter(points: NDArray[np.float64], box: ZoneBox) -> NDArray[np.intp]:
     ``k = 2`` the row test reads the ``(N, 2)`` bool result through a 2-byte
     view (both bytes 1 <=> 0x0101), so the cloud is read about twice.
     """
-    lo = min(box.xmin, box.ymin)
-    hi = max(box.xmax, box.ymax)
+    lo, hi = prefilter_bounds(box)
     flat = points.reshape(-1)
     ok = flat >= lo
     ok &= flat <= hi
@@ -217,13 +363,8 @@ def near_field_bbox(outer_m: float) -> ZoneBox:
 
 def near_field_exact(xs: NDArray[np.float64], ys: NDArray[np.float64], outer_m: float,
                      self_filter_radius_m: float) -> NDArray[np.bool_]:
-    """Exact near-field test on candidate points (see :func:`near_field_mask`)."""
-    d2 = xs * xs
-    d2 += ys * ys
-    inside = d2 <= outer_m * outer_m
-    if self_filter_radius_m > 0.0:
-        inside &= d2 > self_filter_radius_m * self_filter_radius_m
-    return inside
+    """Exact near-field test on candidate points (:func:`near_field_contains`; see :func:`near_field_mask`)."""
+    return _as_mask(near_field_contains(xs, ys, outer_m, self_filter_radius_m), xs.shape)
 
 
 def reflex_zone_mask(points_xy: NDArray[np.float64], v: float, omega: float, horizon_s: float = 1.5,
@@ -320,7 +461,7 @@ def near_field_mask(points_xy: NDArray[np.float64], footprint_radius_m: float, m
     xy = as_points(points_xy)
     _check_params(footprint_radius_m=footprint_radius_m, margin_m=margin_m,
                   self_filter_radius_m=self_filter_radius_m)
-    outer = float(footprint_radius_m) + float(margin_m)
+    outer = near_field_outer(float(footprint_radius_m), float(margin_m))
     mask = np.zeros(xy.shape[0], dtype=bool)
     if outer < 0.0 or xy.shape[0] == 0:
         return mask
@@ -616,7 +757,7 @@ class ReflexZoneGuard:
               omega_meas: float) -> _Scan:
         s = self.settings
         T, W, eps = s.horizon_s, s.width_m, s.omega_eps
-        outer = self.robot.footprint_radius_m + s.near_field_margin_m
+        outer = near_field_outer(self.robot.footprint_radius_m, s.near_field_margin_m)
         same_zone = omega_cmd == omega_meas or (_is_box(omega_cmd, eps) and _is_box(omega_meas, eps))
         omegas = (omega_cmd,) if same_zone else (omega_cmd, omega_meas)
         box = near_field_bbox(outer)
@@ -647,7 +788,7 @@ class ReflexZoneGuard:
         j = np.flatnonzero(hit)
         reg = self._registered(cand[j], idx[j], reg_mask, objects)
         zone_j, near_j = zone[j], near[j]
-        counted = (zone_j & ~reg) | near_j
+        counted = counted_points(zone_j, reg, near_j)
         n_zone = int(np.count_nonzero(zone_j & ~reg))
         n_registered = int(np.count_nonzero(zone_j & reg))
         k = j[counted]

@@ -59,14 +59,17 @@ CELL_TOLERANCE: float = 1e-9
 TERM_NAMES: tuple[str, ...] = ("goal", "obs", "obj", "trav", "reflex")
 
 
-def term_bounds(settings: CostmapSettings) -> dict[str, tuple[float, float]]:
-    """Closed interval ``(lo, hi)`` of each unweighted term, keyed by layer name."""
+def term_bounds(settings: CostmapSettings, num: Callable[[Any], Any] = float) -> dict[str, tuple[Any, Any]]:
+    """Closed interval ``(lo, hi)`` of each unweighted term, keyed by layer name.
+
+    ``num`` converts the settings' values (a proof passes the identity for symbolic settings).
+    """
     return {
         "goal": (0.0, GOAL_COST_MAX),
         "obs": (0.0, LETHAL_COST),
-        "obj": (float(settings.score_min), float(settings.score_max)),
-        "trav": (0.0, float(settings.trav_penalty)),
-        "reflex": (0.0, float(settings.reflex_cost_max)),
+        "obj": (num(settings.score_min), num(settings.score_max)),
+        "trav": (0.0, num(settings.trav_penalty)),
+        "reflex": (0.0, num(settings.reflex_cost_max)),
     }
 
 
@@ -95,16 +98,21 @@ def combine(goal: Any, obs: Any, obj: Any, trav: Any, reflex: Any, lethal: Any,
             + trav + reflex)
 
 
-def total_bounds(settings: CostmapSettings) -> tuple[float, float]:
-    """``(lo, hi)`` of the total cost over all valid term values."""
-    b = term_bounds(settings)
+def total_bounds(settings: CostmapSettings, maximum: Callable[[Any, Any], Any] = max,
+                 num: Callable[[Any], Any] = float) -> tuple[Any, Any]:
+    """``(lo, hi)`` of the total cost over all valid term values.
+
+    ``maximum`` and ``num`` as in :func:`combine` and :func:`term_bounds` (a proof passes
+    symbolic ones).
+    """
+    b = term_bounds(settings, num)
     lo = combine(b["goal"][0], b["obs"][0], b["obj"][0], b["trav"][0], b["reflex"][0], 0, settings,
-                 maximum=max)
+                 maximum=maximum)
     hi = combine(b["goal"][1], b["obs"][1], b["obj"][1], b["trav"][1], b["reflex"][1], 0, settings,
-                 maximum=max)
-    return float(lo), float(hi)
+                 maximum=maximum)
+    return num(lo), num(hi)
 
 
-def lethal_floor(settings: CostmapSettings) -> float:
+def lethal_floor(settings: CostmapSettings, num: Callable[[Any], Any] = float) -> Any:
     """Lowest total cost a lethal cell can have: ``w_obs * LETHAL_COST``."""
-    return float(settings.w_obs * LETHAL_COST)
+    return num(settings.w_obs * LETHAL_COST)

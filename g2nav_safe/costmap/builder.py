@@ -41,6 +41,7 @@ from g2nav_safe.config import CostmapSettings, RobotSettings
 from g2nav_safe.costmap.bounds import CELL_TOLERANCE, combine
 from g2nav_safe.costmap.goal import NavigationFunction, auto_coarse_factor, goal_layer, goal_norm_m
 from g2nav_safe.costmap.obstacles import as_points, drop_nonfinite, obstacle_layer, occupancy_grid
+from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.costmap.social import SocialLayer
 from g2nav_safe.costmap.traversable import TraversableLayer
 from g2nav_safe.errors import InputError
@@ -87,6 +88,16 @@ def _checked_injection(injection: Any) -> tuple[FloatArray, FloatArray, float]:
     return pts, costs, radius
 
 
+def reflex_cost_clip(cost: Any, cost_max: float, ops: Any = NUMPY_OPS) -> Any:
+    """An injected disc cost as painted: clipped into ``[0, cost_max]``."""
+    return ops.clip(cost, 0.0, cost_max)
+
+
+def reflex_paint(cell: Any, cost: Any, in_disc: Any, ops: Any = NUMPY_OPS) -> Any:
+    """A cell after painting one disc: the larger of its value and the disc's cost where it covers the cell."""
+    return ops.maximum(cell, ops.where(in_disc, cost, 0.0))
+
+
 def reflex_layer(injection: CostInjection | None, origin_xy: tuple[float, float], resolution_m: float,
                  shape: tuple[int, int], cost_max: float) -> FloatArray:
     """``C_reflex`` from the reflex guard's cost injection; ``(ny, nx)`` in ``[0, cost_max]``."""
@@ -98,7 +109,7 @@ def reflex_layer(injection: CostInjection | None, origin_xy: tuple[float, float]
         return out
     ny, nx = shape
     ox, oy = origin_xy
-    costs = np.clip(costs, 0.0, cost_max)
+    costs = reflex_cost_clip(costs, cost_max)
     pts = np.clip(pts, -_INJECTION_LIMIT_M, _INJECTION_LIMIT_M)  # keeps cell arithmetic finite
     r_cells = min(radius, _INJECTION_LIMIT_M) / resolution_m
     lim = (r_cells + CELL_TOLERANCE) ** 2
@@ -115,13 +126,12 @@ def reflex_layer(injection: CostInjection | None, origin_xy: tuple[float, float]
             du = np.arange(j0, j1 + 1) - u[k]
             dw = np.arange(i0, i1 + 1) - w[k]
             disc = (dw * dw)[:, None] + (du * du)[None, :] <= lim
-            win = out[i0:i1 + 1, j0:j1 + 1]
-            np.maximum(win, np.where(disc, costs[k], 0.0), out=win)
+            out[i0:i1 + 1, j0:j1 + 1] = reflex_paint(out[i0:i1 + 1, j0:j1 + 1], costs[k], disc)
         # the cell holding the centre, so a disc narrower than a cell still marks it
         jc = math.floor(u[k] + 0.5)
         ic = math.floor(w[k] + 0.5)
         if 0 <= jc < nx and 0 <= ic < ny:
-            out[ic, jc] = max(out[ic, jc], costs[k])
+            out[ic, jc] = reflex_paint(out[ic, jc], costs[k], True)
     return out
 
 

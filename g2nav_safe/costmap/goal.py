@@ -94,6 +94,7 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import dijkstra
 
 from g2nav_safe.costmap.bounds import GOAL_COST_MAX
+from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.types import FloatArray
 
 #: Goal coordinates are clipped to +-this [m]; any grid is far smaller, so the layer is unchanged.
@@ -156,14 +157,27 @@ def auto_coarse_factor(resolution_m: float, footprint_radius_m: float) -> int:
     return max(1, min(target, by_footprint))
 
 
-def goal_cost(dist_m: Any, norm_m: float) -> Any:
+def goal_cost(dist_m: Any, norm_m: float, ops: Any = NUMPY_OPS) -> Any:
     """Closed form of the Euclidean ``C_goal``: ``min(1, dist_m / norm_m)``; elementwise.
 
     Args:
         dist_m: distance to the goal [m], >= 0.
         norm_m: normalising distance ``d_norm`` [m], > 0.
+        ops: backend (:mod:`g2nav_safe.costmap.ops`; the proofs pass a symbolic one).
     """
-    return np.minimum(GOAL_COST_MAX, dist_m / norm_m)
+    return ops.minimum(GOAL_COST_MAX, dist_m / norm_m)
+
+
+def geodesic_cost(relative_m: Any, shift_m: float, norm_m: float, ops: Any = NUMPY_OPS) -> Any:
+    """Closed form of the geodesic ``C_goal``: ``clip((relative_m + shift_m) / norm_m, 0, 1)``; elementwise.
+
+    Args:
+        relative_m: ``d_geo - d_ref`` [m] (``inf`` = unreachable, which gives 1).
+        shift_m: ``d_ref - d_off`` [m].
+        norm_m: ``d_norm`` [m], > 0.
+        ops: backend.
+    """
+    return ops.clip((relative_m + shift_m) * (1.0 / norm_m), 0.0, GOAL_COST_MAX)
 
 
 def clip_goal(goal_xy: FloatArray) -> FloatArray:
@@ -457,7 +471,4 @@ class NavigationFunction:
             goal_xy: ``(2,)`` finite goal [m], same frame as the grid; may lie off the grid.
         """
         fine, _, shift = self._relative(lethal, goal_xy)
-        fine += shift
-        fine *= 1.0 / self.norm_m
-        np.clip(fine, 0.0, GOAL_COST_MAX, out=fine)  # inf -> GOAL_COST_MAX
-        return fine
+        return geodesic_cost(fine, shift, self.norm_m)  # inf -> GOAL_COST_MAX

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from g2nav_safe.costmap.bounds import CELL_TOLERANCE, LETHAL_COST
+from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import FloatArray
 
@@ -103,7 +104,7 @@ def is_lethal(d_cells: Any, r_cells: float) -> Any:
 
 
 def obstacle_cost(d_cells: Any, r_cells: float, reach_cells: float, resolution_m: float,
-                  cost_scaling_per_m: float) -> Any:
+                  cost_scaling_per_m: float, ops: Any = NUMPY_OPS) -> Any:
     """Closed form of ``C_obs`` from the distance to the nearest occupied cell; elementwise.
 
     Args:
@@ -112,14 +113,15 @@ def obstacle_cost(d_cells: Any, r_cells: float, reach_cells: float, resolution_m
         reach_cells: footprint plus inflation radius [cells].
         resolution_m: cell size [m].
         cost_scaling_per_m: decay rate ``k`` [1/m].
+        ops: backend (:mod:`g2nav_safe.costmap.ops`; the proofs pass a symbolic one).
 
     Returns:
         ``LETHAL_COST`` inside the footprint, ``exp(-k*res*(d - r))`` up to the reach, 0 beyond.
     """
-    d = np.asarray(d_cells, dtype=np.float64)
-    decay = np.exp(-cost_scaling_per_m * resolution_m * np.maximum(d - r_cells, 0.0))
+    d = ops.asarray(d_cells)
+    decay = ops.exp(-cost_scaling_per_m * resolution_m * ops.maximum(d - r_cells, 0.0))
     inside = d <= reach_cells + CELL_TOLERANCE
-    return np.where(is_lethal(d, r_cells), LETHAL_COST, np.where(inside, decay, 0.0))
+    return ops.where(is_lethal(d, r_cells), LETHAL_COST, ops.where(inside, decay, 0.0))
 
 
 def _min_plus_shifts(g: np.ndarray, k_max: int) -> np.ndarray:

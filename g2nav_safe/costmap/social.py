@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from g2nav_safe.config import CostmapSettings
+from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import FloatArray
 
@@ -89,10 +90,15 @@ def gaussian_centre(position: FloatArray, velocity: FloatArray, score: Any,
     return position + shift[..., None] * velocity
 
 
-def truncated_gaussian(q: Any) -> Any:
+def truncated_gaussian(q: Any, ops: Any = NUMPY_OPS) -> Any:
     """Peak-1 Gaussian of the squared Mahalanobis distance ``q``, exactly 0 for
     ``q >= WINDOW_SIGMAS**2``; values in [0, 1]."""
-    return np.maximum(np.exp(-0.5 * q) - _TAIL, 0.0) / (1.0 - _TAIL)
+    return ops.maximum(ops.exp(-0.5 * q) - _TAIL, 0.0) / (1.0 - _TAIL)
+
+
+def clip_score(value: Any, settings: CostmapSettings, ops: Any = NUMPY_OPS) -> Any:
+    """``value`` clipped into ``[score_min, score_max]``: the scores, and the summed ``C_obj``."""
+    return ops.clip(value, settings.score_min, settings.score_max)
 
 
 def _object_arrays(objects: Sequence[Any], settings: CostmapSettings
@@ -129,7 +135,7 @@ def _object_arrays(objects: Sequence[Any], settings: CostmapSettings
     if too_fast.any():
         vel = vel.copy()
         vel[too_fast] *= (MAX_TRACK_SPEED_MPS / speed[too_fast])[:, None]
-    return pos, vel, np.clip(scores, settings.score_min, settings.score_max)
+    return pos, vel, clip_score(scores, settings)
 
 
 def _raise_for_bad_object(objects: Sequence[Any]) -> None:
@@ -264,7 +270,7 @@ class SocialLayer:
             for k, obj in enumerate(g):
                 win = acc[i_lo[obj]:i_hi[obj] + 1, j_lo[obj]:j_hi[obj] + 1]
                 win += scale[obj] * vals[k, :wy[obj], :wx[obj]]
-        return np.clip(acc.astype(np.float64), settings.score_min, settings.score_max)
+        return clip_score(acc.astype(np.float64), settings)
 
 
 def social_layer(objects: Sequence[Any], settings: CostmapSettings, origin_xy: tuple[float, float],

@@ -35,19 +35,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from g2nav_safe.costmap.obstacles import distance_to_cells
+from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import FloatArray, TraversableMask
 
 
-def trav_cost(d_out_m: Any, penalty: float, ramp_m: float) -> Any:
+def trav_cost(d_out_m: Any, penalty: float, ramp_m: float, ops: Any = NUMPY_OPS) -> Any:
     """Closed form of ``C_trav``: ``penalty * min(1, d_out_m / ramp_m)``; elementwise.
 
     Args:
         d_out_m: distance to the nearest traversable cell [m], >= 0 (0 on traversable cells).
         penalty: ``trav_penalty`` (>= 0).
         ramp_m: ``trav_ramp_m`` [m] (> 0).
+        ops: backend (:mod:`g2nav_safe.costmap.ops`; the proofs pass a symbolic one).
     """
-    return penalty * np.minimum(1.0, d_out_m / ramp_m)
+    return penalty * ops.minimum(1.0, d_out_m / ramp_m)
 
 
 def _checked(mask: Any) -> tuple[NDArray[np.bool_], float, tuple[float, float]]:

@@ -83,6 +83,11 @@ _ROBOT_COLUMNS = 2
 __all__ = ["AgentSpec", "BagSpec", "Crowd", "SocialForceParams", "WallGeometry", "bench_crowd"]
 
 
+#: a robot slower than this [m/s] is at rest: people stop at its body instead of walking through
+#: it (the metrics' at-fault speed: contact with a robot at rest is never its fault)
+ROBOT_AT_REST_MPS = 0.05
+
+
 class WallGeometry(Protocol):
     """Static geometry the crowd avoids (implemented by :class:`g2nav_safe.sim.world.World`)."""
 
@@ -755,9 +760,10 @@ class Crowd:
                 into = np.minimum((v_new * wn).sum(axis=1), 0.0) * (push > 0.0)
                 v_new -= wn * into[:, None]
 
-        if robot is not None:
-            # bodies: nobody walks INTO the robot (reactive or not); a robot that drives into
-            # someone still overlaps them, so contacts stay attributable to whoever moved
+        if robot is not None and math.hypot(robot[3], robot[4]) < ROBOT_AT_REST_MPS:
+            # bodies: nobody walks INTO a robot at rest (reactive or not). A moving robot is not
+            # a wall: contact with it is an overlap, which the metrics count as the robot's
+            # (moving) fault, as the issue defines at-fault contact
             rc = np.array([robot[0], robot[1]])
             reach = self._r + robot[2]
             d_old = np.hypot(x[:, 0] - rc[0], x[:, 1] - rc[1])
