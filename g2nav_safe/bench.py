@@ -8,6 +8,7 @@ the same 20k points), because absolute timings on shared machines are noisy.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import statistics
@@ -85,6 +86,25 @@ def crowd(k: int, rng: np.random.Generator) -> tuple[TrackedObject, ...]:
                  for i in range(k))
 
 
+def cbf_filter_case(settings: StackSettings) -> tuple[Any, Any, Twist2D, Twist2D]:
+    """The CBF-QP benchmark case: 15 agents ahead (30 barrier rows, all in the QP), a nominal that violates.
+
+    Returns ``(guard, obstacles, nominal, measured)``; the filter solves a QP with 30 rows
+    every call and warm-starts from the previous call's solution.
+    """
+    from guards.cbf_qp import CbfQpGuard, Obstacles
+
+    guard = CbfQpGuard(settings.cbf, settings.robot, settings.costmap, settings.reflex_zone,
+                       1.0 / settings.control_rate_hz)
+    k = 15
+    ang = np.linspace(-0.5, 0.5, k)
+    xy = np.column_stack([1.6 * np.cos(ang), 1.6 * np.sin(ang)])
+    vel = -0.6 * xy / np.hypot(xy[:, 0], xy[:, 1])[:, None]
+    obstacles = Obstacles(xy, np.full(k, 0.2), vel, np.full(k, settings.cbf.agent_velocity_error_mps),
+                          tuple(f"agent{i}" for i in range(k)))
+    return guard, obstacles, Twist2D(1.0, 0.3), Twist2D(0.3, 0.2)
+
+
 def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
     """Measure every target; ``quick`` cuts repeats (for a smoke check)."""
     from tqdm import tqdm
@@ -92,6 +112,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     from g2nav_safe.costmap import CostmapBuilder
     from g2nav_safe.pipeline import ControlStack, CycleInput
     from guards.base import GuardInput
+    from guards.cbf_qp import CbfQpGuard
     from guards.reflex_zone import ReflexZoneGuard, reflex_zone_mask
     from planners import available_planners, make_planner
 
@@ -119,6 +140,16 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
         ("costmap build 200x200, 30 agents, 20k points",
          lambda: builder.build(goal, pts3, objects), 5e-3, None, max(10, runs // 4)),
     ]
+    cbf, cbf_obstacles, cbf_cmd, cbf_measured = cbf_filter_case(big)
+    cbf_guard = CbfQpGuard(big.cbf, big.robot, big.costmap, big.reflex_zone, 1.0 / big.control_rate_hz)
+    cbf_cycle = {"k": 0}
+
+    def cbf_apply():
+        cbf_cycle["k"] += 1  # a new cycle each call: no reuse of the last cycle's constraint set
+        return cbf_guard.apply(dataclasses.replace(ginp, cycle=cbf_cycle["k"]))
+    cases.append(("cbf-qp filter, 30 constraints, warm",
+                  lambda: cbf.filter_command(cbf_obstacles, cbf_cmd, cbf_measured), 200e-6, None, runs))
+    cases.append(("cbf guard apply, 20k points, 30 agents (thinning + QP)", cbf_apply, None, None, runs))
     for name, target in (("gradient", 2e-3), ("casadi", 10e-3)):
         if name not in available_planners():
             continue

@@ -257,6 +257,38 @@ class PurePursuitSettings(_Validated):
 
 
 @dataclass(frozen=True)
+class CbfSettings(_Validated):
+    """CBF-QP safety filter (``guards/cbf_qp.py``): discrete-time barriers on obstacles and tracked agents."""
+
+    _section: typing.ClassVar[str] = "cbf"
+    gamma: float = _num(0.2, 0.0, 1.0, lo_open=True,
+                        doc="decay of the barrier condition h_{k+1} >= (1 - gamma) h_k per control period; "
+                            "braking toward a wall needs about gamma/dt * v <= max_decel")
+    lookahead_m: float = _num(0.1, 0.0, 1.0, lo_open=True,
+                              doc="unicycle: distance of the controlled point ahead of the centre (added to r)")
+    safety_margin_m: float = _num(0.05, 0.0, 2.0, doc="clearance kept beyond footprint + obstacle radius")
+    agent_velocity_error_mps: float = _num(
+        0.3, 0.0, 5.0, doc="delta: bound on |w - w_pred|, the tracked agent's velocity over a period vs the tracker's")
+    obstacle_range_m: float = _num(2.5, 0.1, 50.0, doc="LiDAR points farther than this give no barrier")
+    agent_range_m: float = _num(8.0, 0.1, 100.0, doc="tracked agents farther than this give no barrier")
+    cell_m: float = _num(0.1, 0.01, 2.0, doc="grid on which LiDAR points are thinned: one covering disc per cell "
+                         "(its radius, up to cell*sqrt(2)/2, inflates the structure)")
+    weight_v: float = _num(1.0, 0.0, 1e6, lo_open=True, doc="QP weight of a change of v")
+    weight_omega: float = _num(0.05, 0.0, 1e6, lo_open=True, doc="unicycle: QP weight of a change of omega")
+    weight_vy: float = _num(1.0, 0.0, 1e6, lo_open=True, doc="holonomic: QP weight of a change of vy")
+    response_lag: float = _num(
+        0.5, 0.0, 0.9, doc="largest lag of the base within a period: its average velocity is "
+                           "lag*measured + (1 - lag)*reached; the rows hold for every lag in [0, this]")
+    acceleration_limits: bool = True  # the base reaches only measured +- robot accel/decel * dt in a period
+    solver: str = _choice("daqp", ("daqp", "osqp"),
+                          doc="daqp (dense active set, exact) or osqp (eps 1e-9, polished, fixed sparsity)")
+
+    def _check(self) -> None:
+        if not isinstance(self.acceleration_limits, bool):
+            raise ConfigError("cbf.acceleration_limits", self.acceleration_limits, "true or false")
+
+
+@dataclass(frozen=True)
 class GuardSettings(_Validated):
     """Which guard stages run, in order."""
 
@@ -281,6 +313,7 @@ class StackSettings(_Validated):
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     pure_pursuit: PurePursuitSettings = field(default_factory=PurePursuitSettings)
     guards: GuardSettings = field(default_factory=GuardSettings)
+    cbf: CbfSettings = field(default_factory=CbfSettings)
 
     def _check(self) -> None:
         # The box zone must contain the centre path of any |omega| < eps turn:

@@ -15,11 +15,17 @@ Ordering (see ``docs/architecture.md``):
    most restrictive action and a speed limit;
 5. Pure Pursuit computes the command under that limit (STOP: zero at once;
    BRAKE: ramp to zero at the robot's braking deceleration);
+5b. with a CBF stage (``"cbf"`` in ``guards.stages``): the CBF-QP filter is applied
+   once more, to the command Pure Pursuit computed, and its result is what leaves
+   the stack (STOP: zero at once). The chain's CBF stage judged the unramped
+   nominal; this last step makes the command actually sent satisfy the barrier
+   rows (see ``docs/guards.md``). Audited as guard ``"cbf_output"``;
 6. the guards' audit records (and planner fallbacks) go to the audit sink.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -45,13 +51,17 @@ from g2nav_safe.types import (
 )
 from guards import make_chain
 from guards.audit import pipeline_record
-from guards.base import Action, GuardInput, Reason
+from guards.base import Action, GuardInput, GuardResult, Reason
+from guards.cbf_qp import CbfQpGuard
 from guards.chain import ChainResult
 from planners import make_planner
 from planners.base import PlanResult
 from planners.pure_pursuit import PurePursuit
 
 logger = logging.getLogger(__name__)
+
+#: audit name of the CBF-QP filter applied to the outgoing command (step 5b)
+CBF_OUTPUT = "cbf_output"
 
 
 class AuditSink(Protocol):
@@ -116,6 +126,9 @@ class ControlStack:
         names = [planner or s.planner.name] + [n for n in s.planner.fallback if n != (planner or s.planner.name)]
         self.planners = [make_planner(n, s) for n in names]
         self.guards = make_chain(s)
+        # the chain's CBF stage, if any, also filters the outgoing command (step 5b)
+        self._cbf: CbfQpGuard | None = next((g for g in self.guards.stages if isinstance(g, CbfQpGuard)), None)
+        self._cbf_state: tuple[Action, Reason] = (Action.PASS, Reason.CLEAR)
         self.follower = PurePursuit(s.pure_pursuit, s.robot)
         self.dt_s = 1.0 / s.control_rate_hz
         self.cycle = 0
@@ -130,6 +143,7 @@ class ControlStack:
         for p in self.planners:
             p.reset()
         self.guards.reset()
+        self._cbf_state = (Action.PASS, Reason.CLEAR)
         self.follower.reset()
         self._warm_odom = None
         self._injection_odom = None
@@ -163,6 +177,44 @@ class ControlStack:
                 return res, failures
             failures.append(f"{planner.name}: {res.reason}")
         return None, failures
+
+    def _filter_output(self, ginp: GuardInput, cmd: Twist2D, chain: ChainResult
+                       ) -> tuple[Twist2D, ChainResult]:
+        """Step 5b: the CBF-QP filter on the command Pure Pursuit computed; its result is sent.
+
+        STOP (infeasible, unsolved, unverified, bad input) sends zero at once. The follower's
+        last command becomes the one sent, so its next ramp starts from it. A result more
+        restrictive than the chain's becomes the cycle's deciding result.
+        """
+        cbf = self._cbf
+        if cbf is None:
+            return cmd, chain
+        res = cbf.apply(dataclasses.replace(ginp, command=cmd))
+        res = dataclasses.replace(res, guard=CBF_OUTPUT)
+        out = ZERO_TWIST if res.action >= Action.BRAKE else res.command
+        if out != cmd:
+            # the follower ramps from its last command: make that the command actually sent
+            self.follower._last = out
+        state = (res.action, res.reason)
+        changed = state != self._cbf_state
+        if changed:
+            logger.info("guard %s: %s/%s -> %s/%s", CBF_OUTPUT, self._cbf_state[0].name,
+                        self._cbf_state[1].value, res.action.name, res.reason.value)
+            self._cbf_state = state
+        records = chain.records
+        if res.action != Action.PASS or changed:
+            rec = pipeline_record(ginp.time_s, self.cycle, CBF_OUTPUT, res.action, res.reason, cmd, out,
+                                  res.evidence, changed)
+            self._pending.append(rec)
+            records = records + (rec,)
+        results: tuple[GuardResult, ...] = chain.results + (res,)
+        if res.action > chain.action:
+            limit = 0.0 if res.action >= Action.BRAKE else min(chain.speed_limit_mps, res.speed_limit_mps)
+            chain = dataclasses.replace(chain, action=res.action, guard=CBF_OUTPUT, reason=res.reason,
+                                        speed_limit_mps=limit, command=out, results=results, records=records)
+        else:
+            chain = dataclasses.replace(chain, results=results, records=records)
+        return out, chain
 
     def _record(self, time_s: float, guard: str, action: Action, reason: str, cmd_in: Twist2D,
                 cmd_out: Twist2D, evidence: dict[str, Any], state_change: bool = True) -> None:
@@ -294,6 +346,11 @@ class ControlStack:
                                     cost_ahead=cost_ahead, goal_distance_m=goal_dist, emergency=emergency,
                                     hard_limit=not soft)
         timings["follow"] = time.perf_counter() - t
+        if self._cbf is not None and chain.action != Action.STOP:
+            # 5b: the command that leaves the stack is the CBF-filtered one (a STOP is zero already)
+            t = time.perf_counter()
+            cmd, chain = self._filter_output(ginp, cmd, chain)
+            timings["guards"] += time.perf_counter() - t
         if reached:
             reason = "goal reached"
         elif chain.action != Action.PASS:

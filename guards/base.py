@@ -51,6 +51,10 @@ class Reason(str, enum.Enum):
     PLANNER_FALLBACK = "planner_fallback"
     TIME_WENT_BACKWARDS = "time_went_backwards"
     GUARD_ERROR = "guard_internal_error"
+    CBF_FILTERED = "cbf_filtered"        # the CBF-QP changed the command to keep every barrier
+    CBF_INFEASIBLE = "cbf_infeasible"    # inside an obstacle's radius, or no command keeps every barrier
+    CBF_UNSOLVED = "cbf_unsolved"        # the QP solver failed
+    CBF_UNVERIFIED = "cbf_unverified"    # the solution violates its own constraints
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,14 @@ when ``cbf.acceleration_limits``), and the average velocity is
 Pursuit's ramp). (ROW) is linear in ``u``, so imposing it at both ends,
 ``lam = 0`` and ``lam = response_lag``, imposes it for every lag in between.
 
+*Turning within the period.* The point's velocity is ``R(th(t)) q(t)`` with
+``q = (v, l*omega)`` (or ``(v, vy)``) and ``th(t)`` the heading turned since the
+cycle's start; the model uses ``q`` alone. Since ``|R(th) - I| <= |th| <= omega_max t``,
+the displacement error over the period is at most ``q_max omega_max dt^2 / 2``, i.e.
+a velocity error of ``q_max omega_max dt / 2`` (:meth:`CbfQpGuard.turn_error`), which is
+added to every obstacle's ``delta``: for the PASS test with the nominal's own motion,
+for the QP with the bound over the whole reachable box (so it holds for any solution).
+
 QP
 ==
 
@@ -120,7 +128,8 @@ Results
 Evidence: ``min_h`` (and which obstacle), ``n_obstacles``, ``n_agents``,
 ``n_rows`` (all barrier rows), ``n_constraints`` (rows in the QP after dropping
 redundant ones), ``n_active`` and ``active`` (rows with slack <= 1e-7 at the
-solution), ``qp_status``, ``solver``, ``solve_time_s``, ``max_violation``.
+solution), ``qp_status``, ``solver``, ``solve_time_s``, ``max_violation``,
+``nominal_violation``, ``turn_error_mps`` and the point counts.
 
 Where the pipeline uses it: see ``docs/guards.md`` ("CBF-QP filter"); the
 stack applies the filter to the command Pure Pursuit outputs, as the last step,
@@ -221,9 +230,9 @@ def barrier_row(dx: Any, dy: Any, dist: Any, h: Any, wx: Any, wy: Any, delta: An
     ``next_barrier(dx, dy, ux, uy, wx', wy', dt, r) >= (1 - gamma) * h`` for the true ``w'``,
     hence ``h >= 0`` implies ``h_{k+1} >= 0``.
     """
-    ax = 2.0 * dt * dx
-    ay = 2.0 * dt * dy
-    b = 2.0 * dt * (dx * wx + dy * wy) + 2.0 * dt * dist * delta - gamma * h
+    ax = 2 * dt * dx
+    ay = 2 * dt * dy
+    b = 2 * dt * (dx * wx + dy * wy) + 2 * dt * dist * delta - gamma * h
     return ax, ay, b
 
 
@@ -340,8 +349,10 @@ class _OsqpBackend:
         major = int(str(getattr(osqp, "__version__", "1")).split(".")[0] or 1)
         self._settings: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9, "verbose": False,
                                           "max_iter": 20000}
+        self._solve_kw: dict[str, Any] = {}
         if major >= 1:
             self._settings.update(polishing=True, warm_starting=True, polish_refine_iter=5)
+            self._solve_kw["raise_error"] = False  # a failed solve is reported by status, not raised
         else:
             self._settings.update(polish=True, warm_start=True, polish_refine_iter=5)
 
@@ -372,7 +383,7 @@ class _OsqpBackend:
                           Ax=full.ravel(order="F"), l=lower, u=upper)
         if warm is not None:
             self._prob.warm_start(x=np.clip(warm, lo, hi))
-        res = self._prob.solve()
+        res = self._prob.solve(**self._solve_kw)
         status = str(res.info.status).lower()
         if status == "solved":
             return _QpResult(np.asarray(res.x, dtype=np.float64), "solved")
@@ -413,6 +424,32 @@ def _reach(u_m: float, up: float, down: float) -> tuple[float, float]:
     if u_m >= 0.0:
         return u_m - down, u_m + up
     return u_m - up, u_m + down
+
+
+class _Boxes(NamedTuple):
+    """Bounds of one cycle's QP, per decision variable (``(v, omega)`` or ``(v, vy)``).
+
+    ``nominal`` is the command clipped to ``[lo, hi]``: the robot's limits, narrowed so that
+    the translation is never faster than the nominal. ``[z_lo, z_hi]`` is that box clipped to
+    the interval ``[r_lo, r_hi]`` the base can reach from ``measured`` in one period
+    (infinite without ``cbf.acceleration_limits``).
+    """
+
+    nominal: tuple[float, float]
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    z_lo: tuple[float, float]
+    z_hi: tuple[float, float]
+    r_lo: tuple[float, float]
+    r_hi: tuple[float, float]
+    measured: tuple[float, float]
+    measured_omega: float = 0.0
+
+    @property
+    def nominal_reached(self) -> tuple[float, float]:
+        """What the base reaches in one period when sent the nominal."""
+        return (min(max(self.nominal[0], self.z_lo[0]), self.z_hi[0]),
+                min(max(self.nominal[1], self.z_lo[1]), self.z_hi[1]))
 
 
 class CbfQpGuard:
@@ -495,10 +532,10 @@ class CbfQpGuard:
                                       Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
         if problem is not None:
             return problem, None, {}
-        key = (float(inp.time_s), inp.cycle, id(inp.points_xyz), inp.points_stamp_s, inp.odom_stamp_s,
-               id(inp.objects), id(inp.registered_mask))
-        if self._cache is not None and self._cache_key is not None and key == self._cache_key[:-1] \
-                and self._cache_key[-1] == (inp.points_xyz, inp.objects, inp.registered_mask):
+        key = (float(inp.time_s), inp.cycle, inp.points_stamp_s, inp.odom_stamp_s)
+        refs = (inp.points_xyz, inp.objects, inp.registered_mask)
+        if (self._cache is not None and self._cache_key is not None and key == self._cache_key[0]
+                and all(a is b for a, b in zip(refs, self._cache_key[1], strict=True))):
             return None, self._cache[0], dict(self._cache[1])
         pc = check_points(inp.points_xyz, inp.points_stamp_s, t, rz.max_points_age_s, rz.drop_nonfinite_points,
                           rz.min_frame_points)
@@ -553,7 +590,7 @@ class CbfQpGuard:
             "points_in_range": int(cand.shape[0]), "n_outside_height_band": n_band_out,
             "points_registered": int(np.count_nonzero(registered)),
             "n_obstacles": len(cells), "n_agents": len(agents)}
-        self._cache_key = key + ((inp.points_xyz, inp.objects, inp.registered_mask),)
+        self._cache_key = (key, refs)
         self._cache = (obstacles, dict(info))
         return None, obstacles, info
 
@@ -563,11 +600,12 @@ class CbfQpGuard:
         extra = r.footprint_radius_m + s.safety_margin_m + (0.0 if self.holonomic else s.lookahead_m)
         return obstacles.radius_m + extra
 
-    def barrier_rows(self, obstacles: Obstacles) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                          NDArray[np.float64], NDArray[np.float64]]:
+    def barrier_rows(self, obstacles: Obstacles, turn_error_mps: float = 0.0
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(h, ax, ay, b)`` per obstacle: (ROW) on the controlled point's average velocity.
 
-        Computed with :func:`barrier_value` and :func:`barrier_row` on arrays.
+        Computed with :func:`barrier_value` and :func:`barrier_row` on arrays; the robot's own
+        ``turn_error_mps`` (see :meth:`turn_error`) adds to each obstacle's ``delta``.
         """
         s = self.settings
         px = 0.0 if self.holonomic else s.lookahead_m
@@ -576,42 +614,86 @@ class CbfQpGuard:
         dist = np.hypot(dx, dy)
         h = barrier_value(dx, dy, self._radii(obstacles))
         ax, ay, b = barrier_row(dx, dy, dist, h, obstacles.velocity[:, 0], obstacles.velocity[:, 1],
-                                obstacles.delta, s.gamma, self.dt_s)
+                                obstacles.delta + turn_error_mps, s.gamma, self.dt_s)
         return h, np.asarray(ax, dtype=np.float64), np.asarray(ay, dtype=np.float64), np.asarray(b, dtype=np.float64)
 
-    def _boxes(self, cmd: Twist2D, measured: Twist2D) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                                NDArray[np.float64], NDArray[np.float64],
-                                                                NDArray[np.float64]]:
-        """``(nominal, box_lo, box_hi, z_lo, z_hi)`` in the decision variables.
-
-        ``box`` is the nominal box (robot limits, never faster than the nominal); ``z`` the part
-        of it the base can reach in one period (each bound clipped to the reachable interval).
-        """
+    def _boxes(self, cmd: Twist2D, measured: Twist2D) -> _Boxes:
+        """The nominal, its box and the reachable part of it, in the decision variables."""
         r, s, dt = self.robot, self.settings, self.dt_s
         rev = r.max_reverse_mps
+        v, vmax = float(cmd.v), r.max_speed_mps
+        lo0, hi0 = max(min(0.0, v), -rev), min(max(0.0, v), vmax)
         if self.holonomic:
-            nominal = np.array([cmd.v, cmd.vy])
-            lo = np.array([max(min(0.0, cmd.v), -rev), max(min(0.0, cmd.vy), -r.max_speed_mps)])
-            hi = np.array([min(max(0.0, cmd.v), r.max_speed_mps), min(max(0.0, cmd.vy), r.max_speed_mps)])
-            meas = (measured.v, measured.vy)
+            vy = float(cmd.vy)
+            lo = (lo0, max(min(0.0, vy), -vmax))
+            hi = (hi0, min(max(0.0, vy), vmax))
+            nom = (v, vy)
+            meas = (float(measured.v), float(measured.vy))
             steps = ((r.max_accel_mps2 * dt, r.max_decel_mps2 * dt),) * 2
         else:
-            nominal = np.array([cmd.v, cmd.omega])
             w = r.max_angular_rps
-            lo = np.array([max(min(0.0, cmd.v), -rev), -w])
-            hi = np.array([min(max(0.0, cmd.v), r.max_speed_mps), w])
-            meas = (measured.v, measured.omega)
+            lo, hi = (lo0, -w), (hi0, w)
+            nom = (v, float(cmd.omega))
+            meas = (float(measured.v), float(measured.omega))
             a = r.max_angular_accel_rps2 * dt
             steps = ((r.max_accel_mps2 * dt, r.max_decel_mps2 * dt), (a, a))
-        nominal = np.clip(nominal, lo, hi)
+        nominal = (min(max(nom[0], lo[0]), hi[0]), min(max(nom[1], lo[1]), hi[1]))
         if not s.acceleration_limits:
-            return nominal, lo, hi, lo.copy(), hi.copy()
-        z_lo, z_hi = lo.copy(), hi.copy()
-        for j in range(2):
-            r_lo, r_hi = _reach(float(meas[j]), *steps[j])
-            z_lo[j] = min(max(lo[j], r_lo), r_hi)
-            z_hi[j] = min(max(hi[j], r_lo), r_hi)
-        return nominal, lo, hi, z_lo, z_hi
+            inf = math.inf
+            return _Boxes(nominal, lo, hi, lo, hi, (-inf, -inf), (inf, inf), meas, float(measured.omega))
+        r0, r1 = _reach(meas[0], *steps[0]), _reach(meas[1], *steps[1])
+        r_lo, r_hi = (r0[0], r1[0]), (r0[1], r1[1])
+        z_lo = (min(max(lo[0], r_lo[0]), r_hi[0]), min(max(lo[1], r_lo[1]), r_hi[1]))
+        z_hi = (min(max(hi[0], r_lo[0]), r_hi[0]), min(max(hi[1], r_lo[1]), r_hi[1]))
+        return _Boxes(nominal, lo, hi, z_lo, z_hi, r_lo, r_hi, meas, float(measured.omega))
+
+    def turn_error(self, bx: _Boxes, command: Twist2D, z: tuple[float, float] | None = None) -> float:
+        """Bound on the error of the linear motion model from turning within the period [m/s].
+
+        The point moves at ``R(th(t)) q(t)`` with ``q = (v, l*omega)`` (or ``(v, vy)``) and
+        ``th(t)`` the heading turned since the cycle's start; the model uses ``q`` alone.
+        ``|R(th) - I| <= |th| <= omega_max t``, so the displacement error over the period is at
+        most ``q_max omega_max dt^2 / 2``: a velocity error of ``q_max omega_max dt / 2``. The
+        velocity moves between the measured one and the one reached, so ``q_max`` and
+        ``omega_max`` are taken over both: at ``z`` when given (the bound for that one
+        command), else over the whole reachable box (a bound for every solution). Zero when
+        neither the command nor the base turns.
+        """
+        m0, m1 = abs(bx.measured[0]), abs(bx.measured[1])
+        if z is None:
+            a0 = max(abs(bx.z_lo[0]), abs(bx.z_hi[0]), m0)
+            a1 = max(abs(bx.z_lo[1]), abs(bx.z_hi[1]), m1)
+        else:
+            a0, a1 = max(abs(z[0]), m0), max(abs(z[1]), m1)
+        if self.holonomic:
+            w = self.robot.max_angular_rps
+            w_max = max(abs(min(max(float(command.omega), -w), w)), abs(bx.measured_omega))
+            q_max = math.hypot(a0, a1)
+        else:
+            w_max = a1
+            q_max = math.hypot(a0, self.settings.lookahead_m * a1)
+        return q_max * w_max * self.dt_s / 2.0
+
+    def _rows(self, obstacles: Obstacles, bx: _Boxes, turn_error_mps: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(h, A, b)``: the rows ``A z >= b`` in the decision variables, at lag 0 and ``response_lag``.
+
+        The point velocity is ``(z0, l*z1)`` (unicycle) or ``(z0, z1)`` (holonomic); for a lag
+        ``lam`` the average velocity over the period is ``lam*z_m + (1 - lam)*z``.
+        """
+        s = self.settings
+        h, ax, ay, b = self.barrier_rows(obstacles, turn_error_mps)
+        n = ax.shape[0]
+        c1 = ay if self.holonomic else ay * s.lookahead_m
+        zm0, zm1 = bx.measured
+        lag = s.response_lag
+        if lag <= 0.0:
+            return h, np.column_stack([ax, c1]), b
+        k = 1.0 - lag
+        A = np.empty((2 * n, 2))
+        A[:n, 0], A[:n, 1] = ax, c1
+        A[n:, 0], A[n:, 1] = k * ax, k * c1
+        return h, A, np.concatenate([b, b - lag * (ax * zm0 + c1 * zm1)])
 
     def filter_command(self, obstacles: Obstacles, command: Twist2D, measured: Twist2D,
                        speed_limit_mps: float = math.inf) -> FilterOutcome:
@@ -619,103 +701,117 @@ class CbfQpGuard:
 
         Args:
             obstacles: discs to keep clear of.
-            command: the nominal command (already checked finite).
-            measured: the measured twist (the start of the period's velocity ramp).
+            command: the nominal command (finite; the guard checks it first).
+            measured: the measured twist (where the base starts its ramp this period).
             speed_limit_mps: cap on the translational speed [m/s].
+
+        Returns:
+            PASS with ``command`` itself, LIMIT with the filtered command, or STOP with zero.
         """
         s = self.settings
         t0 = time.perf_counter()
         cmd_in = command
         command = limit_command(command, speed_limit_mps)
-        h, ax, ay, b = self.barrier_rows(obstacles)
+        n_obs = len(obstacles)
         ev: dict[str, float | int | str] = {"model": "holonomic" if self.holonomic else "unicycle",
                                             "solver": self.backend.name}
-        n_obs = len(obstacles)
-        if n_obs:
-            i_min = int(np.argmin(h))
-            ev["min_h"] = float(h[i_min])
-            ev["min_h_at"] = obstacles.labels[i_min]
-        else:
-            ev["min_h"] = math.inf
-        inside = np.flatnonzero(h < 0.0)
-        if inside.size:
+        bx = self._boxes(command, measured)
+        z_n = bx.nominal_reached
+        if n_obs == 0:
+            ev.update(min_h=math.inf, n_rows=0, n_constraints=0, nominal_violation=-math.inf,
+                      qp_status="not_needed", n_active=0, solve_time_s=time.perf_counter() - t0)
+            return self._outcome(cmd_in, self._to_command(z_n, command, bx), ev)
+        # the nominal, with the turn bound of its own motion
+        turn_n = self.turn_error(bx, command, z_n)
+        h, A, bb = self._rows(obstacles, bx, turn_n)
+        i_min = int(h.argmin())
+        ev["min_h"] = float(h[i_min])
+        ev["min_h_at"] = obstacles.labels[i_min]
+        if h[i_min] < 0.0:
+            inside = np.nonzero(h < 0.0)[0]
             ev.update(qp_status="inside_obstacle", n_rows=0, n_constraints=0, n_active=0,
                       solve_time_s=time.perf_counter() - t0,
-                      detail=f"already inside the barrier radius of {len(inside)} obstacle(s)",
+                      detail=f"already inside the barrier radius of {inside.size} obstacle(s)",
                       inside=",".join(obstacles.labels[i] for i in inside[:5]))
             return FilterOutcome(Action.STOP, Reason.CBF_INFEASIBLE, ZERO_TWIST, ev)
-        nominal, lo, hi, z_lo, z_hi = self._boxes(command, measured)
-        # rows in the decision variables z: the point velocity is (z0, l*z1) (unicycle) or (z0, z1)
-        cy = ay if self.holonomic else ay * s.lookahead_m
-        A0 = np.column_stack([ax, cy])
-        z_m = np.array([measured.v, measured.vy]) if self.holonomic else np.array([measured.v, measured.omega])
-        lags = (0.0, s.response_lag) if s.response_lag > 0.0 else (0.0,)
-        blocks_A, blocks_b, labels = [], [], []
-        for lam in lags:
-            blocks_A.append((1.0 - lam) * A0)
-            blocks_b.append(b - lam * (A0 @ z_m))
-            labels.extend(obstacles.labels if lam == 0.0 else [f"{lb}@lag" for lb in obstacles.labels])
-        A = np.vstack(blocks_A) if n_obs else np.zeros((0, 2))
-        bb = np.concatenate(blocks_b) if n_obs else np.zeros(0)
-        # rows no point of the reachable box can violate hold for any solution: leave them out
-        worst = np.minimum(A * z_lo, A * z_hi).sum(axis=1) if A.shape[0] else np.zeros(0)
-        needed = np.flatnonzero(worst < bb + PASS_TOL)
         ev["n_rows"] = int(A.shape[0])
-        ev["n_constraints"] = int(needed.size)
-        z_n = np.clip(nominal, z_lo, z_hi)
-        viol_n = float(np.max(bb[needed] - A[needed] @ z_n)) if needed.size else -math.inf
+        viol_n = float((bb - A[:, 0] * z_n[0] - A[:, 1] * z_n[1]).max())
         ev["nominal_violation"] = viol_n
         if viol_n <= PASS_TOL:
-            out = self._to_command(z_n, command, lo, hi)
-            ev.update(qp_status="not_needed", n_active=0, solve_time_s=time.perf_counter() - t0)
-            return self._outcome(cmd_in, out, ev, solved=False)
+            ev.update(qp_status="not_needed", n_constraints=0, n_active=0, turn_error_mps=turn_n,
+                      solve_time_s=time.perf_counter() - t0)
+            return self._outcome(cmd_in, self._to_command(z_n, command, bx), ev)
+        # the QP's rows, with the turn bound of every command in the reachable box
+        turn = self.turn_error(bx, command)
+        ev["turn_error_mps"] = turn
+        h, A, bb = self._rows(obstacles, bx, turn)
+        # rows no point of the reachable box can violate hold for any solution: leave them out
+        (zl0, zl1), (zh0, zh1) = bx.z_lo, bx.z_hi
+        a0, a1 = A[:, 0], A[:, 1]
+        worst = np.minimum(a0 * zl0, a0 * zh0) + np.minimum(a1 * zl1, a1 * zh1)
+        needed = np.nonzero(worst < bb + PASS_TOL)[0]
+        ev["n_constraints"] = int(needed.size)
         weights = (np.array([s.weight_v, s.weight_vy]) if self.holonomic
                    else np.array([s.weight_v, s.weight_omega]))
-        Aq, bq = A[needed], bb[needed]
         try:
-            res = self.backend.solve(weights, z_n, Aq, bq, z_lo, z_hi, self._warm)
+            res = self.backend.solve(weights, np.array(z_n), A[needed], bb[needed], np.array(bx.z_lo),
+                                     np.array(bx.z_hi), self._warm)
         except Exception as exc:  # a solver that raises is a solver that failed
             logger.exception("cbf QP solver raised")
             res = _QpResult(None, f"raised {type(exc).__name__}: {str(exc)[:120]}")
         ev["qp_status"] = res.status
-        ev["solve_time_s"] = time.perf_counter() - t0
+        ev["n_active"] = 0
         if res.status == "infeasible":
-            ev["n_active"] = 0
+            ev["solve_time_s"] = time.perf_counter() - t0
             return FilterOutcome(Action.STOP, Reason.CBF_INFEASIBLE, ZERO_TWIST, ev)
         if res.x is None:
-            ev["n_active"] = 0
+            ev["solve_time_s"] = time.perf_counter() - t0
             return FilterOutcome(Action.STOP, Reason.CBF_UNSOLVED, ZERO_TWIST, ev)
         z = np.asarray(res.x, dtype=np.float64).reshape(-1)
-        if z.shape != (2,) or not np.isfinite(z).all():
-            ev.update(n_active=0, detail=f"solution not a finite 2-vector: {np.array2string(z)[:60]}")
+        if z.shape != (2,) or not bool(np.isfinite(z).all()):
+            ev["solve_time_s"] = time.perf_counter() - t0
+            ev["detail"] = f"solution is not a finite 2-vector: {np.array2string(z)[:60]}"
             return FilterOutcome(Action.STOP, Reason.CBF_UNVERIFIED, ZERO_TWIST, ev)
-        slack = A @ z - bb if A.shape[0] else np.zeros(0)
-        viol = max(float(np.max(-slack)) if slack.size else -math.inf,
-                   float(np.max(z_lo - z)), float(np.max(z - z_hi)))
+        # verify against every row (also the ones left out) and the box
+        z0, z1 = float(z[0]), float(z[1])
+        slack = a0 * z0 + a1 * z1 - bb
+        viol = max(float(-slack.min()), zl0 - z0, zl1 - z1, z0 - zh0, z1 - zh1)
         ev["max_violation"] = viol
-        if viol > VERIFY_TOL:
-            ev["n_active"] = 0
+        ev["solve_time_s"] = time.perf_counter() - t0
+        if not viol <= VERIFY_TOL:
             ev["detail"] = f"solution violates its constraints by {viol:.3g} > {VERIFY_TOL:g}"
             logger.error("cbf: unverified QP solution (%s): violation %.3g", res.status, viol)
             return FilterOutcome(Action.STOP, Reason.CBF_UNVERIFIED, ZERO_TWIST, ev)
         self._warm = z.copy()
-        active = np.flatnonzero(slack <= ACTIVE_TOL)
+        active = np.nonzero(slack <= ACTIVE_TOL)[0]
         ev["n_active"] = int(active.size)
-        ev["active"] = ",".join(labels[i] for i in active[:5])
-        out = self._to_command(z, command, lo, hi)
-        return self._outcome(cmd_in, out, ev, solved=True)
+        ev["active"] = ",".join(obstacles.labels[i % n_obs] + ("@lag" if i >= n_obs else "") for i in active[:5])
+        return self._outcome(cmd_in, self._to_command((z0, z1), command, bx), ev)
 
-    def _to_command(self, z: NDArray[np.float64], command: Twist2D, lo: NDArray[np.float64],
-                    hi: NDArray[np.float64]) -> Twist2D:
-        """The command to send for the end-of-period velocity ``z``: ``z`` clipped into the nominal box."""
-        c = np.clip(z, lo, hi)
+    def _to_command(self, z: tuple[float, float], command: Twist2D, bx: _Boxes) -> Twist2D:
+        """The command closest to the nominal (in its box) with which the base reaches ``z``.
+
+        Per axis: ``z`` strictly inside the reachable interval is sent as it is; ``z`` at its
+        upper (lower) end is reached by any command at or above (below) that end, so the
+        nominal is sent when it is one of them, else that end. With the nominal's own ``z``
+        (no QP needed) this returns the nominal itself.
+        """
+        c = [0.0, 0.0]
+        for j in range(2):
+            lo, hi, zj, nom = bx.lo[j], bx.hi[j], z[j], bx.nominal[j]
+            if zj >= bx.r_hi[j]:
+                c[j] = min(max(nom, max(lo, bx.r_hi[j])), hi)
+            elif zj <= bx.r_lo[j]:
+                c[j] = min(max(nom, lo), min(hi, bx.r_lo[j]))
+            else:
+                c[j] = min(max(zj, lo), hi)
         if self.holonomic:
             w = self.robot.max_angular_rps
             return Twist2D(float(c[0]), float(min(max(command.omega, -w), w)), float(c[1]))
         return Twist2D(float(c[0]), float(c[1]), 0.0)
 
     @staticmethod
-    def _outcome(cmd_in: Twist2D, out: Twist2D, ev: dict[str, float | int | str], solved: bool) -> FilterOutcome:
+    def _outcome(cmd_in: Twist2D, out: Twist2D, ev: dict[str, float | int | str]) -> FilterOutcome:
         same = (abs(out.v - cmd_in.v) <= SAME_TOL and abs(out.omega - cmd_in.omega) <= SAME_TOL
                 and abs(out.vy - cmd_in.vy) <= SAME_TOL)
         if same:

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import G2NavError
 from guards.base import Guard
+from guards.cbf_qp import CbfQpGuard
 from guards.chain import GuardChain
 from guards.input_check import InputCheckGuard
 from guards.reflex_zone import ReflexZoneGuard
@@ -16,9 +17,10 @@ __all__ = ["GuardNotAvailable", "GuardNotFound", "available_guards", "make_chain
 _FACTORIES: dict[str, Callable[[StackSettings], Guard]] = {
     "input": lambda s: InputCheckGuard(s.reflex_zone),
     "reflex": lambda s: ReflexZoneGuard(s.reflex_zone, s.robot, s.costmap),
+    "cbf": lambda s: CbfQpGuard(s.cbf, s.robot, s.costmap, s.reflex_zone, 1.0 / s.control_rate_hz),
 }
 # Known names that cannot be built yet, with what they are.
-_NOT_YET: dict[str, str] = {"cbf": "the CBF-QP safety filter"}
+_NOT_YET: dict[str, str] = {}
 
 
 class GuardNotFound(G2NavError, KeyError):
@@ -39,7 +41,7 @@ class GuardNotFound(G2NavError, KeyError):
 
 
 class GuardNotAvailable(GuardNotFound):
-    """A known guard that is not implemented yet (e.g. ``"cbf"``)."""
+    """A known guard that is not implemented yet (none at the moment; ``"cbf"`` was one)."""
 
     def __init__(self, name: str, available: list[str]) -> None:
         super().__init__(name, available,
@@ -53,10 +55,10 @@ def available_guards() -> list[str]:
 
 
 def make_guard(name: str, settings: StackSettings) -> Guard:
-    """Build the guard ``name`` (``"input"``, ``"reflex"``) from the stack settings.
+    """Build the guard ``name`` (``"input"``, ``"reflex"``, ``"cbf"``) from the stack settings.
 
     Raises:
-        GuardNotAvailable: ``name`` is known but not implemented yet (``"cbf"``).
+        GuardNotAvailable: ``name`` is known but not implemented yet.
         GuardNotFound: ``name`` is unknown.
     """
     if name in _FACTORIES:

@@ -97,11 +97,14 @@ def test_run_step_in_without_guards_writes_the_metrics_and_collides(tmp_path, ca
     assert "collisions" in out and "planner straight" in out
 
 
-def test_run_refuses_the_unavailable_cbf_guard_before_simulating(capsys, no_simulation):
-    rc = main(["run", "--scenario", "step-in", "--guards", "cbf", "--quiet"])
-    assert rc == 2
-    err = capsys.readouterr().err
-    assert "cbf" in err and "not available" in err
+@pytest.mark.parametrize("spec, stages", [("cbf", ["input", "cbf"]), ("reflex,cbf", ["input", "reflex", "cbf"])])
+def test_run_with_the_cbf_guard(tmp_path, spec, stages):
+    js = tmp_path / "m.json"
+    rc = main(["run", "--scenario", "step-in", "--planner", "straight", "--guards", spec, "--json", str(js),
+               "--quiet"])
+    assert rc == 0
+    data = json.loads(js.read_text())
+    assert data["guards"] == stages and data["collisions"] == 0
 
 
 @pytest.mark.parametrize("spec", ["bogus", "reflex,bogus", ","])

@@ -216,17 +216,19 @@ def test_unknown_guard_name_lists_the_available_ones():
     with pytest.raises(GuardNotFound) as exc:
         make_guard("lidar", SETTINGS)
     assert isinstance(exc.value, G2NavError)
-    assert exc.value.available == ["input", "reflex"] and "input, reflex" in str(exc.value)
+    assert exc.value.available == ["cbf", "input", "reflex"] and "cbf, input, reflex" in str(exc.value)
 
 
-def test_cbf_guard_says_it_is_not_available_yet():
+def test_a_known_guard_that_is_not_built_yet_says_so(monkeypatch):
+    from guards import registry
+
+    monkeypatch.setattr(registry, "_NOT_YET", {"vlm": "the VLM social guard"})
     with pytest.raises(GuardNotAvailable) as exc:
-        make_guard("cbf", SETTINGS)
-    assert "not available yet" in str(exc.value) and "CBF" in str(exc.value)
+        make_guard("vlm", SETTINGS)
+    assert "not available yet" in str(exc.value) and "VLM" in str(exc.value)
 
 
 def test_make_chain_follows_the_configured_order():
     s = StackSettings(guards=GuardSettings(stages=("reflex", "input")))
     assert make_chain(s).names == ("reflex", "input")
-    with pytest.raises(GuardNotAvailable):
-        make_chain(StackSettings(guards=GuardSettings(stages=("input", "cbf"))))
+    assert make_chain(StackSettings(guards=GuardSettings(stages=("input", "cbf")))).names == ("input", "cbf")
