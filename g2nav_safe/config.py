@@ -319,6 +319,10 @@ class StackSettings(_Validated):
         # The box zone must contain the centre path of any |omega| < eps turn:
         # lateral drift v*eps*T^2/2 must stay inside the half width.
         rz, v = self.reflex_zone, self.robot.max_speed_mps
+        if rz.omega_eps * rz.horizon_s > math.pi:
+            # the near-straight box holds the path only while the turn stays under half a circle
+            raise ConfigError("reflex_zone.omega_eps", rz.omega_eps,
+                              f"a value with omega_eps*horizon_s <= pi (got {rz.omega_eps * rz.horizon_s:.3f})")
         drift = v * rz.omega_eps * rz.horizon_s ** 2 / 2.0
         if drift >= rz.width_m / 2.0:
             raise ConfigError("reflex_zone.omega_eps", rz.omega_eps,

@@ -69,6 +69,50 @@ def _z3(value: Any) -> Any:
     return value
 
 
+def _decided(cond: Any) -> bool | None:
+    """``cond`` as a Python bool if it is a constant (a Python value, or a z3 term that
+    simplifies to true or false), else ``None``."""
+    if _concrete(cond):
+        return bool(cond)
+    if z3.is_expr(cond) and not _has_free(cond):
+        simple = z3.simplify(cond)
+        if z3.is_true(simple):
+            return True
+        if z3.is_false(simple):
+            return False
+    return None
+
+
+def _has_free(expr: Any) -> bool:
+    todo, seen = [expr], set()
+    while todo:
+        e = todo.pop()
+        if e.get_id() in seen:
+            continue
+        seen.add(e.get_id())
+        if z3.is_const(e) and e.decl().kind() == z3.Z3_OP_UNINTERPRETED:
+            return True
+        todo.extend(e.children())
+    return False
+
+
+def evaluate(value: Any) -> Any:
+    """A formula's result on numbers (z3 numerals in, e.g. ``z3.RealVal``) as a Python bool or float."""
+    if _concrete(value):
+        return value
+    simple = z3.simplify(value)
+    if z3.is_true(simple):
+        return True
+    if z3.is_false(simple):
+        return False
+    if z3.is_rational_value(simple):
+        f = simple.as_fraction()
+        return float(Fraction(f.numerator, f.denominator))
+    if z3.is_algebraic_value(simple):
+        return float(Fraction(simple.approx(20).as_fraction()))
+    raise ValueError(f"not a constant: {simple}")
+
+
 class Z3Ops:
     """The ``ops`` backend the pure formulas accept, for z3 terms (and Python constants).
 
@@ -101,14 +145,16 @@ class Z3Ops:
         return (not bool(term)) if _concrete(term) else z3.Not(term)
 
     def branch(self, cond: Any, then: Callable[[], Any], else_: Callable[[], Any]) -> Any:
-        if _concrete(cond):
-            return then() if cond else else_()
-        return self.where(cond, then(), else_())
+        decided = _decided(cond)
+        if decided is not None:
+            return then() if decided else else_()
+        return z3.If(cond, _z3(then()), _z3(else_()))
 
     # arithmetic
     def where(self, cond: Any, a: Any, b: Any) -> Any:
-        if _concrete(cond):
-            return a if cond else b
+        decided = _decided(cond)
+        if decided is not None:
+            return a if decided else b
         return z3.If(cond, _z3(a), _z3(b))
 
     def minimum(self, a: Any, b: Any) -> Any:
@@ -242,26 +288,69 @@ def _value(v: Any) -> Any:
     return str(v)
 
 
+#: The solvers tried in turn on one check, each with a share of its timeout: nlsat after z3's
+#: equation solving first (fast on these problems), then z3's default nonlinear-real solver.
+_STRATEGIES: tuple[tuple[str, float], ...] = (("nlsat", 0.25), ("qf_nra", 1.0))
+#: Budget of the attempt on a check's ``sufficient`` assumptions [ms].
+_SUFFICIENT_MS = 10_000
+
+
+def _solver(strategy: str) -> Any:
+    if strategy == "nlsat":
+        return z3.Then("simplify", "propagate-values", "solve-eqs", "qfnra-nlsat").solver()
+    return z3.SolverFor("QF_NRA")
+
+
 def check(name: str, claim: Any, assumptions: Sequence[Any], vars_: Vars,
-          ops: Z3Ops | None = None, timeout_ms: int = TIMEOUT_MS) -> Outcome:
-    """Prove ``assumptions -> claim`` (plus the backend's axioms) for all reals."""
-    solver = z3.SolverFor("QF_NRA")
-    solver.set("timeout", int(timeout_ms))
-    solver.add(*[_z3(a) for a in assumptions])
-    if ops is not None:
-        solver.add(*ops.axioms)
-    solver.add(z3.Not(_z3(claim)))
-    status = solver.check()
-    if status == z3.unsat:
-        return Outcome(name, "proved")
-    if status == z3.sat:
-        model = solver.model()
-        cex: dict[str, Any] = {"check": name}
-        for key, var in vars_.named.items():
-            cex[key] = _value(model.eval(var, model_completion=True))
-        return Outcome(name, "refuted", cex)
-    reason = solver.reason_unknown()
-    timed_out = "timeout" in reason or "canceled" in reason
+          ops: Z3Ops | None = None, timeout_ms: int = TIMEOUT_MS,
+          sufficient: Sequence[Any] | None = None) -> Outcome:
+    """Prove ``assumptions -> claim`` (plus the backend's axioms) for all reals.
+
+    The solvers of ``_STRATEGIES`` are tried in turn within ``timeout_ms`` in all; a model
+    is returned as a counterexample only after checking that it satisfies the assumptions
+    and falsifies the claim.
+
+    ``sufficient``: a subset of ``assumptions`` tried first (nonlinear solvers are much
+    faster without the assumptions a claim does not need). If the claim follows from it,
+    it follows from all of them; otherwise the verdict, and any counterexample, come
+    from the full set.
+    """
+    if sufficient is not None:
+        extra = [a for a in sufficient if not any(z3.eq(_z3(a), _z3(b)) for b in assumptions)]
+        if extra:
+            raise ValueError(f"check {name}: 'sufficient' holds assumptions not in the list: {extra}")
+        first = check(name, claim, sufficient, vars_, ops, min(timeout_ms, _SUFFICIENT_MS))
+        if first.status == "proved":
+            return first
+    facts = [_z3(a) for a in assumptions] + (list(ops.axioms) if ops is not None else [])
+    negated = z3.Not(_z3(claim))
+    deadline = time.perf_counter() + timeout_ms / 1000.0
+    reason, timed_out = "", True   # no attempt at all: the budget was already spent
+    for strategy, share in _STRATEGIES:
+        left_ms = int((deadline - time.perf_counter()) * 1000)
+        if left_ms <= 0:
+            break
+        budget_ms = max(1, min(left_ms, int(timeout_ms * share)))
+        solver = _solver(strategy)
+        solver.set("timeout", budget_ms)
+        solver.add(*facts)
+        solver.add(negated)
+        tried = time.perf_counter()
+        status = solver.check()
+        if status == z3.unsat:
+            return Outcome(name, "proved")
+        if status == z3.sat:
+            model = solver.model()
+            if all(z3.is_true(model.eval(f, model_completion=True)) for f in [*facts, negated]):
+                cex: dict[str, Any] = {"check": name}
+                for key, var in vars_.named.items():
+                    cex[key] = _value(model.eval(var, model_completion=True))
+                return Outcome(name, "refuted", cex)
+            reason, timed_out = "a model that does not check", False
+            continue
+        reason = solver.reason_unknown()
+        spent_ms = (time.perf_counter() - tried) * 1000.0
+        timed_out = "timeout" in reason or "canceled" in reason or spent_ms >= 0.9 * budget_ms
     return Outcome(name, "unknown", None, "unknown (timeout)" if timed_out else f"unknown ({reason})")
 
 

@@ -1,4 +1,5 @@
-"""Properties 1 and 2: the reflex zone holds the predicted path; it is mirror-symmetric and monotone.
+"""Properties 1, 2 and 6: the reflex zone holds the predicted path; it is mirror-symmetric and
+monotone; it is exactly the documented set.
 
 The formula checked is :func:`guards.reflex_zone.zone_contains`, the function the guard's
 :func:`~guards.reflex_zone.zone_exact` runs (through :func:`~guards.reflex_zone.reflex_zone_mask`
@@ -23,7 +24,7 @@ import z3
 
 from g2nav_safe.config import ReflexZoneSettings
 from guards.reflex_zone import Sweep, zone_contains, zone_is_box
-from proofs.core import Outcome, Result, Vars, Z3Ops, check, range_text, result, unit
+from proofs.core import TIMEOUT_MS, Outcome, Result, Vars, Z3Ops, check, range_text, result, unit
 
 ZonePredicate = Callable[..., Any]
 
@@ -63,15 +64,15 @@ c = cos(w t) = cos a, s = sin(w t) = sgn(w) sin a, with c^2 + s^2 = 1.
 (c) arc, not box (w != 0 and not |w| < eps, the code's own test), |w| T < 2 pi:
     phi = |w| T in (0, 2 pi) and a in (0, phi), given by the cosines and sines of their
     halves (cos decreasing on [0, pi]: a < phi iff cos(a/2) > cos(phi/2)); the zone's
-    'phi <= pi' flag is cos(phi/2) >= 0.
+    'phi <= pi' flag is cos(phi/2) >= 0. Checked per turn direction (w > 0, R > 0 or
+    w < 0, R < 0: exhaustive, itself a check) and per side of phi = pi.
 (d) arc, not box, |w| T >= 2 pi: any angle a (the zone is the whole annulus).
 Real arithmetic; floating-point rounding at the zone's border is not covered."""
 
 
-def prove_zone_contains_path(contains: ZonePredicate = zone_contains, timeout_ms: int | None = None) -> Result:
+def prove_zone_contains_path(contains: ZonePredicate = zone_contains, timeout_ms: int = TIMEOUT_MS) -> Result:
     """Property 1: the zone contains the predicted centre path for every t in (0, T), v > 0."""
     started = time.perf_counter()
-    kw = {} if timeout_ms is None else {"timeout_ms": timeout_ms}
     outcomes: list[Outcome] = []
 
     def setup() -> tuple[Vars, Z3Ops, list[Any], tuple[Any, ...]]:
@@ -83,7 +84,7 @@ def prove_zone_contains_path(contains: ZonePredicate = zone_contains, timeout_ms
     # (a) the rectangle, omega == 0: the path is the segment (v t, 0)
     vs, ops, base, (v, w, T, W, eps, t) = setup()
     claim = contains(v * t, z3.RealVal(0), v, w, T, W, eps, _free_sweep(vs), ops)
-    outcomes.append(check("box_straight", claim, base + [w == 0], vs, ops, **kw))
+    outcomes.append(check("box_straight", claim, base + [w == 0], vs, ops, timeout_ms=timeout_ms))
 
     # (b) the rectangle, 0 < |omega| < eps: within the settings' drift bound
     vs, ops, base, (v, w, T, W, eps, t) = setup()
@@ -101,18 +102,25 @@ def prove_zone_contains_path(contains: ZonePredicate = zone_contains, timeout_ms
         sa < a, 1 - c <= a * a / 2,                     # sin a < a, 1 - cos a <= a^2/2
     ]
     claim = contains(R * s, R * (1 - c), v, w, T, W, eps, _free_sweep(vs), ops)
-    outcomes.append(check("box_drift", claim, assume, vs, ops, **kw))
+    outcomes.append(check("box_drift", claim, assume, vs, ops, timeout_ms=timeout_ms))
 
-    # (c) the annular sector, 0 < |omega| T < 2 pi
-    vs, ops, base, (v, w, T, W, eps, t) = setup()
-    cp, sp, phi_ok = _half_angle(vs, "phi")
-    cb, sb, a_ok = _half_angle(vs, "a")
-    c, sa = _full_angle(cb, sb)
-    R = vs.real("R")
-    s = z3.If(w > 0, sa, -sa)
-    assume = base + phi_ok + a_ok + [z3.Not(zone_is_box(w, eps, ops)), R * w == v, cb > cp]
-    claim = contains(R * s, R * (1 - c), v, w, T, W, eps, _sweep_from_half(cp, sp, False), ops)
-    outcomes.append(check("arc", claim, assume, vs, ops, **kw))
+    # (c) the annular sector, 0 < |omega| T < 2 pi; one problem per turn direction and
+    # per side of phi = pi (each is far easier for the nonlinear solver than their union)
+    for left in (True, False):
+        for within_half in (True, False):
+            vs, ops, base, (v, w, T, W, eps, t) = setup()
+            cp, sp, phi_ok = _half_angle(vs, "phi")
+            cb, sb, a_ok = _half_angle(vs, "a")
+            c, sa = _full_angle(cb, sb)
+            R = vs.real("R")
+            turn = [w > 0, R > 0] if left else [w < 0, R < 0]
+            x = R * sa if left else -R * sa       # R sin(w t), sin(w t) = sgn(w) sin a
+            assume = base + phi_ok + a_ok + turn + [z3.Not(zone_is_box(w, eps, ops)), R * w == v, cb > cp,
+                                                    cp >= 0 if within_half else cp < 0]
+            claim = contains(x, R * (1 - c), v, w, T, W, eps, _sweep_from_half(cp, sp, False), ops)
+            label = f"arc[{'left' if left else 'right'},{'phi<=pi' if within_half else 'phi>pi'}]"
+            outcomes.append(check(label, claim, assume, vs, ops, timeout_ms=timeout_ms))
+    outcomes.append(_turn_cases_cover(timeout_ms=timeout_ms))
 
     # (d) the annulus, |omega| T >= 2 pi: every angle
     vs, ops, base, (v, w, T, W, eps, t) = setup()
@@ -121,8 +129,18 @@ def prove_zone_contains_path(contains: ZonePredicate = zone_contains, timeout_ms
     sweep = Sweep(vs.real("cos_phi"), vs.real("sin_phi"), vs.bool("within_half_turn"), True)
     assume = base + [z3.Not(zone_is_box(w, eps, ops)), R * w == v, unit(c, s)]
     claim = contains(R * s, R * (1 - c), v, w, T, W, eps, sweep, ops)
-    outcomes.append(check("arc_full_turn", claim, assume, vs, ops, **kw))
+    outcomes.append(check("arc_full_turn", claim, assume, vs, ops, timeout_ms=timeout_ms))
     return result("zone_contains_predicted_path", outcomes, ASSUMPTIONS_1, started)
+
+
+def _turn_cases_cover(timeout_ms: int = TIMEOUT_MS) -> Outcome:
+    """The arc checks' split is exhaustive: a turn (not the box) with R*w = v, v > 0 is left with
+    R > 0 or right with R < 0; the split by phi (cos(phi/2) >= 0 or < 0) is trivially exhaustive."""
+    vs, ops = Vars(), Z3Ops()
+    v, w, eps, R = vs.reals("v omega eps R")
+    claim = z3.Or(z3.And(w > 0, R > 0), z3.And(w < 0, R < 0))
+    return check("arc[cases]", claim, [v > 0, z3.Not(zone_is_box(w, eps, ops)), R * w == v], vs, ops,
+                 timeout_ms=timeout_ms)
 
 
 ASSUMPTIONS_2 = f"""\
@@ -140,17 +158,16 @@ Not covered here: the prefilter box (zone_bbox) that the mask applies before the
 
 
 def prove_zone_mirror_and_monotone(contains: ZonePredicate = zone_contains,
-                                   timeout_ms: int | None = None) -> Result:
+                                   timeout_ms: int = TIMEOUT_MS) -> Result:
     """Property 2: mirror symmetry (omega -> -omega mirrors y) and monotonicity in T and W."""
     started = time.perf_counter()
-    kw = {} if timeout_ms is None else {"timeout_ms": timeout_ms}
     outcomes: list[Outcome] = []
 
     vs, ops = Vars(), Z3Ops()
     x, y, v, w, T, W, eps = vs.reals("x y v omega T W eps")
     sweep = _free_sweep(vs)
     claim = contains(x, y, v, w, T, W, eps, sweep, ops) == contains(x, -y, v, -w, T, W, eps, sweep, ops)
-    outcomes.append(check("mirror", claim, [], vs, ops, **kw))
+    outcomes.append(check("mirror", claim, [], vs, ops, timeout_ms=timeout_ms))
 
     vs, ops = Vars(), Z3Ops()
     x, y, v, w, T, W, eps, T2, W2 = vs.reals("x y v omega T W eps T2 W2")
@@ -162,8 +179,66 @@ def prove_zone_mirror_and_monotone(contains: ZonePredicate = zone_contains,
               z3.Implies(z3.Not(full2), z3.And(unit(cp2, sp2), sp2 > 0, cp >= cp2))]
     claim = z3.Implies(contains(x, y, v, w, T, W, eps, _sweep_from_half(cp, sp, full), ops),
                        contains(x, y, v, w, T2, W2, eps, _sweep_from_half(cp2, sp2, full2), ops))
-    outcomes.append(check("monotone_horizon_width", claim, assume, vs, ops, **kw))
+    outcomes.append(check("monotone_horizon_width", claim, assume, vs, ops, timeout_ms=timeout_ms))
     return result("zone_mirror_symmetric_and_monotone", outcomes, ASSUMPTIONS_2, started)
+
+
+ASSUMPTIONS_6 = """\
+The documented zone (G2-Nav appendix eq. 1 with this project's deviations, docs/guards.md),
+for every real point (x, y) and all reals v, w, T, W, eps:
+(a) empty when v <= 0, T <= 0 or W <= 0;
+(b) box (w = 0 or |w| < eps): {0 < x < v T, |y| < W/2};
+(c) arc otherwise, R = v/w, r = |R|: {|sqrt(x^2 + (y - R)^2) - r| < W/2, 0 < theta < phi},
+    theta = atan2(x, r - y sgn(w)) taken in [0, 2 pi), phi = |w| T; for phi >= 2 pi the whole annulus.
+    The point is written in polar coordinates about the turn centre, x = d sin(theta),
+    y = sgn(w) (r - d cos(theta)), d >= 0 (every point of the plane has such coordinates, unique
+    for d > 0; then d = sqrt(x^2 + (y - R)^2) and theta is that atan2). theta is given by the
+    cosine and sine of theta/2 in [0, pi) (theta = 0 at d = 0, as atan2(0, 0) = 0); 0 < theta < phi
+    is cos(theta/2) < 1 and cos(theta/2) > cos(phi/2), with phi in (0, 2 pi) given by its half as in
+    property 1. Cases: left/right turn (exhaustive, checked) and phi <= pi or > pi."""
+
+
+def prove_zone_is_documented_set(contains: ZonePredicate = zone_contains, timeout_ms: int = TIMEOUT_MS) -> Result:
+    """The zone formula is exactly the documented set (so it is neither larger nor smaller)."""
+    started = time.perf_counter()
+    outcomes: list[Outcome] = []
+
+    vs, ops = Vars(), Z3Ops()
+    x, y, v, w, T, W, eps = vs.reals("x y v omega T W eps")
+    claim = z3.Not(contains(x, y, v, w, T, W, eps, _free_sweep(vs), ops))
+    outcomes.append(check("empty", claim, [z3.Or(v <= 0, T <= 0, W <= 0)], vs, ops, timeout_ms=timeout_ms))
+
+    vs, ops = Vars(), Z3Ops()
+    x, y, v, w, T, W, eps = vs.reals("x y v omega T W eps")
+    spec = z3.And(0 < x, x < v * T, -W / 2 < y, y < W / 2)
+    claim = contains(x, y, v, w, T, W, eps, _free_sweep(vs), ops) == spec
+    outcomes.append(check("box", claim, [v > 0, T > 0, W > 0, zone_is_box(w, eps, ops)], vs, ops, timeout_ms=timeout_ms))
+
+    for left in (True, False):
+        for sweep_case in ("phi<=pi", "phi>pi", "full"):
+            vs, ops = Vars(), Z3Ops()
+            v, w, T, W, eps, R, d = vs.reals("v omega T W eps R d")
+            cb, sb = vs.reals("cos_half_theta sin_half_theta")
+            cos_t, sin_t = _full_angle(cb, sb)
+            r = R if left else -R
+            x = d * sin_t
+            y = r - d * cos_t if left else d * cos_t - r
+            assume = [v > 0, T > 0, W > 0, z3.Not(zone_is_box(w, eps, ops)), R * w == v, d >= 0,
+                      unit(cb, sb), sb >= 0, z3.Or(sb > 0, cb == 1), z3.Implies(d == 0, cb == 1)]
+            assume += [w > 0, R > 0] if left else [w < 0, R < 0]
+            band = z3.And(d - r < W / 2, r - d < W / 2)
+            if sweep_case == "full":
+                sweep = Sweep(vs.real("cos_phi"), vs.real("sin_phi"), vs.bool("within_half_turn"), True)
+                spec = band
+            else:
+                cp, sp, phi_ok = _half_angle(vs, "phi")
+                assume += phi_ok + [cp >= 0 if sweep_case == "phi<=pi" else cp < 0]
+                sweep = _sweep_from_half(cp, sp, False)
+                spec = z3.And(band, cb < 1, cb > cp)
+            claim = contains(x, y, v, w, T, W, eps, sweep, ops) == spec
+            outcomes.append(check(f"arc[{'left' if left else 'right'},{sweep_case}]", claim, assume, vs, ops, timeout_ms=timeout_ms))
+    outcomes.append(_turn_cases_cover(timeout_ms=timeout_ms))
+    return result("zone_is_the_documented_set", outcomes, ASSUMPTIONS_6, started)
 
 
 def drift_check_holds(max_speed: Any, eps: Any, horizon_s: Any, width_m: Any) -> Any:
