@@ -145,10 +145,12 @@ def crossing(rng: np.random.Generator, crossers: int = 3) -> Scenario:
         if i == 0:  # the distracted one: a steady walker, wherever the robot meets them
             speed, x = float(rng.uniform(0.9, 1.0)), float(xs[0] + 0.5)
         # the robot (1 m/s after 0.5 s of acceleration) reaches x at about x + 0.5 s; the person
-        # leaves 5 m to the side so as to be at the path about then (the first one exactly then)
+        # leaves up to 5 m to the side so as to be at the path about then (the first one exactly
+        # then: if 5 m is too far to make it, they start nearer)
         jitter = 0.0 if i == 0 else float(rng.uniform(-0.8, 0.8))
-        delay = max(0.0, x + 0.5 - 5.0 / speed + jitter)
-        agents.append(_walk((x, 5.0 * side), (x, -7.0 * side), desired_speed_mps=speed, start_time_s=delay,
+        dist = min(5.0, speed * (x + 0.5)) if i == 0 else 5.0
+        delay = max(0.0, x + 0.5 - dist / speed + jitter)
+        agents.append(_walk((x, dist * side), (x, -7.0 * side), desired_speed_mps=speed, start_time_s=delay,
                             reactive_to_robot=i != 0))
     world = World(regions=(_floor(-3, -8, 16, 8),))
     return Scenario("crossing", "", world, tuple(agents), _pose(0.0, 0.0), (13.0, 0.0), 40.0,
