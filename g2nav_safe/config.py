@@ -366,18 +366,22 @@ def load_settings(path: str | Path | None = None) -> StackSettings:
     """Load :class:`StackSettings` from a YAML file (``None``: the defaults)."""
     if path is None:
         return StackSettings()
+    return from_mapping(StackSettings, read_yaml_file(path, "config") or {})
+
+
+def read_yaml_file(path: str | Path, field: str) -> Any:
+    """The parsed contents of a YAML file; ConfigError(``field``) if unreadable or not YAML."""
     import yaml
 
     p = Path(path)
     try:
         text = p.read_text()
     except OSError as exc:
-        raise ConfigError("config", str(p), f"a readable YAML file ({exc.strerror})") from exc
+        raise ConfigError(field, str(p), f"a readable YAML file ({exc.strerror})") from exc
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError("config", str(p), f"valid YAML ({exc})") from exc
-    return from_mapping(StackSettings, data or {})
+        raise ConfigError(field, str(p), f"valid YAML ({exc})") from exc
 
 
 def to_mapping(settings: Any) -> dict[str, Any]:

@@ -152,13 +152,10 @@ from guards.base import Action, GuardInput, GuardResult, Reason
 from guards.chain import limit_command
 from guards.input_check import (
     InputProblem,
-    check_points,
-    check_registered_mask,
-    check_speed_limit,
-    check_stamp,
+    check_cloud,
+    check_motion,
     check_time,
-    check_twist,
-    objects_table,
+    internal_error_result,
     stop_result,
 )
 
@@ -499,9 +496,7 @@ class CbfQpGuard:
             return self._apply(inp)
         except Exception as exc:  # fail closed, never raise in the loop
             logger.exception("cbf guard raised")
-            return stop_result(self.name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
-                                                       {"error": type(exc).__name__,
-                                                        "message": str(exc)[:200]}), inp)
+            return internal_error_result(self.name, exc, inp)
 
     def _apply(self, inp: GuardInput) -> GuardResult:
         problem, obstacles, info = self._obstacles(inp)
@@ -525,11 +520,7 @@ class CbfQpGuard:
         problem = check_time(inp.time_s)
         if problem is None:
             t = float(inp.time_s)
-            problem = (check_speed_limit(inp.speed_limit_mps)
-                       or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
-                       or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
-                       or check_stamp(t, inp.odom_stamp_s, rz.max_odom_age_s, "odom_stamp_s",
-                                      Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
+            problem = check_motion(inp, t, rz.max_odom_age_s)
         if problem is not None:
             return problem, None, {}
         key = (float(inp.time_s), inp.cycle, inp.points_stamp_s, inp.odom_stamp_s)
@@ -537,22 +528,13 @@ class CbfQpGuard:
         if (self._cache is not None and self._cache_key is not None and key == self._cache_key[0]
                 and all(a is b for a, b in zip(refs, self._cache_key[1], strict=True))):
             return None, self._cache[0], dict(self._cache[1])
-        pc = check_points(inp.points_xyz, inp.points_stamp_s, t, rz.max_points_age_s, rz.drop_nonfinite_points,
-                          rz.min_frame_points)
-        if pc.problem is not None or pc.points is None:
-            return pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"), None, {}
-        n_in = int(pc.points.shape[0]) + pc.n_dropped
-        problem = check_registered_mask(inp.registered_mask, n_in)
-        table: NDArray[np.float64] | None = None
-        if problem is None:
-            problem, table = objects_table(inp.objects)
-        if problem is not None or table is None:
-            return problem or InputProblem(Reason.MALFORMED_INPUT, "objects", "unusable"), None, {}
+        pc = check_cloud(inp, t, rz)
+        if pc.problem is not None or pc.points is None or pc.objects is None:
+            return pc.problem or InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "unusable"), None, {}
         s = self.settings
         pts = pc.points
-        reg = inp.registered_mask
-        if reg is not None and pc.keep is not None:
-            reg = reg[pc.keep]
+        reg = pc.registered
+        table = pc.objects
         # near enough to matter (a cheap test on the whole cloud first)
         xy = pts[:, :2]
         r2 = xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1]

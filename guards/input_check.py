@@ -226,6 +226,61 @@ def objects_table(objects: Any) -> tuple[InputProblem | None, NDArray[np.float64
     return InputProblem(Reason.MALFORMED_INPUT, "objects", "unexpected values"), None  # not reached
 
 
+def internal_error_result(name: str, exc: BaseException, inp: GuardInput) -> GuardResult:
+    """STOP GUARD_ERROR for a guard whose own code raised, with the exception in the evidence."""
+    return stop_result(name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
+                                          {"error": type(exc).__name__, "message": str(exc)[:200]}), inp)
+
+
+def check_motion(inp: GuardInput, time_s: float, max_odom_age_s: float) -> InputProblem | None:
+    """Speed limit, command, measured twist and odometry stamp, in that order.
+
+    The checks every command-filtering guard makes before it looks at the cloud
+    (``time_s`` already checked by the caller).
+    """
+    return (check_speed_limit(inp.speed_limit_mps)
+            or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
+            or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
+            or check_stamp(time_s, inp.odom_stamp_s, max_odom_age_s, "odom_stamp_s",
+                           Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
+
+
+class CloudCheck(NamedTuple):
+    """Outcome of :func:`check_cloud`.
+
+    Attributes:
+        problem: ``None`` if the cloud, mask and objects can be used.
+        points: the usable points (see :func:`check_points`).
+        registered: the registered mask aligned with ``points`` (``None`` if none was given).
+        objects: the objects as :func:`objects_table` rows.
+        n_dropped: non-finite rows dropped from the cloud.
+    """
+
+    problem: InputProblem | None
+    points: NDArray[np.float64] | None = None
+    registered: NDArray[np.bool_] | None = None
+    objects: NDArray[np.float64] | None = None
+    n_dropped: int = 0
+
+
+def check_cloud(inp: GuardInput, time_s: float, settings: ReflexZoneSettings) -> CloudCheck:
+    """The cloud (:func:`check_points`), the registered mask against it, and the objects table."""
+    pc = check_points(inp.points_xyz, inp.points_stamp_s, time_s, settings.max_points_age_s,
+                      settings.drop_nonfinite_points, settings.min_frame_points)
+    if pc.problem is not None or pc.points is None:
+        return CloudCheck(pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"))
+    problem = check_registered_mask(inp.registered_mask, int(pc.points.shape[0]) + pc.n_dropped)
+    table: NDArray[np.float64] | None = None
+    if problem is None:
+        problem, table = objects_table(inp.objects)
+    if problem is not None or table is None:
+        return CloudCheck(problem or InputProblem(Reason.MALFORMED_INPUT, "objects", "unusable"))
+    reg = inp.registered_mask
+    if reg is not None and pc.keep is not None:
+        reg = reg[pc.keep]
+    return CloudCheck(None, pc.points, reg, table, pc.n_dropped)
+
+
 def check_objects(objects: Any) -> InputProblem | None:
     """A tuple/list of finite :class:`TrackedObject` with radius >= 0."""
     return objects_table(objects)[0]
@@ -296,9 +351,7 @@ class InputCheckGuard:
             return self._apply(inp)
         except Exception as exc:  # fail closed, never raise in the loop
             logger.exception("input check raised")
-            return stop_result(self.name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
-                                                       {"error": type(exc).__name__,
-                                                        "message": str(exc)[:200]}), inp)
+            return internal_error_result(self.name, exc, inp)
 
     def _apply(self, inp: GuardInput) -> GuardResult:
         s = self.settings

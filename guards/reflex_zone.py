@@ -37,13 +37,10 @@ from g2nav_safe.types import ZERO_TWIST, CostInjection, Twist2D
 from guards.base import Action, GuardInput, GuardResult, Reason
 from guards.input_check import (
     InputProblem,
-    check_points,
-    check_registered_mask,
-    check_speed_limit,
-    check_stamp,
+    check_cloud,
+    check_motion,
     check_time,
-    check_twist,
-    objects_table,
+    internal_error_result,
     stop_result,
 )
 from guards.predicted_contact import predicted_contact
@@ -628,9 +625,7 @@ class ReflexZoneGuard:
         except Exception as exc:  # fail closed, never raise in the loop
             logger.exception("reflex guard raised")
             self._clear_since_s = None
-            return stop_result(self.name, InputProblem(Reason.GUARD_ERROR, "guard", "internal error",
-                                                       {"error": type(exc).__name__,
-                                                        "message": str(exc)[:200]}), inp)
+            return internal_error_result(self.name, exc, inp)
 
     # -- internals --------------------------------------------------------------------------------------
     def _stop(self, problem: InputProblem, inp: GuardInput) -> GuardResult:
@@ -650,27 +645,14 @@ class ReflexZoneGuard:
                                            "earlier than the last cycle",
                                            {"time_s": t, "last_time_s": self._last_time_s}), inp)
         self._last_time_s = t
-        problem = (check_speed_limit(inp.speed_limit_mps)
-                   or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
-                   or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
-                   or check_stamp(t, inp.odom_stamp_s, s.max_odom_age_s, "odom_stamp_s",
-                                  Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY))
+        problem = check_motion(inp, t, s.max_odom_age_s)
         if problem is not None:
             return self._stop(problem, inp)
-        pc = check_points(inp.points_xyz, inp.points_stamp_s, t, s.max_points_age_s, s.drop_nonfinite_points,
-                          s.min_frame_points)
-        if pc.problem is not None or pc.points is None:
-            return self._stop(pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"), inp)
-        n_in = int(pc.points.shape[0]) + pc.n_dropped
-        problem = check_registered_mask(inp.registered_mask, n_in)
-        table: NDArray[np.float64] | None = None
-        if problem is None:
-            problem, table = objects_table(inp.objects)
-        if problem is not None or table is None:
-            return self._stop(problem or InputProblem(Reason.MALFORMED_INPUT, "objects", "unusable"), inp)
-        reg_mask = inp.registered_mask
-        if reg_mask is not None and pc.keep is not None:
-            reg_mask = reg_mask[pc.keep]
+        pc = check_cloud(inp, t, s)
+        if pc.problem is not None or pc.points is None or pc.objects is None:
+            return self._stop(pc.problem or InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "unusable"), inp)
+        table = pc.objects
+        reg_mask = pc.registered
         pts_checked = pc.points
         n_floor = 0
         if pts_checked.ndim == 2 and pts_checked.shape[1] >= 3 and pts_checked.shape[0]:

@@ -526,15 +526,6 @@ def _builder_params(name: str) -> list[str]:
 
 def load_scenario_file(path: str | Path, seed: int = 0) -> Scenario:
     """Build a scenario from a YAML file (see :func:`scenario_from_mapping` for the keys)."""
-    import yaml
+    from g2nav_safe.config import read_yaml_file
 
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError("scenario", str(p), f"a readable YAML file ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("scenario", str(p), f"valid YAML ({exc})") from exc
-    return scenario_from_mapping(data, seed, source=p.name)
+    return scenario_from_mapping(read_yaml_file(path, "scenario"), seed, source=Path(path).name)
