@@ -3,7 +3,8 @@
 Three parts, each pass/fail:
 
 1. property tests: the hypothesis suites of the guards and the costmap bounds
-   (pytest on the source checkout's ``tests/``), one line per test;
+   (pytest on a checkout's ``tests/``: the working directory's, ``--tests DIR``, or
+   the one beside the package source of an editable install), one line per test;
 2. proofs: :func:`proofs.run_all` (z3), one line per property;
 3. guard efficacy: ``step-in``, ``swinging-bag``, ``protruding-pipe`` and
    ``crossing`` with the ``straight`` planner (it ignores the costmap, so only the
@@ -13,13 +14,17 @@ Three parts, each pass/fail:
    must have no at-fault collision.
 
 The report is written as Markdown and JSON next to a plot of the interventions
-over time. Certification passes only if every part passes; a part that cannot
-run (no tests directory, a guard that is not available) fails it.
+over time. Certification passes only if every part passes; a guard that is not
+available fails its part. What a part needs (pytest, hypothesis and the tests;
+z3) is checked before anything runs (:func:`preflight`), so a missing piece stops
+certify at once with one line saying what to install, not after the sweep. A part
+left out (``--skip-tests``, ``--skip-proofs``) is named in the report as skipped.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import math
 import os
@@ -31,6 +36,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from g2nav_safe.errors import G2NavError
 
 #: the efficacy sweep's scenarios and guard sets (name -> ``--guards`` value)
 SCENARIOS = ("step-in", "swinging-bag", "protruding-pipe", "crossing")
@@ -66,17 +73,110 @@ class SweepCell:
     error: str = ""
 
 
-def _source_root() -> Path | None:
-    here = Path(__file__).resolve().parent.parent
-    return here if (here / "tests").is_dir() else None
+class CertifyError(G2NavError):
+    """``certify`` cannot run a part it was asked to run (found before anything runs).
+
+    Attributes:
+        missing: one entry per missing piece, e.g. ``"the Python module 'z3' (the proofs)"``.
+    """
+
+    def __init__(self, missing: list[str], how: str) -> None:
+        self.missing = missing
+        self.how = how
+        super().__init__(f"certify cannot start: missing {'; '.join(missing)}. {how}")
+
+
+def _has_property_tests(root: Path) -> bool:
+    return all((root / f).is_file() for f in PROPERTY_TESTS)
+
+
+def _as_root(path: Path) -> Path:
+    """A checkout root (holding ``tests/``) from either the root or its ``tests/`` folder."""
+    path = Path(path).expanduser()
+    if path.name == "tests" and not (path / "tests").is_dir():
+        return path.parent
+    return path
+
+
+def _beside_package() -> Path:
+    """The folder holding the ``g2nav_safe`` package (the checkout, for an editable install)."""
+    return Path(__file__).resolve().parent.parent
+
+
+def find_tests_root(explicit: Path | str | None = None, cwd: Path | None = None) -> Path | None:
+    """The folder whose ``tests/`` holds :data:`PROPERTY_TESTS`, or ``None``.
+
+    ``explicit`` (``certify --tests DIR``: the checkout or its ``tests/`` folder) is the
+    only candidate when given; otherwise the working directory, then the folder beside
+    the package source (an editable install, or running from the checkout).
+    """
+    if explicit is not None:
+        root = _as_root(Path(explicit))
+        return root.resolve() if _has_property_tests(root) else None
+    for root in (Path.cwd() if cwd is None else Path(cwd), _beside_package()):
+        if _has_property_tests(root):
+            return root.resolve()
+    return None
+
+
+def _importable(module: str) -> bool:
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
+def preflight(skip_tests: bool = False, skip_proofs: bool = False, tests: Path | str | None = None) -> Path | None:
+    """Check that every part asked for can run, before anything runs.
+
+    The property tests need pytest and hypothesis and a ``tests/`` folder with
+    :data:`PROPERTY_TESTS` (see :func:`find_tests_root`); the proofs need z3 and the
+    ``proofs`` package.
+
+    Returns:
+        The tests root (``None`` with ``skip_tests``).
+
+    Raises:
+        CertifyError: naming everything that is missing and how to get it.
+    """
+    missing: list[str] = []
+    hints: list[str] = []
+    root = None
+    if not skip_tests:
+        mods = [m for m in ("pytest", "hypothesis") if not _importable(m)]
+        if mods:
+            missing.append(" and ".join(f"the Python module {m!r}" for m in mods) + " (the property tests)")
+        root = find_tests_root(tests)
+        if root is None:
+            files = ", ".join(PROPERTY_TESTS)
+            if tests is not None:
+                missing.append(f"the property tests in --tests {tests} (expected {files} under it)")
+            else:
+                missing.append(f"the property tests: no tests/ folder with {files} in the working directory "
+                               f"({Path.cwd()}) or beside the package ({_beside_package()})")
+            hints.append("run certify from the source checkout or pass --tests DIR")
+    if not skip_proofs:
+        if not _importable("z3"):
+            missing.append("the Python module 'z3' (z3-solver, for the proofs)")
+        elif not _importable("proofs"):
+            missing.append("the 'proofs' package (for the proofs)")
+    if missing:
+        how = 'Install the test extra: pip install ".[test]"'
+        if hints:
+            how += "; " + "; ".join(hints)
+        skips = [f for f, on in (("--skip-tests", not skip_tests), ("--skip-proofs", not skip_proofs)) if on]
+        raise CertifyError(missing, how + (f" (or leave the part out: {' / '.join(skips)})." if skips else "."))
+    return root
 
 
 def run_property_tests(root: Path | None = None) -> list[Check]:
     """Run the property-test files with pytest; one check per test (and per missing file)."""
-    root = root or _source_root()
+    root = root or find_tests_root()
     if root is None:
         return [Check("properties", "property tests", False,
-                      "no tests/ directory next to the package: run certify from a source checkout")]
+                      "no tests/ folder with the property tests: run certify from the source checkout "
+                      "or pass --tests DIR")]
     files = [f for f in PROPERTY_TESTS if (root / f).is_file()]
     checks = [Check("properties", f, False, "file missing") for f in PROPERTY_TESTS if f not in files]
     if not files:
@@ -139,11 +239,44 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
             "times": [t for t, _, _, _ in res.log.interventions]}
 
 
-def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
-              scenarios: tuple[str, ...] = SCENARIOS) -> dict[tuple[str, str], SweepCell]:
-    """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part)."""
-    from tqdm import tqdm
+class _Progress:
+    """Sweep progress on stderr: a tqdm bar on a terminal, else a plain line every ``every`` episodes."""
 
+    def __init__(self, total: int, enabled: bool, bar: bool | None) -> None:
+        self.total, self.done = total, 0
+        self.enabled = enabled
+        self.bar_on = sys.stderr.isatty() if bar is None else bar
+        self.every = max(1, math.ceil(total / 10))
+        self._bar = None
+        if enabled and self.bar_on:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc="certify sweep", unit="episode")
+        elif enabled:
+            self._line()
+
+    def _line(self) -> None:
+        print(f"certify: sweep {self.done}/{self.total} episodes", file=sys.stderr, flush=True)
+
+    def update(self) -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.update(1)
+        elif self.enabled and (self.done % self.every == 0 or self.done == self.total):
+            self._line()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
+              scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None) -> dict[tuple[str, str], SweepCell]:
+    """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
+
+    ``progress`` reports on stderr: a tqdm bar if ``bar`` (default: stderr is a terminal),
+    else a plain ``certify: sweep N/M episodes`` line every tenth of the episodes.
+    """
     from g2nav_safe.cli import guard_stages
     from g2nav_safe.config import StackSettings
     from guards.registry import GuardNotFound, make_chain
@@ -160,18 +293,20 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
                 cells[(sc, g)].error = str(exc)
     work = [(sc, g, seed) for sc in scenarios for g in runnable for seed in range(seeds)]
     jobs = jobs or max(1, min(len(work), os.cpu_count() or 1))
-    bar = tqdm(total=len(work), desc="certify sweep", unit="episode", disable=not progress)
+    meter = _Progress(len(work), progress, bar)
     results = []
-    if jobs == 1:
-        for w in work:
-            results.append(_episode(w))
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(jobs) as ex:
-            for r in ex.map(_episode, work):
-                results.append(r)
-                bar.update(1)
-    bar.close()
+    try:
+        if jobs == 1:
+            for w in work:
+                results.append(_episode(w))
+                meter.update()
+        else:
+            with ProcessPoolExecutor(jobs) as ex:
+                for r in ex.map(_episode, work):
+                    results.append(r)
+                    meter.update()
+    finally:
+        meter.close()
     for r in results:
         cell = cells[(r["scenario"], r["guard_set"])]
         if "error" in r:
@@ -233,7 +368,7 @@ def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> N
 
 
 def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], out_dir: Path,
-                 seconds: float) -> tuple[Path, Path, Path]:
+                 seconds: float, skipped: tuple[str, ...] = ()) -> tuple[Path, Path, Path]:
     """``certify.md``, ``certify.json`` and ``certify-interventions.png`` in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     md, js, png = out_dir / "certify.md", out_dir / "certify.json", out_dir / "certify-interventions.png"
@@ -245,6 +380,8 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
         parts.setdefault(c.part, []).append(c)
     lines = [f"# g2nav-safe certification: {'PASSED' if passed else 'FAILED'}", "",
              f"{sum(c.passed for c in checks)} of {len(checks)} checks passed in {seconds:.0f} s.", ""]
+    if skipped:
+        lines += [f"Skipped (not run, so not certified): {', '.join(skipped)}.", ""]
     for part, cs in parts.items():
         lines += [f"## {part} ({sum(c.passed for c in cs)}/{len(cs)} passed)", "", "| check | result | detail |",
                   "|---|---|---|"]
@@ -261,7 +398,7 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
                          f"{c.colliding_episodes} | {c.successes} | {mc} | {iv if not c.error else c.error} |")
         lines += ["", f"![interventions over time]({png.name})", ""]
     md.write_text("\n".join(lines))
-    data = {"passed": passed, "seconds": seconds,
+    data = {"passed": passed, "seconds": seconds, "skipped": list(skipped),
             "checks": [dataclasses.asdict(c) for c in checks],
             "sweep": [{**{k: v for k, v in dataclasses.asdict(c).items() if k != "intervention_times_s"},
                        "min_clearance_m": c.min_clearance_m if math.isfinite(c.min_clearance_m) else None,
@@ -270,19 +407,38 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
     return md, js, png
 
 
+def _say(progress: bool, text: str) -> None:
+    if progress:
+        print(f"certify: {text}", file=sys.stderr, flush=True)
+
+
 def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: bool = False,
-            skip_tests: bool = False) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
-    """Run every part and write the report; returns (passed, checks, report paths)."""
+            skip_tests: bool = False, skip_proofs: bool = False, tests: Path | str | None = None,
+            bar: bool | None = None) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
+    """Run every part and write the report; returns (passed, checks, report paths).
+
+    :func:`preflight` runs first: a part that cannot run (no tests, no z3) raises
+    :class:`CertifyError` before anything else runs. ``progress`` prints a line per
+    part on stderr and the sweep's progress (see :func:`run_sweep`).
+
+    Raises:
+        CertifyError: from :func:`preflight`.
+    """
+    root = preflight(skip_tests=skip_tests, skip_proofs=skip_proofs, tests=tests)
     t0 = time.perf_counter()
     checks: list[Check] = []
     if not skip_tests:
-        if progress:
-            print("certify: property tests ...", file=sys.stderr)
-        checks += run_property_tests()
-    if progress:
-        print("certify: proofs ...", file=sys.stderr)
-    checks += run_proofs()
-    cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress)
+        _say(progress, f"property tests ({root}) ...")
+        checks += run_property_tests(root)
+        _say(progress, f"property tests: {sum(c.passed for c in checks)}/{len(checks)} passed")
+    if not skip_proofs:
+        _say(progress, "proofs ...")
+        proofs = run_proofs()
+        checks += proofs
+        _say(progress, f"proofs: {sum(c.passed for c in proofs)}/{len(proofs)} proved")
+    _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds ...")
+    cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar)
     checks += sweep_checks(cells)
-    paths = write_report(checks, cells, out_dir, time.perf_counter() - t0)
+    skipped = tuple(p for p, skip in (("property tests", skip_tests), ("proofs", skip_proofs)) if skip)
+    paths = write_report(checks, cells, out_dir, time.perf_counter() - t0, skipped)
     return all(c.passed for c in checks), checks, paths

@@ -164,8 +164,12 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise ConfigError("--seeds", args.seeds, "an integer >= 1")
-    ok, checks, (md, js, png) = certify(Path(args.out), seeds=args.seeds, jobs=args.jobs,
-                                        progress=sys.stderr.isatty(), skip_tests=args.skip_tests)
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
+    # a part that cannot run (no tests, no z3) stops here, before the sweep, with one line
+    ok, checks, (md, js, png) = certify(Path(args.out), seeds=args.seeds, jobs=args.jobs, progress=True,
+                                        skip_tests=args.skip_tests, skip_proofs=args.skip_proofs,
+                                        tests=args.tests)
     parts: dict[str, list] = {}
     for c in checks:
         parts.setdefault(c.part, []).append(c)
@@ -174,7 +178,9 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         for c in cs:
             if not c.passed:
                 print(f"  FAIL {c.name}: {c.detail}")
-    print(f"certification {'PASSED' if ok else 'FAILED'}; report: {md} {js} {png}")
+    skipped = [name for name, on in (("property tests", args.skip_tests), ("proofs", args.skip_proofs)) if on]
+    note = f" (skipped, not certified: {', '.join(skipped)})" if skipped else ""
+    print(f"certification {'PASSED' if ok else 'FAILED'}{note}; report: {md} {js} {png}")
     return 0 if ok else 1
 
 
@@ -263,10 +269,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_run)
 
     ce = sub.add_parser("certify", help="property tests, z3 proofs and a guard-efficacy sweep -> a report")
-    ce.add_argument("--out", default="certify-report", help="directory for certify.md, certify.json and the plot")
-    ce.add_argument("--seeds", type=int, default=20, help="seeds per scenario and guard set")
+    ce.add_argument("--out", default="certify-report",
+                    help="directory for certify.md, certify.json and the plot (default: certify-report)")
+    ce.add_argument("--seeds", type=int, default=20, help="seeds per scenario and guard set (default: 20)")
     ce.add_argument("--jobs", type=int, help="parallel episodes (default: the CPU count)")
-    ce.add_argument("--skip-tests", action="store_true", help="skip the property tests (proofs and sweep only)")
+    ce.add_argument("--tests", metavar="DIR",
+                    help="checkout (or its tests/ folder) holding the property tests (default: ./tests, "
+                         "else the tests/ beside the package source of an editable install)")
+    ce.add_argument("--skip-tests", action="store_true",
+                    help="skip the property tests: no pytest, hypothesis or tests/ needed (default: run them)")
+    ce.add_argument("--skip-proofs", action="store_true",
+                    help="skip the z3 proofs: z3 not needed (default: run them)")
     ce.set_defaults(func=_cmd_certify)
 
     sc = sub.add_parser("scenarios", help="list the scenarios")

@@ -82,3 +82,128 @@ def test_certify_refuses_a_bad_seed_count(bad, capsys):
 
     assert main(["certify", "--seeds", str(bad)]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ preflight: what is missing, before the sweep
+
+
+@pytest.fixture
+def no_checkout(tmp_path, monkeypatch):
+    """Working directory without tests/, package as if installed into site-packages (a non-editable install)."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(cert, "_beside_package", lambda: tmp_path / "site-packages")
+    return work
+
+
+@pytest.fixture
+def sweep_spy(monkeypatch):
+    calls = []
+
+    def fake_sweep(**kw):
+        calls.append(kw)
+        return {}
+    monkeypatch.setattr(cert, "run_sweep", fake_sweep)
+    return calls
+
+
+def make_tests_tree(root):
+    for f in cert.PROPERTY_TESTS:
+        (root / f).parent.mkdir(parents=True, exist_ok=True)
+        (root / f).write_text("")
+    return root
+
+
+def test_certify_without_tests_stops_at_once_with_one_line_saying_what_to_do(no_checkout, sweep_spy, capsys):
+    from g2nav_safe.cli import main
+
+    assert cert.find_tests_root() is None
+    assert main(["certify", "--seeds", "1", "--out", str(no_checkout / "report")]) == 2
+    assert sweep_spy == []  # the sweep never started
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "property tests" in err and 'pip install ".[test]"' in err and "--tests DIR" in err
+    assert str(no_checkout) in err  # where it looked
+    assert not (no_checkout / "report").exists()
+
+
+def test_the_tests_are_found_in_the_working_directory_or_given_with_tests(no_checkout, tmp_path):
+    assert cert.find_tests_root() is None
+    make_tests_tree(no_checkout)
+    assert cert.find_tests_root() == no_checkout.resolve()
+    other = make_tests_tree(tmp_path / "checkout")
+    # --tests DIR: the checkout or its tests/ folder; only that one is looked at
+    assert cert.find_tests_root(other) == other.resolve()
+    assert cert.find_tests_root(other / "tests") == other.resolve()
+    assert cert.find_tests_root(tmp_path / "nowhere") is None
+    with pytest.raises(cert.CertifyError, match="--tests"):
+        cert.preflight(skip_proofs=True, tests=tmp_path / "nowhere")
+    # a tests/ folder without the property-test files is not a match
+    (tmp_path / "other" / "tests").mkdir(parents=True)
+    assert cert.find_tests_root(cwd=tmp_path / "other") is None
+
+
+def test_an_editable_install_finds_the_tests_beside_the_package_source():
+    # this repository's checkout: tests/ beside g2nav_safe/
+    assert cert.find_tests_root(cwd=cert._beside_package() / "g2nav_safe") == cert._beside_package()
+
+
+def test_missing_z3_stops_certify_before_the_sweep(monkeypatch, sweep_spy, capsys, tmp_path):
+    from g2nav_safe.cli import main
+
+    monkeypatch.setitem(sys.modules, "z3", None)  # import z3 -> ImportError
+    with pytest.raises(cert.CertifyError, match="'z3'") as exc:
+        cert.preflight(skip_tests=True)
+    assert 'pip install ".[test]"' in str(exc.value) and "--skip-proofs" in str(exc.value)
+    assert main(["certify", "--skip-tests", "--out", str(tmp_path / "r")]) == 2
+    assert sweep_spy == []
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "z3" in err and "pip install" in err
+    # without the proofs, z3 is not needed
+    assert cert.preflight(skip_tests=True, skip_proofs=True) is None
+
+
+def test_missing_pytest_or_hypothesis_is_named(monkeypatch):
+    monkeypatch.setitem(sys.modules, "hypothesis", None)
+    with pytest.raises(cert.CertifyError, match="'hypothesis'"):
+        cert.preflight(skip_proofs=True)
+    assert cert.preflight(skip_tests=True, skip_proofs=True) is None
+
+
+def test_everything_missing_is_named_in_one_error(no_checkout, monkeypatch):
+    monkeypatch.setitem(sys.modules, "z3", None)
+    with pytest.raises(cert.CertifyError) as exc:
+        cert.preflight()
+    msg = str(exc.value)
+    assert "\n" not in msg and "property tests" in msg and "z3" in msg
+    assert len(exc.value.missing) == 2
+
+
+def fake_episode(job):
+    scenario, guard_set, seed = job
+    return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "collisions": int(guard_set == "none"),
+            "success": guard_set != "none", "min_clearance_m": 0.3, "interventions_by_reason": {}, "times": []}
+
+
+def test_without_a_terminal_the_sweep_prints_plain_progress_lines(monkeypatch, capsys):
+    monkeypatch.setattr(cert, "_episode", fake_episode)
+    cert.run_sweep(seeds=5, jobs=1, progress=True, scenarios=("step-in", "crossing"))  # capsys: not a TTY
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert lines[0] == "certify: sweep 0/40 episodes" and lines[-1] == "certify: sweep 40/40 episodes"
+    assert "certify: sweep 4/40 episodes" in lines and len(lines) == 11
+    assert "\r" not in err and "it/s" not in err and "episode/s" not in err  # no tqdm bar
+    cert.run_sweep(seeds=1, jobs=1, progress=False, scenarios=("step-in",))
+    assert capsys.readouterr().err == ""
+
+
+def test_certify_reports_each_part_and_the_skipped_ones(monkeypatch, capsys, tmp_path):
+    monkeypatch.setattr(cert, "_episode", fake_episode)
+    ok, checks, (md, js, _) = cert.certify(tmp_path, seeds=2, jobs=1, progress=True, skip_tests=True,
+                                           skip_proofs=True)
+    assert ok and {c.part for c in checks} == {"efficacy"}
+    err = capsys.readouterr().err
+    assert "certify: sweep:" in err and "certify: sweep 32/32 episodes" in err
+    assert json.loads(js.read_text())["skipped"] == ["property tests", "proofs"]
+    assert "Skipped (not run, so not certified): property tests, proofs" in md.read_text()
