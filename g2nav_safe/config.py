@@ -219,6 +219,10 @@ class PlannerSettings(_Validated):
     fallback: tuple[str, ...] = ("gradient",)
     steps: int = _int(20, 2, 500)
     dt_s: float = _num(0.2, 0.01, 5.0)
+    limit_regress: bool = True  # cut plans that go back too far from the best progress (planners/progress.py)
+    max_regress_m: float = _num(
+        1.0, 0.0, 1000.0, doc="with limit_regress: a plan is cut where it goes farther than this back from the "
+                              "best progress (geodesic distance to the goal) the robot has reached")
     gradient: GradientSettings = field(default_factory=GradientSettings)
     casadi: CasadiSettings = field(default_factory=CasadiSettings)
 

@@ -56,6 +56,7 @@ from guards.cbf_qp import CbfQpGuard
 from guards.chain import ChainResult
 from planners import make_planner
 from planners.base import PlanResult
+from planners.progress import ProgressRatchet
 from planners.pure_pursuit import PurePursuit
 
 logger = logging.getLogger(__name__)
@@ -137,6 +138,11 @@ class ControlStack:
         self._injection_odom: CostInjection | None = None
         self._last_planner: str | None = "<start>"
         self._pending: list[dict[str, Any]] = []
+        pl = s.planner
+        self._ratchet = ProgressRatchet(pl.max_regress_m, unicycle=s.robot.model != "holonomic") \
+            if pl.limit_regress else None
+        self._ratchet_goal: FloatArray | None = None
+        self._regress_cut = False
 
     def reset(self) -> None:
         """Forget warm starts, holds and the last command."""
@@ -148,6 +154,10 @@ class ControlStack:
         self._warm_odom = None
         self._injection_odom = None
         self._last_planner = "<start>"
+        if self._ratchet is not None:
+            self._ratchet.reset()
+        self._ratchet_goal = None
+        self._regress_cut = False
 
     # -- stages ------------------------------------------------------------------------------------
     def _warm_start(self, pose: Pose2D) -> Trajectory | None:
@@ -177,6 +187,34 @@ class ControlStack:
                 return res, failures
             failures.append(f"{planner.name}: {res.reason}")
         return None, failures
+
+    def _observe_progress(self, pose: Pose2D, goal: Pose2D, costmap: CostmapGrid) -> float:
+        """Progress distance at the robot [m]; a new goal (moved > 0.5 m) restarts the ratchet."""
+        if self._ratchet is None:
+            return math.inf
+        if self._ratchet_goal is None or float(np.hypot(*(goal.xy - self._ratchet_goal))) > 0.5:
+            self._ratchet.reset()
+            self._ratchet_goal = goal.xy.copy()
+        robot_m = float(self.costmap_builder.goal_distance_m(costmap, np.zeros(2)))
+        self._ratchet.observe(robot_m, pose.xy)
+        return robot_m
+
+    def _limit_regress(self, time_s: float, robot_m: float, costmap: CostmapGrid, traj: Trajectory) -> Trajectory:
+        """Cut a plan that goes too far back from the best progress (planners/progress.py); audited on change."""
+        if self._ratchet is None:
+            return traj
+        out, cut = self._ratchet.limit(traj, self.costmap_builder.goal_distance_m(costmap, traj.xy), robot_m)
+        if cut.cut != self._regress_cut:
+            evidence = {"allowed_m": round(cut.allowed_m, 3), "best_m": round(cut.best_m, 3),
+                        "robot_m": round(cut.robot_m, 3), "index": cut.index, "hold": cut.hold}
+            if cut.cut:
+                logger.info("plan cut: it regresses beyond %.2f m from the goal (best %.2f m)",
+                            cut.allowed_m, cut.best_m)
+            self._record(time_s, "planner", Action.LIMIT if cut.cut else Action.PASS,
+                         (Reason.REGRESS_LIMITED if cut.cut else Reason.CLEAR).value, ZERO_TWIST, ZERO_TWIST,
+                         evidence)
+            self._regress_cut = cut.cut
+        return out
 
     def _filter_output(self, ginp: GuardInput, cmd: Twist2D, chain: ChainResult
                        ) -> tuple[Twist2D, ChainResult]:
@@ -278,6 +316,8 @@ class ControlStack:
                 cm_error = str(exc)
         else:
             cm_error = "non-finite pose or goal"
+        robot_m = self._observe_progress(pose, inp.goal, costmap) \
+            if costmap is not None and self._ratchet is not None else None
         timings["costmap"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -304,6 +344,8 @@ class ControlStack:
             self._last_planner = used
 
         traj = plan.trajectory if plan is not None else None
+        if traj is not None and robot_m is not None and costmap is not None:
+            traj = self._limit_regress(inp.time_s, robot_m, costmap, traj)
         if traj is not None:
             self._warm_odom = to_odom_frame(pose, traj.xy[1:])  # shifted by one step for the next cycle
             self._warm_backend = used

@@ -49,6 +49,7 @@ class Reason(str, enum.Enum):
     NO_POINTS = "no_point_cloud"
     NO_PLAN = "no_plan"
     PLANNER_FALLBACK = "planner_fallback"
+    REGRESS_LIMITED = "regress_limited"  # the plan was cut: it went too far back from the best progress
     TIME_WENT_BACKWARDS = "time_went_backwards"
     GUARD_ERROR = "guard_internal_error"
     CBF_FILTERED = "cbf_filtered"        # the CBF-QP changed the command to keep every barrier

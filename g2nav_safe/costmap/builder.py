@@ -177,6 +177,24 @@ class CostmapBuilder:
         self._trav = TraversableLayer(self.xs, self.ys, res, settings.trav_penalty, settings.trav_ramp_m,
                                       settings.trav_margin_m)
         self.last_dropped_points: int = 0
+        self._last_goal: FloatArray | None = None
+
+    def goal_distance_m(self, costmap: CostmapGrid, xy: Any) -> FloatArray:
+        """Distance to the goal [m] at robot-frame points ``(..., 2)``, read off ``costmap``.
+
+        ``costmap`` must be this builder's last :meth:`build`. Geodesic metric: the
+        navigation function's path length, ``C_goal * d_norm + d_off`` (bilinear), ``inf``
+        where ``C_goal`` saturates (unreachable, or a detour beyond the grid's slack).
+        Euclidean metric: the straight-line distance.
+        """
+        pts = np.asarray(xy, dtype=np.float64)
+        if self._last_goal is None:
+            return np.full(pts.shape[:-1], np.inf)
+        if self._nav is None:
+            return np.hypot(pts[..., 0] - self._last_goal[0], pts[..., 1] - self._last_goal[1])
+        layer = CostmapGrid(costmap.layers["goal"], costmap.resolution_m, costmap.origin_xy, costmap.frame)
+        c = layer.value(pts)
+        return np.where(c < 1.0 - 1e-9, c * self.goal_norm_m + self._nav.last_offset_m, np.inf)
 
     def build(self, goal_xy: Any, points_xyz: Any = None, objects: Sequence[TrackedObject] = (),
               traversable: TraversableMask | None = None,
@@ -217,6 +235,7 @@ class CostmapBuilder:
         c_reflex = reflex_layer(injection, self.origin_xy, self.resolution_m, self.shape,
                                 s.reflex_cost_max)
         cost = combine(c_goal, c_obs, c_obj, c_trav, c_reflex, lethal, s)
+        self._last_goal = goal
 
         if (dropped > 0) != (self.last_dropped_points > 0):
             if dropped:

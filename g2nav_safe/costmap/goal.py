@@ -250,6 +250,7 @@ class NavigationFunction:
         self.centre_xy = (origin_xy[0] + nx * res / 2.0, origin_xy[1] + ny * res / 2.0)
         self.half_diagonal_m = math.hypot(nx * res, ny * res) / 2.0
         self.norm_m = 2.0 * self.half_diagonal_m
+        self.last_offset_m = 0.0
         self._ncy, self._ncx = -(-ny // f), -(-nx // f)
         my, mx = self._ncy + 2, self._ncx + 2  # with the ring of outside cells
         self._my, self._mx = my, mx
@@ -470,5 +471,7 @@ class NavigationFunction:
             lethal: ``(ny, nx)`` bool lethal mask, or ``None`` (all free).
             goal_xy: ``(2,)`` finite goal [m], same frame as the grid; may lie off the grid.
         """
-        fine, _, shift = self._relative(lethal, goal_xy)
+        fine, d_ref, shift = self._relative(lethal, goal_xy)
+        #: ``d_off`` [m] of the last :meth:`cost`: ``d_geo = C_goal * d_norm + d_off`` where ``C_goal < 1``
+        self.last_offset_m = d_ref - shift
         return geodesic_cost(fine, shift, self.norm_m)  # inf -> GOAL_COST_MAX

@@ -281,3 +281,31 @@ def test_extreme_but_finite_inputs_still_give_a_bounded_finite_costmap(goal, poi
     lo, hi = total_bounds(s)
     assert np.isfinite(grid.cost).all()
     assert grid.cost.min() >= lo and grid.cost.max() <= hi
+
+
+def test_goal_distance_reads_the_navigation_function_in_metres():
+    from g2nav_safe.config import CostmapSettings, RobotSettings
+    from g2nav_safe.costmap import CostmapBuilder
+
+    b = CostmapBuilder(CostmapSettings(), RobotSettings())
+    grid = b.build(np.array([30.0, 0.0]))
+    d = b.goal_distance_m(grid, np.array([[0.0, 0.0], [2.0, 0.0], [-2.0, 0.0]]))
+    # geodesic on free ground: the straight distance up to the graph's metric error (< 3 %)
+    assert d[0] == pytest.approx(30.0, rel=0.03)
+    assert d[1] == pytest.approx(d[0] - 2.0, abs=0.15)
+    assert d[2] == pytest.approx(d[0] + 2.0, abs=0.15)
+
+
+def test_goal_distance_is_infinite_where_the_goal_term_saturates_and_euclidean_without_a_field():
+    from g2nav_safe.config import CostmapSettings, RobotSettings
+    from g2nav_safe.costmap import CostmapBuilder
+
+    b = CostmapBuilder(CostmapSettings(), RobotSettings())
+    # a closed box of points round the robot: nothing inside reaches the goal
+    t = np.linspace(0, 2 * np.pi, 400)
+    ring = np.column_stack([2.0 * np.cos(t), 2.0 * np.sin(t), np.full_like(t, 0.5)])
+    grid = b.build(np.array([30.0, 0.0]), ring)
+    assert np.isinf(b.goal_distance_m(grid, np.zeros(2)))
+    e = CostmapBuilder(CostmapSettings(goal_metric="euclidean"), RobotSettings())
+    g = e.build(np.array([30.0, 40.0]))
+    assert e.goal_distance_m(g, np.zeros(2)) == pytest.approx(50.0)
