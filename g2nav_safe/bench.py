@@ -4,12 +4,14 @@ Each figure is the median of many timed runs; tiny operations are timed in
 batches so the clock's resolution does not dominate. Every figure is also
 given as a ratio to a reference measured in the same run (a numpy copy of
 the same 20k points), because absolute timings on shared machines are noisy.
+
+:func:`missed_targets` names the figures that miss their target; ``g2nav-safe bench``
+reports them, and ``g2nav-safe bench --check`` also exits 1 if there are any.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import platform
 import statistics
 import time
@@ -301,6 +303,26 @@ def to_json(figs: list[Figure], episode: EpisodeFigure | None = None) -> dict[st
     return out
 
 
-def write_json(figs: list[Figure], path: str, episode: EpisodeFigure | None = None) -> None:
-    with open(path, "w") as fh:
-        json.dump(to_json(figs, episode), fh, indent=2)
+def missed_targets(figs: list[Figure], episode: EpisodeFigure | None = None) -> list[str]:
+    """One line per missed target: the figure's name, what was measured and the target.
+
+    A figure with a target misses it when its median (``target_s``) or its ratio to the
+    copy reference (``ratio_target``) is above the target; a planner figure that timed a
+    failed plan (``[NO PLAN ...]`` in its name) is a miss too, since the target is about
+    successful plans. The episode misses when its real-time factor is below its target.
+    """
+    out = []
+    for f in figs:
+        why = []
+        if f.target_s is not None and f.median_s > f.target_s:
+            why.append(f"median {_fmt(f.median_s)} > {_fmt(f.target_s)}")
+        if f.ratio_target is not None and f.ratio_to_copy > f.ratio_target:
+            why.append(f"{f.ratio_to_copy:.1f}x copy > {f.ratio_target:g}x")
+        if "[NO PLAN" in f.name and (f.target_s is not None or f.ratio_target is not None):
+            why.append("timed a failed plan")
+        if why:
+            out.append(f"{f.name}: {', '.join(why)}")
+    if episode is not None and not episode.ok:
+        out.append(f"episode {episode.scenario}: {episode.factor:.1f}x real time < {episode.target_factor:g}x")
+    return out
+

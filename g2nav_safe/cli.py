@@ -4,11 +4,23 @@ Sub-commands:
     run       one closed-loop episode of a named scenario in the simulator (the main job)
     scenarios list the scenarios
     certify   property tests, z3 proofs and a guard-efficacy sweep -> a report
-    demo      drive the guarded stack through the named scenes (embedded defaults)
-    bench     measure the speed targets; prints a table and writes JSON
+    bench     measure the speed targets; prints a table and writes JSON (``--check``: exit 1 on a miss)
     audit     summarise an audit log, or ``--verify`` its hash chain
-    scenes    list the demo scenes
     config    print the default settings as YAML
+
+``demo`` and ``scenes`` (a kinematic loop over four planner-contract scenes) were retired:
+``run`` is the main job; naming them prints one line that says what to use instead.
+
+Exit status: 0 done; 1 a check failed (``certify``, ``bench --check``, ``audit --verify``);
+2 a usage or input error, or any unexpected error (one ``error: ...`` line on stderr;
+``-v`` adds the traceback); 130 interrupted (Ctrl-C); 141 (= 128 + SIGPIPE) the reader of
+stdout went away (``| head``): the rest of the report is dropped quietly, the command still
+writes its files, and it exits with the status a Unix tool killed by SIGPIPE has, so
+``set -o pipefail`` still tells a cut-off output from a complete one (a non-zero status of
+the command itself, e.g. a failed ``bench --check``, is kept instead).
+
+JSON files (``run --json``, ``bench --json``) hold floats rounded to
+:data:`JSON_SIGNIFICANT_DIGITS` significant digits; NaN and infinities are written as null.
 """
 
 from __future__ import annotations
@@ -16,50 +28,123 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import os
 import sys
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
-from g2nav_safe.errors import G2NavError
+from g2nav_safe.errors import ConfigError, G2NavError
+
+#: significant digits of the floats in the JSON files the commands write: the metrics' own
+#: noise (seed to seed, run to run) is far larger, and unlike fixed decimals it keeps
+#: microsecond timings (``bench``) as meaningful as metres
+JSON_SIGNIFICANT_DIGITS = 4
+
+#: sub-commands that were removed, and the one line that says what to use instead
+RETIRED_COMMANDS = {
+    "demo": "demo was retired: use g2nav-safe run --scenario NAME (g2nav-safe scenarios lists the names)",
+    "scenes": "scenes was retired: g2nav-safe scenarios lists the simulator's scenarios",
+}
+
+DESCRIPTION = """\
+g2nav-safe: a safety-verified social navigation stack after G2-Nav. Every control
+cycle builds a bird's-eye costmap with social terms, plans a trajectory (casadi,
+gradient or straight, with fallback), passes the command through guard stages
+that audit every intervention (input check, reflex zone, optional CBF-QP filter)
+and follows the plan with Pure Pursuit.
+
+The main job is `run`: one closed-loop episode of a named scenario in the
+simulator (a Go2-W-like robot, a social-force or replayed crowd, a Mid-360-like
+LiDAR), the full stack on its embedded defaults, and the paper's metrics.
+`certify` collects the evidence for the guards, `bench` measures the speed
+targets, `audit` reads the audit logs the runs write."""
+
+EPILOG = """\
+examples:
+  g2nav-safe run                                    # the crossing scenario, default stack
+  g2nav-safe run --scenario corridor --seeds 5      # five seeds, aggregated
+  g2nav-safe run --scenario step-in --render run.png --audit run.jsonl
+  g2nav-safe audit --verify run.jsonl
+  g2nav-safe certify --seeds 20                     # the evidence for the guards
+
+exit status: 0 done, 1 a check failed, 2 a usage or input error (one line; -v adds
+the traceback), 130 interrupted, 141 stdout closed early (e.g. | head)"""
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+def round_floats(obj: Any, digits: int = JSON_SIGNIFICANT_DIGITS) -> Any:
+    """``obj`` with every float rounded to ``digits`` significant digits, ready for JSON.
 
-    from g2nav_safe.config import load_settings
-    from g2nav_safe.demo import render, run_episode
-    from g2nav_safe.scenes import SCENES, get_scene
-    from guards.audit import AuditLog
+    Walks dicts, lists and tuples (tuples become lists); NaN and infinities become
+    ``None`` (JSON has no such numbers); numpy scalars and arrays become Python values;
+    booleans, integers and strings are kept as they are.
+    """
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            return None
+        return float(f"{obj:.{digits}g}")
+    if isinstance(obj, dict):
+        return {k: round_floats(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [round_floats(v, digits) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy scalar or array
+        return round_floats(obj.tolist(), digits)
+    return obj
 
-    settings = load_settings(args.config)
-    names = args.scene or list(SCENES)
-    scenes = {n: get_scene(n) for n in names}
-    audit = AuditLog(args.audit) if args.audit else None
-    results = []
-    for name in tqdm(names, desc="demo", disable=not sys.stderr.isatty()):
-        results.append(run_episode(scenes[name], settings, planner=args.planner, audit=audit))
-    if audit is not None:
-        audit.close()
-    print(f"{'scene':16s} {'planner':9s} {'reached':8s} {'time_s':>7s} {'min_clear_m':>11s} "
-          f"{'collisions':>10s} {'cycle_ms':>9s}  interventions")
-    for r in results:
-        iv = ", ".join(f"{k} x{v}" for k, v in sorted(r.interventions.items())) or "-"
-        print(f"{r.scene:16s} {r.planner:9s} {r.reached!s:8s} {r.time_s:7.1f} {r.min_clearance_m:11.3f} "
-              f"{r.collisions:10d} {r.cycle_ms_median:9.2f}  {iv}")
-    if args.render:
-        render(results, scenes, args.render)
-        print(f"picture written to {args.render}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump([r.row() for r in results], fh, indent=2)
-    if args.audit:
-        print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")
-    return 0
+
+def write_json_file(path: str | os.PathLike[str], data: Any, digits: int = JSON_SIGNIFICANT_DIGITS) -> None:
+    """Write ``data`` as indented JSON with its floats rounded (:func:`round_floats`)."""
+    with open(path, "w") as fh:
+        json.dump(round_floats(data, digits), fh, indent=2, allow_nan=False)
+        fh.write("\n")
+
+
+def check_count(option: str, value: int, minimum: int) -> None:
+    """Refuse an integer option below ``minimum``, naming the option."""
+    if value < minimum:
+        raise ConfigError(option, value, f"an integer >= {minimum}")
+
+
+def check_output_path(option: str, path: str | None, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output file that could not be written, before any work is done.
+
+    The file's directory must exist and be writable (tried by creating and removing a
+    temporary file there), the path must not be a directory, and with ``suffixes`` its
+    name must end in one of them (case-insensitive). ``None`` or ``""`` (no output) passes.
+
+    Raises:
+        ConfigError: naming ``option``, the path and what is wrong with it.
+    """
+    import tempfile
+
+    if not path:
+        return
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise ConfigError(option, path, f"a file name ending in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise ConfigError(option, path, "a file name, not a directory")
+    parent = p.parent
+    if not parent.exists():
+        raise ConfigError(option, path, f"a file in an existing directory ({str(parent)!r} does not exist)")
+    if not parent.is_dir():
+        raise ConfigError(option, path, f"a file in a directory ({str(parent)!r} is not a directory)")
+    try:
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise ConfigError(option, path, f"a file in a writable directory (cannot create a file in "
+                                        f"{str(parent)!r}: {exc.strerror or exc})") from None
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ConfigError(option, path, "a writable file (it exists and is read-only)")
 
 
 def guard_stages(spec: str) -> tuple[str, ...]:
     """``--guards`` value -> guard stages; the input-validity stage always runs first."""
-    from g2nav_safe.errors import ConfigError
-
     names = [n.strip() for n in spec.split(",") if n.strip()]
     if names == ["none"]:
         return ("input",)
@@ -75,13 +160,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from g2nav_safe.config import load_settings
-    from g2nav_safe.errors import ConfigError
     from g2nav_safe.sim.metrics import aggregate, format_metrics_table
     from g2nav_safe.sim.runner import RunOptions, run_episode
     from g2nav_safe.sim.scenarios import build_scenario, load_scenario_file, replay_scenario
     from guards.audit import AuditLog
     from guards.registry import make_chain
 
+    # every refusal that needs no simulation comes first: a bad option costs no episode
+    check_count("--seed", args.seed, 0)
+    check_count("--seeds", args.seeds, 1)
+    if args.seeds > 1 and (args.audit or args.render):
+        raise ConfigError("--seeds", args.seeds, "1 when --audit or --render is given (one episode)")
+    check_output_path("--json", args.json)
+    check_output_path("--audit", args.audit)
+    check_output_path("--render", args.render, (".png", ".gif"))
     settings = load_settings(args.config)
     changes = {}
     if args.planner:
@@ -91,6 +183,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if changes:
         settings = dataclasses.replace(settings, **changes)
     make_chain(settings)  # refuse an unavailable guard before simulating anything
+
     def build(seed: int):
         if args.replay:
             return replay_scenario(args.replay, seed=seed)
@@ -103,8 +196,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
             params["pedestrians"] = args.pedestrians
         return build_scenario(args.scenario, seed=seed, **params)
 
-    if args.seeds < 1:
-        raise ConfigError("--seeds", args.seeds, "an integer >= 1")
     scenario = build(args.seed)
     render = args.render or ""
     progress = sys.stderr.isatty() and not args.quiet
@@ -112,8 +203,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.seeds > 1:
         from tqdm import tqdm
 
-        if args.audit or render:
-            raise ConfigError("--seeds", args.seeds, "1 when --audit or --render is given (one episode)")
         seeds = list(range(args.seed, args.seed + args.seeds))
         runs, wall, sim_t = [], 0.0, 0.0
         for seed in tqdm(seeds, desc=scenario.name, unit="episode", disable=not progress):
@@ -125,9 +214,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(format_metrics_table(agg, title=f"{scenario.name} (seeds {seeds[0]}..{seeds[-1]}, {header})"))
         print(f"simulated {sim_t:.1f} s in {wall:.1f} s wall ({sim_t / wall:.1f}x real time)")
         if args.json:
-            with open(args.json, "w") as fh:
-                json.dump({"scenario": scenario.name, "seeds": seeds, "planner": settings.planner.name,
-                           "guards": list(settings.guards.stages), "aggregate": agg, "runs": runs}, fh, indent=2)
+            write_json_file(args.json, {"scenario": scenario.name, "seeds": seeds, "planner": settings.planner.name,
+                                        "guards": list(settings.guards.stages), "aggregate": agg, "runs": runs})
             print(f"metrics written to {args.json}")
         return 0
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
@@ -142,9 +230,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(format_metrics_table(m, title=f"{scenario.name} (seed {args.seed}, {header})"))
     print(f"simulated {res.log.t_s[-1]:.1f} s in {res.wall_time_s:.1f} s wall ({res.realtime_factor:.1f}x real time)")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"scenario": scenario.name, "seed": args.seed, "planner": settings.planner.name,
-                       "guards": list(settings.guards.stages), **m}, fh, indent=2)
+        write_json_file(args.json, {"scenario": scenario.name, "seed": args.seed, "planner": settings.planner.name,
+                                    "guards": list(settings.guards.stages), **m})
         print(f"metrics written to {args.json}")
     if render:
         from g2nav_safe.sim.render import render as draw
@@ -201,16 +288,29 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from g2nav_safe.bench import format_episode, format_table, run_bench, run_episode_bench, write_json
+    from g2nav_safe import bench
 
-    figs = run_bench(runs=args.runs, quick=args.quick, progress=sys.stderr.isatty())
-    print(format_table(figs))
+    check_count("--runs", args.runs, 1)
+    check_output_path("--json", args.json)
+    figs = bench.run_bench(runs=args.runs, quick=args.quick, progress=sys.stderr.isatty())
+    print(bench.format_table(figs))
     episode = None
     if not args.no_episode:
-        episode = run_episode_bench(quick=args.quick, progress=sys.stderr.isatty())
-        print(format_episode(episode))
-    write_json(figs, args.json, episode)
+        episode = bench.run_episode_bench(quick=args.quick, progress=sys.stderr.isatty())
+        print(bench.format_episode(episode))
+    missed = bench.missed_targets(figs, episode)
+    write_json_file(args.json, {**bench.to_json(figs, episode), "missed_targets": missed})
     print(f"results written to {args.json}")
+    if not missed:
+        print("every target met")
+        return 0
+    print(f"{len(missed)} target{'s' if len(missed) != 1 else ''} missed:")
+    for line in missed:
+        print(f"  {line}")
+    if args.check:
+        print(f"error: bench --check: {len(missed)} target{'s' if len(missed) != 1 else ''} missed: "
+              + "; ".join(missed), file=sys.stderr)
+        return 1
     return 0
 
 
@@ -228,14 +328,6 @@ def _cmd_audit(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_scenes(args: argparse.Namespace) -> int:
-    from g2nav_safe.scenes import SCENES
-
-    for s in SCENES.values():
-        print(f"{s.name:16s} {s.description}")
-    return 0
-
-
 def _cmd_config(args: argparse.Namespace) -> int:
     import yaml
 
@@ -245,30 +337,79 @@ def _cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="g2nav-safe", description=__doc__.split("\n")[0])
-    p.add_argument("-v", "--verbose", action="store_true", help="log stage transitions")
-    sub = p.add_subparsers(dest="command", required=True)
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the description's paragraphs; every option's help ends with its default.
 
-    r = sub.add_parser("run", help="one closed-loop episode of a scenario in the simulator (the main job)")
+    A help text that already says ``default`` is left alone (for defaults that are not a
+    plain value: ``(default: settings)``); a flag gets ``(default: off)``, any other
+    option ``(default: VALUE)``.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if not action.option_strings or action.default is argparse.SUPPRESS or "default" in text:
+            return text
+        if action.nargs == 0:
+            return f"{text} (default: off)"
+        return f"{text} (default: %(default)s)"
+
+
+def package_version() -> str:
+    """The installed distribution's version; the source's ``__version__`` if it is not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("g2nav-safe")
+    except PackageNotFoundError:
+        from g2nav_safe import __version__
+
+        return __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="g2nav-safe", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=HelpFormatter)
+    verbose_help = "log stage transitions, and print the traceback of an unexpected error"
+    p.add_argument("-v", "--verbose", action="store_true", help=verbose_help)
+    p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}",
+                   help="print the version and exit")
+    # -v also after the sub-command; SUPPRESS keeps a -v given before it
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help=f"{verbose_help} (default: off)")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           title="commands (g2nav-safe COMMAND -h for its options)")
+
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text, parents=[common], formatter_class=HelpFormatter)
+
+    r = command("run", "one closed-loop episode of a scenario in the simulator (the main job)")
     r.add_argument("--scenario", default="crossing", help="scenario name (see `g2nav-safe scenarios`)")
-    r.add_argument("--scenario-file", help="a scenario YAML file instead of a named one")
-    r.add_argument("--replay", metavar="SCENE", help="replayed ETH/UCY crowd (e.g. ucy_zara01) instead of a scenario")
-    r.add_argument("--planner", choices=["casadi", "gradient", "straight"], help="planner (default: settings)")
-    r.add_argument("--guards", help="reflex,cbf | reflex | cbf | none (default: settings; the input check always runs)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors")
+    r.add_argument("--scenario-file", metavar="FILE",
+                   help="a scenario YAML file instead of a named one (default: none, use --scenario)")
+    r.add_argument("--replay", metavar="SCENE",
+                   help="replayed ETH/UCY crowd (e.g. ucy_zara01) instead of a scenario (default: none)")
+    r.add_argument("--planner", choices=["casadi", "gradient", "straight"],
+                   help="planner (default: the settings' planner.name, casadi)")
+    r.add_argument("--guards", help="reflex,cbf | reflex | cbf | none; the input check always runs "
+                                    "(default: the settings' guards.stages, input + reflex)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors, an integer >= 0")
     r.add_argument("--seeds", type=int, default=1, help="run this many seeds from --seed on and aggregate")
-    r.add_argument("--config", help="YAML settings file")
-    r.add_argument("--json", help="write the metrics as JSON")
-    r.add_argument("--audit", help="write the audit log (JSON lines)")
-    r.add_argument("--render", help="draw a top-down picture (FILE.png) or an animation (FILE.gif)")
-    r.add_argument("--snapshot-s", type=float, help="time of the costmap in the picture (default: first intervention)")
-    r.add_argument("--length-m", type=float, help="corridor length [m] (corridor only, up to 150)")
-    r.add_argument("--pedestrians", type=int, help="number of people (corridor only)")
+    r.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
+    r.add_argument("--json", metavar="FILE", help="write the metrics as JSON (default: not written)")
+    r.add_argument("--audit", metavar="FILE", help="write the audit log, JSON lines (default: not written)")
+    r.add_argument("--render", metavar="FILE",
+                   help="draw a top-down picture (FILE.png) or an animation (FILE.gif) (default: none)")
+    r.add_argument("--snapshot-s", type=float, metavar="S",
+                   help="time of the costmap in the picture [s] (default: the first intervention)")
+    r.add_argument("--length-m", type=float, metavar="M",
+                   help="corridor length [m], 10 to 150 (corridor only; default: the scenario's, 60)")
+    r.add_argument("--pedestrians", type=int, metavar="N",
+                   help="number of people (corridor only; default: the scenario's, 50)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
-    ce = sub.add_parser("certify", help="property tests, z3 proofs and a guard-efficacy sweep -> a report")
+    ce = command("certify", "property tests, z3 proofs and a guard-efficacy sweep -> a report")
     ce.add_argument("--out", default="certify-report",
                     help="directory for certify.md, certify.json and the plot (default: certify-report)")
     ce.add_argument("--seeds", type=int, default=20, help="seeds per scenario and guard set (default: 20)")
@@ -282,51 +423,135 @@ def build_parser() -> argparse.ArgumentParser:
                     help="skip the z3 proofs: z3 not needed (default: run them)")
     ce.set_defaults(func=_cmd_certify)
 
-    sc = sub.add_parser("scenarios", help="list the scenarios")
+    sc = command("scenarios", "list the scenarios (and the replayable ETH/UCY scenes)")
     sc.set_defaults(func=_cmd_scenarios)
 
-    d = sub.add_parser("demo", help="drive the guarded stack through the named scenes")
-    d.add_argument("--scene", action="append", help="scene name (repeatable; default: all)")
-    d.add_argument("--planner", choices=["casadi", "gradient", "straight"], help="planner (default: settings)")
-    d.add_argument("--config", help="YAML settings file")
-    d.add_argument("--render", default="demo.png", help="picture to write ('' for none)")
-    d.add_argument("--json", help="write per-scene results as JSON")
-    d.add_argument("--audit", default="demo-audit.jsonl", help="audit log to write ('' for none)")
-    d.set_defaults(func=_cmd_demo)
-
-    b = sub.add_parser("bench", help="measure the speed targets")
+    b = command("bench", "measure the speed targets")
     b.add_argument("--runs", type=int, default=200, help="timed batches per figure")
-    b.add_argument("--quick", action="store_true", help="few repeats (a smoke check, not a measurement)")
-    b.add_argument("--json", default="bench.json", help="where to write the results")
+    b.add_argument("--quick", action="store_true", help="5 batches per figure and a 15 s episode "
+                                                        "(a smoke check, not a measurement)")
+    b.add_argument("--json", metavar="FILE", default="bench.json", help="where to write the results")
     b.add_argument("--no-episode", action="store_true", help="skip the closed-loop corridor episode")
+    b.add_argument("--check", action="store_true",
+                   help="exit 1 if a target is missed (without it, misses are only reported)")
     b.set_defaults(func=_cmd_bench)
 
-    a = sub.add_parser("audit", help="summarise or verify an audit log")
-    a.add_argument("file")
-    a.add_argument("--verify", action="store_true", help="check the hash chain; non-zero exit if broken")
+    a = command("audit", "summarise or verify an audit log")
+    a.add_argument("file", metavar="FILE", help="the audit log (JSON lines, as run --audit writes it)")
+    a.add_argument("--verify", action="store_true", help="check the hash chain; exit 1 if it is broken")
     a.set_defaults(func=_cmd_audit)
 
-    s = sub.add_parser("scenes", help="list the demo scenes")
-    s.set_defaults(func=_cmd_scenes)
-
-    c = sub.add_parser("config", help="print the settings (defaults, or a file merged over them)")
-    c.add_argument("--config", help="YAML settings file")
+    c = command("config", "print the settings (defaults, or a file merged over them)")
+    c.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
     c.set_defaults(func=_cmd_config)
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+def retired_command(argv: Sequence[str]) -> str | None:
+    """The one-line notice if the sub-command in ``argv`` was retired, else ``None``."""
+    for token in argv:
+        if not token.startswith("-"):  # the first word that is not an option is the sub-command
+            return RETIRED_COMMANDS.get(token)
+    return None
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in str(text).strip().splitlines() if line.strip())
+
+
+def _silence(stream: Any) -> None:
+    """Point ``stream``'s file descriptor at /dev/null (the Python docs' recipe for EPIPE)."""
     try:
-        return int(args.func(args))
-    except G2NavError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        fd = stream.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (e.g. captured in tests)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+
+
+class _PipeSafeStdout:
+    """``sys.stdout`` that survives its reader going away (``| head``).
+
+    The first write or flush that fails with EPIPE points the stream at /dev/null and
+    sets :attr:`reader_gone`; the command carries on (its files are still written: the
+    report only has no reader), and :func:`main` exits 141 at the end instead of a
+    ``BrokenPipeError`` traceback here or in the interpreter's flush at exit.
+    """
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.reader_gone = False
+
+    def _gone(self) -> None:
+        self.reader_gone = True
+        _silence(self.stream)
+
+    def write(self, text: str) -> int:
+        try:
+            return self.stream.write(text)
+        except BrokenPipeError:
+            self._gone()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except BrokenPipeError:
+            self._gone()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command; returns the exit status (see the module docstring).
+
+    Errors end in one ``error: ...`` line on stderr and status 2: a
+    :class:`~g2nav_safe.errors.G2NavError` or a missing file as its message, anything
+    else as ``error: <type>: <message>`` with a hint that ``-v`` prints the traceback.
+    Ctrl-C ends with one line and 130. If stdout's reader goes away (``| head``), the
+    rest of the output is dropped quietly, the command finishes its work (files), and
+    the status is 141 (= 128 + SIGPIPE, what a Unix tool killed by SIGPIPE gives), or
+    the command's own status if that is not 0.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    verbose = False
+    stdout = _PipeSafeStdout(sys.stdout)
+    sys.stdout = stdout
+    try:
+        notice = retired_command(argv)
+        if notice is not None:
+            print(f"error: {notice}", file=sys.stderr)
+            return 2
+        args = build_parser().parse_args(argv)
+        verbose = bool(getattr(args, "verbose", False))
+        logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                            format="%(levelname)s %(name)s: %(message)s")
+        status = int(args.func(args))
+        stdout.flush()  # a closed pipe shows here, not in the interpreter's flush at exit
+        return status if status != 0 or not stdout.reader_gone else 141
+    except BrokenPipeError:  # e.g. a library writing to sys.__stdout__ directly
+        _silence(stdout.stream)
+        return 141
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (G2NavError, FileNotFoundError) as exc:
+        if verbose:
+            traceback.print_exc()
+        print(f"error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if verbose:
+            traceback.print_exc()
+            hint = ""
+        else:
+            hint = " (rerun with -v for the traceback)"
+        print(f"error: {type(exc).__name__}: {_one_line(str(exc))}{hint}", file=sys.stderr)
         return 2
+    finally:
+        sys.stdout = stdout.stream
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
-"""Small named scenes shared by the planner contract tests, the benchmark and the demo.
+"""Small named scenes for the planner contract and navigation-function tests.
 
 A scene is world geometry (wall segments, constant-velocity people) in the
 ``odom`` frame with the robot starting at the origin facing +x. It renders
 LiDAR-like points and tracked objects in the robot frame for any robot pose
-and time, so the same scene serves a single planning call and a closed loop.
+and time, so the same scene serves a single planning call or a few cycles of the stack.
+The closed loop itself (sensors, crowd, robot dynamics) is the simulator's,
+:mod:`g2nav_safe.sim` (``g2nav-safe run``).
 """
 
 from __future__ import annotations

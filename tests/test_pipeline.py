@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 
 from g2nav_safe.config import StackSettings, from_mapping
-from g2nav_safe.demo import run_episode
 from g2nav_safe.errors import AuditWriteError
 from g2nav_safe.pipeline import ControlStack, CycleInput
-from g2nav_safe.scenes import get_scene
-from g2nav_safe.types import Pose2D, Twist2D
+from g2nav_safe.types import Frame, Pose2D, Twist2D
 from guards.audit import MemoryAuditSink
 from guards.base import Action, Reason
 from planners.base import PlanResult
@@ -24,7 +22,10 @@ _g = np.linspace(-6.0, 6.0, 13)
 EMPTY = np.column_stack([np.repeat(_g, 13), np.tile(_g, 13), np.zeros(169)])
 
 
-def cycle_input(t: float, *, points=EMPTY, measured=Twist2D(0.0, 0.0), pose=ORIGIN, goal=GOAL,
+REST = Twist2D(0.0, 0.0)
+
+
+def cycle_input(t: float, *, points=EMPTY, measured=REST, pose=ORIGIN, goal=GOAL,
                 points_age_s=0.0, odom_age_s=0.0, **kw) -> CycleInput:
     return CycleInput(time_s=t, pose=pose, measured=measured, odom_stamp_s=t - odom_age_s, goal=goal,
                       points_xyz=points, points_stamp_s=None if points is None else t - points_age_s, **kw)
@@ -137,12 +138,22 @@ def test_goal_reached_commands_rest():
 
 @pytest.mark.parametrize("stages, collides", [(("input",), True), (("input", "reflex"), False)])
 def test_guards_not_the_blind_planner_prevent_the_wall_collision(stages, collides):
+    """The simulator's closed loop (LiDAR, odometry, the robot's dynamics) on a wall across the way."""
+    from g2nav_safe.sim.runner import RunOptions, run_episode
+    from g2nav_safe.sim.scenarios import Scenario
+    from g2nav_safe.sim.world import Segment, World
+
+    wall_ahead = Scenario("wall-ahead", "a 3 m wall across the straight line to the goal",
+                          World((Segment((2.5, -1.5), (2.5, 1.5)),)), (), Pose2D(0.0, 0.0, 0.0, Frame.ODOM),
+                          (6.0, 0.0), 20.0)
     s = from_mapping(StackSettings, {"planner": {"name": "straight", "fallback": []},
                                      "guards": {"stages": list(stages)}})
-    res = run_episode(get_scene("wall-ahead"), s)
-    assert (res.collisions > 0) == collides
+    # at 1 m/s the wall is 2 s away; 6 s is time enough to hit it or to be held in front of it
+    m = run_episode(wall_ahead, s, RunOptions(seed=0, max_time_s=6.0)).metrics
+    assert (m["collisions_by_kind"]["obstacle"] > 0) == collides
+    assert (m["collisions"] > 0) == collides
     if not collides:
-        assert res.min_clearance_m > 0.0
+        assert m["min_clearance_m"] > 0.0
 
 
 def test_an_empty_lidar_frame_is_missing_data_and_stops():
