@@ -28,7 +28,8 @@ than one cell, the robot holds where it is and waits for the people to pass.
 When the map changes (a door closes, an obstacle appears), ``d`` at the robot jumps
 up by more than the robot moved; ``d_best`` is then re-based to the new ``d``, so a
 route that became longer is never mistaken for a regress. Waypoints where the goal
-term saturates (unreachable) count as infinitely far.
+term saturates (lethal or unreachable cells) are not judged: a verified plan has none,
+and keeping a planner out of obstacles is verification's and the guards' job.
 
 This is liveness, not safety: a cut plan only ever shortens the robot's motion, and
 the guards judge whatever follows from it as before.
@@ -137,7 +138,9 @@ class ProgressRatchet:
             return trajectory, RegressCut(False, False, -1, math.inf, self.best_m, robot_m)
         allowed = max(self.best_m + self.max_regress_m, robot_m if math.isfinite(robot_m) else -math.inf)
         d = np.asarray(waypoint_m, dtype=float)
-        over = np.flatnonzero(~(d[1:] <= allowed)) + 1  # NaN/inf count as beyond
+        # an unknown distance (a lethal or unreachable cell) is not a regress: verification and the
+        # guards deal with those (the straight test planner drives through them on purpose)
+        over = np.flatnonzero(np.isfinite(d[1:]) & (d[1:] > allowed)) + 1
         if len(over) == 0:
             return trajectory, RegressCut(False, False, -1, allowed, self.best_m, robot_m)
         i = int(over[0])

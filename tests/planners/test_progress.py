@@ -101,14 +101,21 @@ def test_a_route_that_got_longer_without_the_robot_moving_rebases_the_best_progr
     assert not cut.cut
 
 
-def test_unreachable_waypoints_count_as_beyond_the_allowance():
+def test_unknown_distances_are_not_judged_as_regress():
+    # lethal or unreachable waypoints (inf) are verification's and the guards' business: the
+    # straight test planner must still drive into an obstacle when the guards are off
     r = ProgressRatchet(1.0)
     r.observe(50.0, np.zeros(2))
     t = _line((1.0, 0.0))
     d = _progress(t)
     d[8:] = np.inf
     out, cut = r.limit(t, d, 50.0)
-    assert cut.cut and cut.index == 8 and np.allclose(out.xy[8:], out.xy[7])
+    assert not cut.cut and out is t
+    back = _line((-1.0, 0.0))
+    d = _progress(back)
+    d[2] = np.inf
+    _, cut = r.limit(back, d, 50.0, heading_rad=math.pi)
+    assert cut.cut and cut.index == 6  # the first finite waypoint beyond 51 m
 
 
 def test_nothing_observed_means_nothing_cut():
