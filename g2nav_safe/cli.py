@@ -315,13 +315,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_audit(args: argparse.Namespace) -> int:
-    from guards.audit import format_summary, summarise_log, verify_log
+    from g2nav_safe.errors import InputError
+    from guards.audit import check_audit_file, format_summary, summarise_log, verify_log
 
+    check_audit_file(args.file)  # missing, empty, or not an audit log at all: one line, exit 2
     if args.verify:
         rep = verify_log(args.file)
         if rep.ok:
             print(f"OK: {rep.lines} lines, hash chain intact")
             return 0
+        if rep.first_bad_line is None:
+            raise InputError(f"audit log {args.file}", "a readable file", rep.why)
         print(f"BROKEN at line {rep.first_bad_line}: {rep.why}")
         return 1
     print(format_summary(summarise_log(args.file)))

@@ -41,7 +41,7 @@ from typing import Any, NamedTuple, Self
 
 import numpy as np
 
-from g2nav_safe.errors import AuditVerifyError, AuditWriteError
+from g2nav_safe.errors import AuditVerifyError, AuditWriteError, InputError
 from g2nav_safe.types import Twist2D
 
 logger = logging.getLogger(__name__)
@@ -55,6 +55,7 @@ __all__ = [
     "MemoryAuditSink",
     "VerifyReport",
     "canonical_json",
+    "check_audit_file",
     "format_summary",
     "json_safe",
     "make_record",
@@ -70,6 +71,9 @@ SCHEMA = 1
 ZERO_HASH = "0" * 64
 _FIELDS = ("schema", "seq", "time_s", "cycle", "guard", "action", "reason", "state_change", "cmd_in",
            "cmd_out", "evidence", "prev", "hash")
+#: record sources that are not guard decisions: the planner's state (no plan, fallback) and the
+#: pipeline's own fail-closed stops (cycle errors); they are not counted as intervention cycles
+NOT_GUARDS = ("planner", "pipeline")
 
 
 # --- values and hashing ----------------------------------------------------------------------------
@@ -445,6 +449,45 @@ def verify_log(path: str | os.PathLike[str]) -> VerifyReport:
         return VerifyReport(False, 0, None, f"cannot read {path}: {exc.strerror or exc}")
 
 
+_WHAT = "an audit log: JSON lines of sealed records (as written by g2nav-safe run --audit FILE)"
+
+
+def check_audit_file(path: str | os.PathLike[str]) -> None:
+    """Refuse what is not an audit log at all, before verifying or summarising it.
+
+    A file that starts with a sealed record passes (a damaged line further on is
+    for :func:`verify_log` to report).
+
+    Raises:
+        InputError: naming the file when it does not exist, is a directory or is
+            unreadable, is empty, or its first non-blank line is not an audit record.
+    """
+    field_ = f"audit log {os.fspath(path)}"
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace", newline="\n") as fh:
+            first, n = None, 0
+            for line in fh:
+                n += 1
+                if line.strip():
+                    first = line
+                    break
+    except FileNotFoundError:
+        raise InputError(field_, _WHAT, "no such file") from None
+    except IsADirectoryError:
+        raise InputError(field_, _WHAT, "it is a directory") from None
+    except OSError as exc:
+        raise InputError(field_, _WHAT, f"cannot read it: {exc.strerror or exc}") from None
+    if first is None:
+        raise InputError(field_, _WHAT, "the file is empty: no records" if n == 0 else "only blank lines")
+    try:
+        rec = json.loads(first)
+    except ValueError:
+        raise InputError(field_, _WHAT, f"line {n} is not JSON: not an audit log") from None
+    if not isinstance(rec, dict) or not {"schema", "hash", "guard", "action"} <= set(rec):
+        raise InputError(field_, _WHAT, f"line {n} is JSON but not an audit record "
+                                        "(no schema/hash/guard/action): not an audit log")
+
+
 # --- summary ---------------------------------------------------------------------------------------
 
 class Intervention(NamedTuple):
@@ -467,7 +510,21 @@ class Intervention(NamedTuple):
 
 @dataclass
 class AuditSummary:
-    """Counts and the longest intervention of an audit log."""
+    """Counts and the longest intervention of an audit log.
+
+    Attributes:
+        records: every record (line) of the log: guard decisions, including the
+            PASS records that mark a guard's return to PASS, and the planner's and
+            pipeline's records (see :data:`NOT_GUARDS`).
+        intervention_cycles: control cycles with at least one non-PASS record of a
+            guard (not :data:`NOT_GUARDS`), i.e. cycles in which the guard chain or the
+            CBF output filter did not PASS: the same count as the ``intervention_cycles``
+            of ``g2nav-safe run``'s metrics for the episode the log was written by.
+        stretches_by_guard: per guard, its intervention stretches: a stretch runs from
+            a non-PASS record to the guard's next PASS state-change record.
+        longest, longest_by_guard: the longest stretch, overall and per guard.
+        runs: episodes in the log (a record earlier than the one before starts a new run).
+    """
 
     records: int = 0
     bad_lines: int = 0
@@ -478,8 +535,9 @@ class AuditSummary:
     last_time_s: float | None = None
     longest: Intervention | None = None
     longest_by_guard: dict[str, Intervention] = field(default_factory=dict)
-    interventions_by_guard: dict[str, int] = field(default_factory=dict)
+    stretches_by_guard: dict[str, int] = field(default_factory=dict)
     runs: int = 0
+    intervention_cycles: int = 0
 
 
 def _time(rec: Mapping[str, Any]) -> float | None:
@@ -493,6 +551,7 @@ def summarise_records(records: Iterable[Mapping[str, Any]], bad_lines: int = 0) 
     by_action: Counter[str] = Counter()
     by_reason: Counter[str] = Counter()
     n_interventions: Counter[str] = Counter()
+    cycles: set[tuple[int, Any]] = set()
     open_: dict[str, tuple[float, str]] = {}
     longest: dict[str, Intervention] = {}
     first_t: float | None = None
@@ -525,6 +584,8 @@ def summarise_records(records: Iterable[Mapping[str, Any]], bad_lines: int = 0) 
                 close(g, prev_t if prev_t is not None else t, False)
         prev_t = t
         if action != "PASS":
+            if guard not in NOT_GUARDS:
+                cycles.add((runs, rec.get("cycle")))
             if guard not in open_:
                 open_[guard] = (t, reason)
                 n_interventions[guard] += 1
@@ -533,14 +594,16 @@ def summarise_records(records: Iterable[Mapping[str, Any]], bad_lines: int = 0) 
     for guard in list(open_):
         close(guard, last_t if last_t is not None else open_[guard][0], False)
     best = max(longest.values(), key=lambda iv: iv.duration_s, default=None)
-    return AuditSummary(n, bad_lines, dict(by_guard), dict(by_action), dict(by_reason), first_t, last_t, best,
-                        longest, dict(n_interventions), runs)
+    return AuditSummary(records=n, bad_lines=bad_lines, by_guard=dict(by_guard), by_action=dict(by_action),
+                        by_reason=dict(by_reason), first_time_s=first_t, last_time_s=last_t, longest=best,
+                        longest_by_guard=longest, stretches_by_guard=dict(n_interventions), runs=runs,
+                        intervention_cycles=len(cycles))
 
 
 def summarise_log(path: str | os.PathLike[str]) -> AuditSummary:
-    """Counts by guard, action and reason, time span, and the longest intervention.
+    """Counts by guard, action and reason, intervention cycles, time span, and the longest stretch.
 
-    An intervention of a guard runs from a non-PASS record of that guard to its
+    An intervention stretch of a guard runs from a non-PASS record of that guard to its
     next PASS record marked ``state_change`` (or the log's last record, if it
     never returns to PASS). A record earlier than the one before it starts a
     new run (a log appended to by several episodes): interventions still open
@@ -576,36 +639,44 @@ def _fmt_t(t: float | None) -> str:
 
 
 def format_summary(summary: AuditSummary) -> str:
-    """A readable plain-text table of an :class:`AuditSummary`."""
-    out = [f"records          {summary.records}",
-           f"time span [s]    {_fmt_t(summary.first_time_s)} .. {_fmt_t(summary.last_time_s)}"
+    """A readable plain-text table of an :class:`AuditSummary`.
+
+    ``records`` counts every line; ``intervention cycles`` the cycles in which a guard
+    did not PASS (the run metrics' ``intervention_cycles``); per guard, its records
+    and its intervention stretches (non-PASS until its next PASS state change).
+    """
+    out = [(f"records              {summary.records}  (every line: guard decisions incl. returns to PASS, "
+            "planner and pipeline records)"),
+           f"intervention cycles  {summary.intervention_cycles}  (control cycles in which a guard did not PASS)",
+           f"time span [s]        {_fmt_t(summary.first_time_s)} .. {_fmt_t(summary.last_time_s)}"
            + (f" ({summary.runs} runs: time restarts)" if summary.runs > 1 else "")]
     if summary.bad_lines:
-        out.append(f"unreadable lines {summary.bad_lines}")
+        out.append(f"unreadable lines     {summary.bad_lines}")
     out.append("")
-    head = f"{'guard':12s} {'records':>8s} {'interv.':>8s} {'longest [s]':>12s} {'from [s]':>10s}  reason"
+    head = f"{'guard':12s} {'records':>8s} {'stretches':>9s} {'longest [s]':>12s} {'from [s]':>10s}  reason"
     out += [head, "-" * len(head)]
     for guard in sorted(summary.by_guard):
         iv = summary.longest_by_guard.get(guard)
         if iv is None:
-            out.append(f"{guard:12s} {summary.by_guard[guard]:8d} {0:8d} {'-':>12s} {'-':>10s}  -")
+            out.append(f"{guard:12s} {summary.by_guard[guard]:8d} {0:9d} {'-':>12s} {'-':>10s}  -")
         else:
             mark = "" if iv.closed else " (until end of log)"
-            n_iv = summary.interventions_by_guard.get(guard, 0)
-            out.append(f"{guard:12s} {summary.by_guard[guard]:8d} {n_iv:8d} "
+            n_iv = summary.stretches_by_guard.get(guard, 0)
+            out.append(f"{guard:12s} {summary.by_guard[guard]:8d} {n_iv:9d} "
                        f"{iv.duration_s:12.3f} {iv.start_s:10.3f}  {iv.reason}{mark}")
+    out.append("(a stretch: from a guard's non-PASS record to its next PASS state change)")
     for title, counts in (("action", summary.by_action), ("reason", summary.by_reason)):
         out.append("")
         width = max([len(title)] + [len(k) for k in counts])
-        out.append(f"{title:{width}s} {'count':>8s}")
+        out.append(f"{title:{width}s} {'records':>8s}")
         out.append("-" * (width + 9))
         for key, count in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])):
             out.append(f"{key:{width}s} {count:8d}")
     out.append("")
     iv = summary.longest
     if iv is None:
-        out.append("longest intervention: none")
+        out.append("longest intervention stretch: none")
     else:
-        out.append(f"longest intervention: {iv.guard} from {iv.start_s:.3f} s for {iv.duration_s:.3f} s "
+        out.append(f"longest intervention stretch: {iv.guard} from {iv.start_s:.3f} s for {iv.duration_s:.3f} s "
                    f"({iv.reason}{'' if iv.closed else ', still active at the end of the log'})")
     return "\n".join(out)

@@ -13,10 +13,12 @@ import pytest
 from g2nav_safe.errors import AuditVerifyError, AuditWriteError, G2NavError
 from g2nav_safe.types import Twist2D
 from guards.audit import (
+    NOT_GUARDS,
     ZERO_HASH,
     AuditLog,
     MemoryAuditSink,
     canonical_json,
+    check_audit_file,
     format_summary,
     json_safe,
     make_record,
@@ -313,7 +315,7 @@ def test_summary_finds_the_longest_intervention(tmp_path):
     assert (s.longest.guard, s.longest.start_s, s.longest.closed) == ("reflex", 2.0, False)
     assert s.longest.duration_s == pytest.approx(2.0)
     assert s.longest_by_guard["input"].duration_s == pytest.approx(0.2) and s.longest_by_guard["input"].closed
-    assert s.interventions_by_guard == {"reflex": 2, "input": 1, "planner": 1}
+    assert s.stretches_by_guard == {"reflex": 2, "input": 1, "planner": 1}
 
 
 def test_only_a_pass_that_changes_state_ends_an_intervention():
@@ -343,7 +345,8 @@ def test_summary_table_names_guards_and_the_longest_intervention(tmp_path):
     text = format_summary(summarise_log(path))
     for word in ("reflex", "input", "planner", "BRAKE", "stale_points"):
         assert word in text
-    assert "longest intervention: reflex from 2.000 s for 2.000 s" in text
+    assert "longest intervention stretch: reflex from 2.000 s for 2.000 s" in text
+    assert "intervention cycles  5" in text and "records              8" in text
 
 
 def test_summary_skips_and_counts_unreadable_lines(tmp_path):
@@ -353,3 +356,77 @@ def test_summary_skips_and_counts_unreadable_lines(tmp_path):
         fh.write("not json\n")
     s = summarise_log(path)
     assert s.records == 8 and s.bad_lines == 1
+
+
+def test_intervention_cycles_count_cycles_with_a_non_pass_guard_record_not_records():
+    sink = MemoryAuditSink()
+    for r in [
+        make_record(0.0, 1, "planner", Action.PASS, Reason.CLEAR, None, None),        # planner: not a guard
+        make_record(0.1, 2, "reflex", Action.BRAKE, Reason.NEAR_FIELD_INTRUSION, None, None),
+        make_record(0.1, 2, "cbf_output", Action.LIMIT, Reason.CLEAR, None, None),    # same cycle: one
+        make_record(0.2, 3, "reflex", Action.BRAKE, Reason.HOLDING, None, None, state_change=False),
+        make_record(0.3, 4, "reflex", Action.PASS, Reason.CLEAR, None, None),          # the return to PASS
+        make_record(0.4, 5, "planner", Action.BRAKE, Reason.NO_PLAN, None, None),      # not a guard
+        make_record(0.5, 6, "pipeline", Action.STOP, Reason.GUARD_ERROR, None, None),  # not a guard
+        make_record(0.0, 1, "input", Action.STOP, Reason.NO_POINTS, None, None),       # run 2, cycle 1
+    ]:
+        sink.write(r)
+    s = summarise_records(sink.records)
+    assert s.records == 8 and s.runs == 2
+    assert s.intervention_cycles == 3  # run 1: cycles 2 and 3; run 2: cycle 1
+    assert set(NOT_GUARDS) == {"planner", "pipeline"}
+
+
+# --- files that are not audit logs --------------------------------------------------------------------
+
+@pytest.mark.parametrize("content, why", [
+    (None, "no such file"),
+    ("", "empty"),
+    ("\n\n", "blank"),
+    ("hello, this is not a log\n", "not JSON: not an audit log"),
+    ('{"a": 1}\n', "not an audit record"),
+    ("[1, 2]\n", "not an audit record"),
+])
+def test_check_audit_file_names_the_file_and_what_is_wrong(tmp_path, content, why):
+    path = tmp_path / "x.jsonl"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(G2NavError, match=why) as exc:
+        check_audit_file(path)
+    assert f"audit log {path}" in str(exc.value) and "\n" not in str(exc.value)
+    with pytest.raises(G2NavError, match="directory"):
+        check_audit_file(tmp_path)
+
+
+def test_a_log_that_starts_with_a_record_passes_the_check_even_if_damaged_later(tmp_path):
+    path = tmp_path / "audit.jsonl"
+    write_log(path, 3)
+    with open(path, "a") as fh:
+        fh.write("garbage\n")
+    check_audit_file(path)  # for --verify to report the line
+    assert verify_log(path).first_bad_line == 4
+
+
+@pytest.mark.parametrize("verify", [True, False])
+@pytest.mark.parametrize("content", [None, "", "random text\nmore\n"])
+def test_the_audit_command_refuses_what_is_not_an_audit_log_in_one_line(tmp_path, capsys, verify, content):
+    from g2nav_safe.cli import main
+
+    path = tmp_path / "log.jsonl"
+    if content is not None:
+        path.write_text(content)
+    assert main(["audit", *(["--verify"] if verify else []), str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"error: audit log {path}: expected an audit log") and "None" not in err
+
+
+def test_the_audit_command_verifies_a_damaged_log_with_its_line(tmp_path, capsys):
+    from g2nav_safe.cli import main
+
+    path = tmp_path / "audit.jsonl"
+    write_log(path, 3)
+    lines = lines_of(path)
+    put(path, lines[:1] + lines[2:])
+    assert main(["audit", "--verify", str(path)]) == 1
+    assert capsys.readouterr().out.startswith("BROKEN at line 2: chain break")
