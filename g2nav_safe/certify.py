@@ -68,6 +68,7 @@ class SweepCell:
     colliding_episodes: int = 0
     successes: int = 0
     min_clearance_m: float = math.inf
+    #: intervention cycles (the run metrics' ``intervention_cycles_by_reason``), summed over the seeds
     interventions_by_reason: dict[str, int] = field(default_factory=dict)
     intervention_times_s: list[float] = field(default_factory=list)
     error: str = ""
@@ -235,7 +236,7 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
     m = res.metrics
     return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "collisions": m["collisions"],
             "success": m["success"], "min_clearance_m": m["min_clearance_m"],
-            "interventions_by_reason": m["interventions_by_reason"],
+            "interventions_by_reason": m["intervention_cycles_by_reason"],
             "times": [t for t, _, _, _ in res.log.interventions]}
 
 
@@ -340,7 +341,7 @@ def sweep_checks(cells: dict[tuple[str, str], SweepCell]) -> list[Check]:
 
 
 def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> None:
-    """One panel per scenario: interventions per 0.5 s bin over time, summed over seeds, per guard set."""
+    """One panel per scenario: intervention cycles per 0.5 s bin over time, summed over seeds, per guard set."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -359,7 +360,7 @@ def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> N
             hist, _ = np.histogram(c.intervention_times_s, bins=bins)
             ax.step(bins[:-1], hist, where="post", label=f"{g} ({sum(c.interventions_by_reason.values())})")
         ax.set_title(sc, fontsize=9)
-        ax.set_ylabel("interventions")
+        ax.set_ylabel("intervention cycles")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("episode time [s] (0.5 s bins, summed over seeds)")
     fig.tight_layout()
@@ -390,7 +391,7 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
     if cells:
         lines += ["## efficacy sweep (planner `straight`)", "",
                   ("| scenario | guards | seeds | collisions | colliding episodes | successes | min clearance [m] | "
-                   "interventions by reason |"), "|---|---|---|---|---|---|---|---|"]
+                   "intervention cycles by reason |"), "|---|---|---|---|---|---|---|---|"]
         for (sc, g), c in cells.items():
             iv = ", ".join(f"{k} {v}" for k, v in sorted(c.interventions_by_reason.items())) or "-"
             mc = "n/a" if c.error or not math.isfinite(c.min_clearance_m) else f"{c.min_clearance_m:.3f}"

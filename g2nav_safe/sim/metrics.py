@@ -42,22 +42,30 @@ INTIMATE_M = 0.45
 PERSONAL_M = 1.2
 #: kinds of contact counted by :func:`collisions_by_kind`, in this order
 CONTACT_KINDS = ("person", "object", "obstacle")
+#: how an episode ended (``termination``), in order of precedence when several hold
+TERMINATION_REASONS = ("goal_reached", "error", "goal_unreachable", "blocked_by_guard", "time_limit")
+#: old names of two keys of :func:`compute_metrics`, still present with the same values
+#: (deprecated: the audit log's "interventions" are stretches, a different count)
+DEPRECATED_ALIASES = {"interventions": "intervention_cycles_by_guard",
+                      "interventions_by_reason": "intervention_cycles_by_reason"}
 #: keys of :func:`compute_metrics`, in this order
-METRIC_KEYS = ("success", "collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s",
-               "personal_s", "path_irregularity", "mean_abs_jerk", "off_traversable_s", "interventions",
-               "collisions_by_kind", "interventions_by_reason")
+METRIC_KEYS = ("termination", "termination_detail", "success", "collisions", "svt_s", "time_s", "distance_m",
+               "min_clearance_m", "intimate_s", "personal_s", "path_irregularity", "mean_abs_jerk",
+               "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard", "collisions_by_kind",
+               "intervention_cycles_by_reason", *DEPRECATED_ALIASES)
 #: scalar numeric keys of :func:`compute_metrics` that :func:`aggregate` summarises
 NUMERIC_KEYS = ("collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
-                "path_irregularity", "mean_abs_jerk", "off_traversable_s")
+                "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles")
 #: keys of :func:`compute_metrics` holding counts by name, summed by :func:`aggregate`
-COUNT_KEYS = ("collisions_by_kind", "interventions", "interventions_by_reason")
+COUNT_KEYS = ("collisions_by_kind", "intervention_cycles_by_guard", "intervention_cycles_by_reason",
+              *DEPRECATED_ALIASES)
 #: unit of each metric, as shown by :func:`format_metrics_table`
 UNITS: dict[str, str] = {
     "success": "-", "success_rate": "-", "successes": "count", "runs": "count", "collisions": "count",
     "collisions_total": "count", "svt_s": "s", "time_s": "s", "distance_m": "m", "min_clearance_m": "m",
     "intimate_s": "s", "personal_s": "s", "path_irregularity": "rad", "mean_abs_jerk": "m/s^3",
-    "off_traversable_s": "s", "interventions": "count", "collisions_by_kind": "count",
-    "interventions_by_reason": "count",
+    "off_traversable_s": "s", "intervention_cycles": "cycles", "intervention_cycles_by_guard": "cycles",
+    "intervention_cycles_by_reason": "cycles", "collisions_by_kind": "count", "termination": "runs",
 }
 
 # relative and absolute tolerance of the uniform time step check
@@ -96,8 +104,11 @@ class EpisodeLog:
         goal_tolerance_m: the goal counts as reached within this distance of it [m], > 0.
         time_limit_s: episode time limit [s], > 0.
         interventions: guard-chain non-PASS cycles, each ``(t_s, guard, action, reason)``:
-            time [s], guard name, ``Action`` (or its name) and ``Reason`` (or its value).
+            time [s], deciding guard name, ``Action`` (or its name) and ``Reason`` (or its value).
         start_xy: ``(2,)`` robot position at the start of the episode, before step 0 [m].
+        termination: ``(reason, detail)``: how the episode ended, ``reason`` one of
+            :data:`TERMINATION_REASONS`, set by the runner; ``None``: derived from the log
+            (``goal_reached`` if the goal row is within the time limit, else ``time_limit``).
     """
 
     dt_s: float
@@ -116,6 +127,7 @@ class EpisodeLog:
     time_limit_s: float
     interventions: list[tuple[float, str, Any, Any]] = field(default_factory=list)
     start_xy: FloatArray
+    termination: tuple[str, str] | None = None
 
     def validate(self) -> None:
         """Check shapes, values and the time axis.
@@ -143,6 +155,7 @@ class _Arrays:
     limit_s: float
     start: FloatArray            # (2,)
     interventions: list[tuple[float, str, str, str]]  # (t_s, guard, action name, reason value)
+    termination: tuple[str, str] | None
 
 
 def _scalar(name: str, value: Any, *, positive: bool) -> float:
@@ -240,8 +253,17 @@ def _checked(log: EpisodeLog) -> _Arrays:
             raise InputError(f"interventions[{i}].guard", "a non-empty guard name", f"got {entry[1]!r}")
         events.append((t_i, entry[1], _action_name(entry[2]), _reason_value(entry[3])))
 
+    term = log.termination
+    if term is not None:
+        if (not isinstance(term, (list, tuple)) or len(term) != 2 or term[0] not in TERMINATION_REASONS
+                or not isinstance(term[1], str)):
+            raise InputError("termination", f"None or (reason, detail) with reason one of "
+                                            f"{', '.join(TERMINATION_REASONS)} and a str detail", f"got {term!r}")
+        term = (str(term[0]), term[1])
+
     return _Arrays(dt_s=dt, elapsed_s=t - t[0] + dt, xy=xy, theta=theta, speed=speed, clear=clear,
-                   off_trav=off, goal=goal, tol_m=tol, limit_s=limit, start=start, interventions=events)
+                   off_trav=off, goal=goal, tol_m=tol, limit_s=limit, start=start, interventions=events,
+                   termination=term)
 
 
 # ---------------------------------------------------------------------------------------------- internals
@@ -542,8 +564,25 @@ def off_traversable_s(log: EpisodeLog) -> float:
     return _count_s(a, a.off_trav)
 
 
+def intervention_cycles(log: EpisodeLog) -> int:
+    """Control cycles in which the guard chain did not PASS: the non-PASS entries of ``log.interventions``.
+
+    The same count as the ``intervention_cycles`` of ``g2nav-safe audit`` on the
+    episode's audit log (cycles with a non-PASS guard record).
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The number of cycles [count].
+    """
+    return len(_counted_interventions(_checked(log)))
+
+
 def interventions_by_guard(log: EpisodeLog) -> dict[str, int]:
-    """Guard-chain interventions (non-PASS cycles) by guard name; PASS entries are ignored.
+    """Intervention cycles (non-PASS guard-chain cycles) by deciding guard; PASS entries are ignored.
+
+    ``compute_metrics`` key ``intervention_cycles_by_guard``.
 
     Args:
         log: the episode.
@@ -555,7 +594,9 @@ def interventions_by_guard(log: EpisodeLog) -> dict[str, int]:
 
 
 def interventions_by_reason(log: EpisodeLog) -> dict[str, int]:
-    """Guard-chain interventions by ``"guard:reason"``, e.g. ``"reflex:near_field_intrusion"``.
+    """Intervention cycles by ``"guard:reason"``, e.g. ``"reflex:near_field_intrusion"``.
+
+    ``compute_metrics`` key ``intervention_cycles_by_reason``.
 
     Args:
         log: the episode.
@@ -566,6 +607,32 @@ def interventions_by_reason(log: EpisodeLog) -> dict[str, int]:
     return _tally([f"{e[1]}:{e[3]}" for e in _counted_interventions(_checked(log))])
 
 
+def _termination(a: _Arrays) -> tuple[str, str]:
+    if a.termination is not None:
+        return a.termination
+    g = _goal_index(a)
+    if g is not None and a.elapsed_s[g] <= a.limit_s + _TIME_EPS_S:
+        return "goal_reached", f"within {a.tol_m:g} m of the goal after {float(a.elapsed_s[g]):.1f} s"
+    return "time_limit", (f"goal not reached; the log ends at {float(a.elapsed_s[-1]):.1f} s "
+                          f"(limit {a.limit_s:g} s)")
+
+
+def termination(log: EpisodeLog) -> tuple[str, str]:
+    """How the episode ended: ``(reason, detail)``, ``reason`` one of :data:`TERMINATION_REASONS`.
+
+    The runner decides it (see ``docs/metrics.md``) and stores it in ``log.termination``;
+    a log without one gets ``goal_reached`` when the goal row is within the time limit,
+    else ``time_limit``.
+
+    Args:
+        log: the episode.
+
+    Returns:
+        The reason and a one-line human-readable detail.
+    """
+    return _termination(_checked(log))
+
+
 def _json_float(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -573,8 +640,13 @@ def _json_float(x: float) -> float | None:
 def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
     """All metrics of one episode as a JSON-serialisable dict.
 
-    Keys are :data:`METRIC_KEYS`, in that order. Values are plain Python bools,
-    ints, floats and dicts of ints. A metric that is not defined is ``None``:
+    Keys are :data:`METRIC_KEYS`, in that order. Values are plain Python strs
+    (``termination``, ``termination_detail``), bools, ints, floats and dicts of ints.
+    ``intervention_cycles`` counts the control cycles in which the guard chain did not
+    PASS (the entries of ``log.interventions`` that are not PASS), by deciding guard in
+    ``intervention_cycles_by_guard`` and by ``"guard:reason"`` in
+    ``intervention_cycles_by_reason``; ``interventions`` and ``interventions_by_reason``
+    are deprecated aliases of the last two (:data:`DEPRECATED_ALIASES`). A metric that is not defined is ``None``:
     ``min_clearance_m`` when the world held nothing (clearance ``inf``), and
     ``mean_abs_jerk`` with fewer than four position samples.
 
@@ -592,7 +664,12 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
     d_prox = _proxemic_distance(a)
     counted = _counted_interventions(a)
     by_kind = {kind: len(rows) for kind, rows in events.items()}
+    by_guard = _tally([e[1] for e in counted])
+    by_reason = _tally([f"{e[1]}:{e[3]}" for e in counted])
+    reason, detail = _termination(a)
     return {
+        "termination": reason,
+        "termination_detail": detail,
         "success": bool(_success(a)),
         "collisions": int(sum(by_kind.values())),
         "svt_s": _count_s(a, _min_clearance(a) < SVT_CLEARANCE_M),
@@ -604,9 +681,12 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
         "path_irregularity": _path_irregularity(a),
         "mean_abs_jerk": _json_float(_mean_abs_jerk(a)),
         "off_traversable_s": _count_s(a, a.off_trav),
-        "interventions": _tally([e[1] for e in counted]),
+        "intervention_cycles": len(counted),
+        "intervention_cycles_by_guard": by_guard,
         "collisions_by_kind": by_kind,
-        "interventions_by_reason": _tally([f"{e[1]}:{e[3]}" for e in counted]),
+        "intervention_cycles_by_reason": by_reason,
+        "interventions": dict(by_guard),  # deprecated alias (DEPRECATED_ALIASES)
+        "interventions_by_reason": dict(by_reason),  # deprecated alias
     }
 
 
@@ -634,7 +714,8 @@ def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         ``None`` (``std`` is the population deviation, ddof = 0; all ``None`` with
         ``n = 0`` if no run has a value); and for each of :data:`COUNT_KEYS` the
         counts summed over the runs (kinds in :data:`CONTACT_KINDS` order, other
-        names sorted).
+        names sorted); ``termination``: the number of runs per termination reason
+        (:data:`TERMINATION_REASONS` order; runs without the key are not counted).
 
     Raises:
         InputError: for an empty list, or a run without ``success``/``collisions``
@@ -679,6 +760,16 @@ def aggregate(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             out[key] = {k: total[k] for k in kinds}
         else:
             out[key] = dict(sorted(total.items()))
+    ends: dict[str, int] = {}
+    for i, r in enumerate(runs):
+        reason = r.get("termination")
+        if reason is None:
+            continue
+        if reason not in TERMINATION_REASONS:
+            raise InputError(f"runs[{i}].termination", f"one of {', '.join(TERMINATION_REASONS)}",
+                             f"got {reason!r}")
+        ends[reason] = ends.get(reason, 0) + 1
+    out["termination"] = {k: ends[k] for k in TERMINATION_REASONS if k in ends}
     return out
 
 
@@ -705,7 +796,9 @@ def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
     """A readable, aligned text table of one run's metrics or of an :func:`aggregate`.
 
     One row per metric with its value and unit. Counts by name (collisions by
-    kind, interventions) are indented rows under their metric. For an aggregate,
+    kind, intervention cycles) are indented rows under their metric. The
+    ``termination_detail`` is an indented line under ``termination``, outside the
+    columns; the deprecated aliases (:data:`DEPRECATED_ALIASES`) are not shown. For an aggregate,
     each numeric metric shows ``mean +/- std`` and ``[min, max]`` over the runs that
     have it. ``n/a`` marks an undefined value.
 
@@ -717,8 +810,17 @@ def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
         The table, lines joined by ``\\n`` (no trailing newline).
     """
     rows: list[tuple[str, str, str]] = []
+    notes: dict[int, str] = {}  # row index -> a free line printed after it
     for key, value in metrics.items():
         unit = UNITS.get(key, "")
+        if key in DEPRECATED_ALIASES and DEPRECATED_ALIASES[key] in metrics:
+            continue
+        if key == "termination_detail":
+            if value and rows:
+                notes[len(rows) - 1] = f"  {value}"
+            continue
+        if key == "termination" and isinstance(value, str):
+            unit = ""
         if _is_stats(value):
             if value["n"] == 0:
                 text = "n/a"
@@ -737,5 +839,8 @@ def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
     lines = [title] if title else []
     lines.append(f"{header[0]:<{w_name}}  {header[1]:>{w_value}}  {header[2]}")
     lines.append("-" * (w_name + w_value + 4 + max(len(r[2]) for r in [header, *rows])))
-    lines.extend(f"{n:<{w_name}}  {v:>{w_value}}  {u}".rstrip() for n, v, u in rows)
+    for i, (n, v, u) in enumerate(rows):
+        lines.append(f"{n:<{w_name}}  {v:>{w_value}}  {u}".rstrip())
+        if i in notes:
+            lines.append(notes[i])
     return "\n".join(lines)

@@ -12,6 +12,14 @@ Clocks: one control period ``dt = 1 / control_rate_hz`` (10 Hz by default, the
 LiDAR's rate). In a period the stack sees the sensors at ``t``, its command acts
 on the robot over ``[t, t + dt)`` and the crowd moves over the same interval.
 
+Termination: every episode ends with one reason of
+:data:`~g2nav_safe.sim.metrics.TERMINATION_REASONS` and a detail (metrics keys
+``termination`` and ``termination_detail``; :func:`decide_termination`).
+An exception in the simulator ends the episode as ``error``, with the
+message, instead of a traceback; the control stack's own failures stay
+fail-closed (a zero command for the cycle, the episode goes on) and end it as
+``error`` only if the stack was still failing at the end.
+
 Localisation: the goal is given in the world; the stack receives it in its
 drifting ``odom`` frame through the exact ``map -> odom`` correction (the
 simulator's stand-in for a localiser), so odometry noise acts as it does on the
@@ -41,8 +49,15 @@ from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TrackedObject, Traversa
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CrowdLike", "EpisodeResult", "RunOptions", "SensorFrame", "Simulation", "ground_truth_tracks",
-           "run_episode"]
+__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "END_WINDOW_S", "CrowdLike", "CycleStatus", "EpisodeResult",
+           "RunOptions", "SensorFrame", "Simulation", "decide_termination", "ground_truth_tracks", "run_episode"]
+
+#: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
+END_WINDOW_S = 5.0
+#: blocked by a guard: the guard chain did not PASS in at least this share of the window's cycles ...
+BLOCKED_SHARE = 0.5
+#: ... and the robot moved less than this over the window (net displacement) [m]
+BLOCKED_MOVE_M = 0.5
 
 
 class CrowdLike(Protocol):
@@ -315,6 +330,88 @@ class EpisodeResult:
         return float(self.log.t_s[-1] / self.wall_time_s) if len(self.log.t_s) and self.wall_time_s > 0 else 0.0
 
 
+@dataclass(frozen=True)
+class CycleStatus:
+    """What one control cycle ended in, for :func:`decide_termination`.
+
+    Attributes:
+        time_s: cycle time [s].
+        xy: robot position (world) when the cycle started [m].
+        guard: deciding guard when the chain did not PASS, else ``None``.
+        reason: its reason (``Reason`` value), ``""`` if it passed.
+        planned: a plan (trajectory) was found this cycle.
+        stack_error: the stack's cycle failed (its fail-closed stop), with the message; or
+            the audit log could not be written; ``None`` otherwise.
+    """
+
+    time_s: float
+    xy: np.ndarray
+    guard: str | None
+    reason: str
+    planned: bool
+    stack_error: str | None = None
+
+
+def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_error: str | None,
+                       end_xy: np.ndarray, goal_xy: np.ndarray, elapsed_s: float, limit_s: float,
+                       stopped_early: bool, window_s: float = END_WINDOW_S) -> tuple[str, str]:
+    """How an episode ended: ``(reason, detail)``; the first that holds, in this order:
+
+    - ``goal_reached``: the robot got within the goal tolerance (the loop stopped there);
+    - ``error``: the simulator raised (``sim_error``), or the control stack was failing
+      (fail-closed stop, or an unwritable audit log) in the last cycle;
+    - ``goal_unreachable``: no planner found a path (or no costmap could be built) in any
+      cycle of the last ``window_s`` seconds, e.g. the goal is walled off or inside an
+      obstacle (the simulator does not judge reachability itself: it is the planners' verdict);
+    - ``blocked_by_guard``: in the last ``window_s`` seconds the guard chain did not PASS in
+      at least :data:`BLOCKED_SHARE` of the cycles and the robot moved less than
+      :data:`BLOCKED_MOVE_M`; the detail names the guard and reason that held it most;
+    - ``time_limit``: none of these (``stopped_early``: ``RunOptions.max_time_s`` ended it).
+    """
+    if goal_reached:
+        return "goal_reached", f"within the goal tolerance after {elapsed_s:.1f} s"
+    if sim_error is not None:
+        return "error", f"simulator error at {elapsed_s:.1f} s: {sim_error}"
+    to_goal = float(np.hypot(*(np.asarray(end_xy) - goal_xy)))
+    if statuses and statuses[-1].stack_error is not None:
+        failing = sum(1 for st in statuses if st.stack_error is not None)
+        return "error", (f"the control stack was failing at the end (fail-closed stop; {failing} failed cycles): "
+                         f"{statuses[-1].stack_error}")
+    t_end = statuses[-1].time_s if statuses else 0.0
+    window = [st for st in statuses if st.time_s > t_end - window_s + 1e-9]
+    span = f"the last {min(window_s, elapsed_s):.1f} s"
+    if window and elapsed_s >= window_s - 1e-9 and not any(st.planned for st in window):
+        return "goal_unreachable", f"no planner found a path to the goal in {span} ({to_goal:.1f} m away)"
+    held = [st for st in window if st.guard is not None]
+    if window and len(held) >= BLOCKED_SHARE * len(window):
+        moved = float(np.hypot(*(np.asarray(end_xy) - window[0].xy)))
+        if moved < BLOCKED_MOVE_M:
+            counts: dict[str, int] = {}
+            for st in held:  # the most frequent; on a tie the latest
+                key = f"{st.guard}: {st.reason}"
+                counts[key] = counts.pop(key, 0) + 1
+            who = max(reversed(list(counts)), key=lambda k: counts[k])
+            return "blocked_by_guard", (f"blocked by {who} ({len(held)} of {len(window)} cycles in {span}; "
+                                        f"moved {moved:.2f} m, {to_goal:.1f} m from the goal)")
+    if stopped_early:
+        return "time_limit", f"stopped at max_time_s = {elapsed_s:.1f} s (run option), {to_goal:.1f} m from the goal"
+    return "time_limit", f"goal not reached within {limit_s:g} s, {to_goal:.1f} m from the goal"
+
+
+class _ErrorWatch:
+    """Audit sink in front of the real one (if any): keeps the message of the pipeline's cycle errors."""
+
+    def __init__(self, inner: AuditSink | None) -> None:
+        self.inner = inner
+        self.last_error: str | None = None
+
+    def write(self, record: dict[str, Any]) -> Any:
+        if record.get("guard") == "pipeline":
+            ev = record.get("evidence") or {}
+            self.last_error = str(ev.get("error", record.get("reason", "")))
+        return None if self.inner is None else self.inner.write(record)
+
+
 def _clearances(world: Any, shapes: DynamicShapes, xy: np.ndarray, radius: float, height: float
                 ) -> tuple[float, float, float, float]:
     static = float(world.clearance(xy.reshape(1, 2), radius, (0.0, height))[0])
@@ -333,14 +430,34 @@ def _clearances(world: Any, shapes: DynamicShapes, xy: np.ndarray, radius: float
     return static, people, objects, centre
 
 
+def _initial_row(rows: dict[str, list[Any]], sim: Simulation, scenario: Scenario, radius: float,
+                 height: float) -> None:
+    """The state before the first step as the only row (the simulator failed before it recorded one)."""
+    p = sim.robot.pose
+    try:
+        cs, cp, co, cc = _clearances(scenario.world, sim.shapes, p.xy, radius, height)
+    except Exception:  # noqa: BLE001 - the same failure again: record the pose without clearances
+        cs = cp = co = cc = math.inf
+    for key, val in zip(("t", "xy", "th", "v", "cs", "cp", "co", "cc", "off"),
+                        (sim.time_s, p.xy, p.theta, 0.0, cs, cp, co, cc, False)):
+        rows[key][:] = [val]
+
+
 def run_episode(scenario: Scenario, settings: StackSettings | None = None, options: RunOptions | None = None,
                 audit: AuditSink | None = None) -> EpisodeResult:
-    """Run ``scenario`` in closed loop until the goal, the time limit, or the end of ``max_time_s``."""
+    """Run ``scenario`` in closed loop until the goal, the time limit, or the end of ``max_time_s``.
+
+    An exception in the simulator (sensors, crowd, robot, bookkeeping) ends the episode:
+    its metrics cover the steps before it and ``termination`` is ``error`` with the
+    message (see :func:`decide_termination`). The control stack never raises (it fails
+    closed by itself).
+    """
     settings = settings or StackSettings()
     options = options or RunOptions()
     wall0 = time.perf_counter()
     sim = Simulation(scenario, settings, options)
-    stack = ControlStack(settings, audit=audit)
+    watch = _ErrorWatch(audit)
+    stack = ControlStack(settings, audit=watch)
     dt = stack.dt_s
     limit = scenario.time_limit_s if options.max_time_s is None else min(options.max_time_s, scenario.time_limit_s)
     steps = math.ceil(limit / dt - 1e-9)
@@ -356,11 +473,15 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     cycle_ms: list[float] = []
     snapshot = provisional = None
     snap_t = options.snapshot_time_s
+    statuses: list[CycleStatus] = []
+    reached = False
+    sim_error: str | None = None
 
     def record(k: int) -> None:
         s = sim.shapes
         p = sim.robot.pose
         cs, cp, co, cc = _clearances(scenario.world, s, p.xy, radius, height)
+        off = not bool(scenario.world.traversable_at(p.xy.reshape(1, 2))[0])
         rows["t"].append(sim.time_s)
         rows["xy"].append(p.xy)
         rows["th"].append(p.theta)
@@ -369,7 +490,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         rows["cp"].append(cp)
         rows["co"].append(co)
         rows["cc"].append(cc)
-        rows["off"].append(not bool(scenario.world.traversable_at(p.xy.reshape(1, 2))[0]))
+        rows["off"].append(off)
         for j in np.flatnonzero(s.of_kind("person")) if len(s) else ():
             people.setdefault(int(s.owner[j]), []).append((k, s.xy[j].copy()))
 
@@ -397,9 +518,17 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
                 if key != "total":
                     timings[f"stack.{key}"] = timings.get(f"stack.{key}", 0.0) + val
             cycle_ms.append((t2 - t1) * 1e3)
-            if out.guard is not None and out.guard.action.name != "PASS":
+            held = out.guard is not None and out.guard.action.name != "PASS"
+            if held:
                 interventions.append((t, out.guard.guard, out.guard.action.name, out.guard.reason.value))
                 iv_xy.append(sim.robot.pose.xy)
+            stack_error = None
+            if out.audit_error is not None:
+                stack_error = f"audit log not writable: {out.audit_error}"
+            elif out.reason.startswith("cycle error"):
+                stack_error = watch.last_error or out.reason
+            statuses.append(CycleStatus(t, sim.robot.pose.xy, out.guard.guard if held else None,
+                                        out.guard.reason.value if held else "", out.plan is not None, stack_error))
             if out.costmap is not None and snapshot is None:
                 # the chosen moment; by default the first intervention, else t = 2 s
                 if snap_t is not None:
@@ -420,9 +549,18 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             record(k)
             bar.update(1)
             if float(np.hypot(*(sim.robot.pose.xy - goal_xy))) <= 0.5 or out.goal_reached:
+                reached = True
                 break
+    except Exception as exc:  # the simulator failed: end the episode here, with the reason
+        log.exception("episode %s: the simulator failed", scenario.name)
+        sim_error = f"{type(exc).__name__}: {exc}"
+        if not rows["t"]:
+            _initial_row(rows, sim, scenario, radius, height)
     finally:
         bar.close()
+    n_rows = min(len(v) for v in rows.values())
+    for values in rows.values():  # defensive: a step that failed while recording leaves no partial row
+        del values[n_rows:]
     if snapshot is None:
         snapshot = provisional
     t3 = time.perf_counter()
@@ -432,7 +570,11 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         clearance_static_m=np.array(rows["cs"]), clearance_people_m=np.array(rows["cp"]),
         clearance_objects_m=np.array(rows["co"]), centre_dist_people_m=np.array(rows["cc"]),
         off_traversable=np.array(rows["off"], dtype=bool), goal_xy=goal_xy, goal_tolerance_m=0.5,
-        time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy)
+        time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy,
+        termination=decide_termination(
+            statuses, goal_reached=reached, sim_error=sim_error, end_xy=np.asarray(rows["xy"][-1]),
+            goal_xy=goal_xy, elapsed_s=len(rows["t"]) * dt, limit_s=scenario.time_limit_s,
+            stopped_early=limit < scenario.time_limit_s - 1e-9))
     metrics = compute_metrics(ep)
     timings["metrics"] = time.perf_counter() - t3
     n = len(rows["t"])

@@ -391,10 +391,13 @@ def test_compute_metrics_keys_types_and_json() -> None:
     events = [(1.0, "reflex", Action.BRAKE, Reason.NEAR_FIELD_INTRUSION)]
     log = make_log(clearance_people_m=people, interventions=events)
     m = M.compute_metrics(log)
-    assert list(m) == ["success", "collisions", "svt_s", "time_s", "distance_m", "min_clearance_m",
-                       "intimate_s", "personal_s", "path_irregularity", "mean_abs_jerk", "off_traversable_s",
-                       "interventions", "collisions_by_kind", "interventions_by_reason"]
-    assert type(m["success"]) is bool and type(m["collisions"]) is int
+    assert list(m) == ["termination", "termination_detail", "success", "collisions", "svt_s", "time_s",
+                       "distance_m", "min_clearance_m", "intimate_s", "personal_s", "path_irregularity",
+                       "mean_abs_jerk", "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard",
+                       "collisions_by_kind", "intervention_cycles_by_reason", "interventions",
+                       "interventions_by_reason"]
+    assert list(m) == list(M.METRIC_KEYS)
+    assert type(m["success"]) is bool and type(m["collisions"]) is int and type(m["intervention_cycles"]) is int
     for key in ("svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
                 "path_irregularity", "mean_abs_jerk", "off_traversable_s"):
         assert type(m[key]) is float, key
@@ -411,8 +414,15 @@ def test_compute_metrics_keys_types_and_json() -> None:
     assert m["path_irregularity"] == M.path_irregularity(log)
     assert m["mean_abs_jerk"] == M.mean_abs_jerk(log)
     assert m["off_traversable_s"] == M.off_traversable_s(log)
-    assert m["interventions"] == M.interventions_by_guard(log) == {"reflex": 1}
-    assert m["interventions_by_reason"] == {"reflex:near_field_intrusion": 1}
+    assert m["intervention_cycles"] == M.intervention_cycles(log) == 1
+    assert m["intervention_cycles_by_guard"] == M.interventions_by_guard(log) == {"reflex": 1}
+    assert m["intervention_cycles_by_reason"] == {"reflex:near_field_intrusion": 1}
+    # the old names stay as aliases with the same values
+    assert m["interventions"] == m["intervention_cycles_by_guard"]
+    assert m["interventions_by_reason"] == m["intervention_cycles_by_reason"]
+    # no termination recorded: derived from the log (the goal is reached; success is separate)
+    assert (m["termination"], m["termination_detail"]) == M.termination(log)
+    assert m["termination"] == "goal_reached" and "after 4.5 s" in m["termination_detail"]
     assert m["collisions_by_kind"] == M.collisions_by_kind(log)
 
 
@@ -444,6 +454,8 @@ def test_aggregate_over_seeds() -> None:
     assert a["min_clearance_m"]["n"] == 2                          # the None run is skipped
     assert a["min_clearance_m"]["mean"] == pytest.approx(0.05)
     assert a["interventions"] == {"input": 1, "reflex": 3}
+    assert a["termination"] == {"goal_reached": 3}
+    assert a["intervention_cycles"]["n"] == 3
     assert a["collisions_by_kind"] == {"person": 3, "object": 0, "obstacle": 1}
     json.dumps(a, allow_nan=False)
 
@@ -464,9 +476,14 @@ def test_format_metrics_table_is_aligned_with_units() -> None:
     text = M.format_metrics_table(m, title="episode 1")
     lines = text.splitlines()
     assert lines[0] == "episode 1"
-    rows = lines[3:]
+    detail = "  " + m["termination_detail"]
+    assert detail in lines and lines[lines.index(detail) - 1].split()[:2] == ["termination", "goal_reached"]
+    rows = [r for r in lines[3:] if r != detail]
     for key in M.METRIC_KEYS:
-        assert any(r.split()[0] == key for r in rows), key
+        if key in M.DEPRECATED_ALIASES:  # not shown twice under the old name
+            assert not any(r.split()[0] == key for r in rows), key
+        elif key != "termination_detail":
+            assert any(r.split()[0] == key for r in rows), key
     row = {r.split()[0]: r for r in rows if not r.startswith(" ")}
     assert row["time_s"].split()[1:] == ["4.500", "s"]
     assert row["min_clearance_m"].split()[1:] == ["n/a", "m"]
@@ -479,3 +496,39 @@ def test_format_metrics_table_is_aligned_with_units() -> None:
     agg = M.format_metrics_table(M.aggregate([m, m])).splitlines()
     time_row = next(x for x in agg if x.startswith("time_s"))
     assert "4.500 +/- 0.000" in time_row and "n=2" in time_row and time_row.endswith("  s")
+
+
+# ------------------------------------------------------------------------------------------- termination
+
+
+def test_termination_recorded_by_the_runner_is_validated_and_reported() -> None:
+    log = make_log(termination=("blocked_by_guard", "blocked by reflex: near_field_intrusion"))
+    m = M.compute_metrics(log)
+    assert (m["termination"], m["termination_detail"]) == ("blocked_by_guard",
+                                                           "blocked by reflex: near_field_intrusion")
+    text = M.format_metrics_table(m)
+    assert "blocked_by_guard" in text and "  blocked by reflex: near_field_intrusion" in text.splitlines()
+    for bad in [("stuck", "x"), ("time_limit",), "time_limit", ("time_limit", 3)]:
+        with pytest.raises(InputError, match="termination"):
+            make_log(termination=bad).validate()
+
+
+def test_without_a_recorded_termination_a_reached_goal_is_goal_reached() -> None:
+    reason, detail = M.termination(make_log())
+    assert reason == "goal_reached" and "after 4.5 s" in detail
+    # ... but not after the time limit, and not when the goal is never reached
+    assert M.termination(make_log(time_limit_s=1.0))[0] == "time_limit"
+    reason, detail = M.termination(make_log(goal_xy=np.array([9.0, 0.0])))
+    assert reason == "time_limit" and "goal not reached" in detail
+
+
+def test_aggregate_counts_runs_per_termination_reason() -> None:
+    runs = [_run(termination="goal_reached"), _run(termination="blocked_by_guard"), _run(termination="goal_reached"),
+            _run(termination="error")]
+    a = M.aggregate(runs)
+    assert a["termination"] == {"goal_reached": 2, "error": 1, "blocked_by_guard": 1}
+    table = M.format_metrics_table(a)
+    assert any(r.split()[:2] == ["termination", "4"] for r in table.splitlines())
+    assert any(r.split()[:2] == ["goal_reached", "2"] for r in table.splitlines())
+    with pytest.raises(InputError, match="termination"):
+        M.aggregate([_run(termination="exploded")])

@@ -170,6 +170,8 @@ def test_a_short_episode_gives_a_consistent_log_and_every_metric(crossing_3s):
     json.dumps(res.metrics)  # serialisable
     assert res.metrics["success"] is False
     assert res.metrics["time_s"] == pytest.approx(3.0)
+    assert res.metrics["termination"] == "time_limit"
+    assert "max_time_s = 3.0 s" in res.metrics["termination_detail"]
     assert 0.5 < res.metrics["distance_m"] < 3.0
     assert lg.robot_speed_mps.max() <= StackSettings().robot.max_speed_mps + 1e-9
     # the people of the scenario, each with a track over the whole log (NaN where absent)
@@ -185,6 +187,7 @@ def test_an_episode_stops_at_the_goal():
     res = run_episode(open_floor(4.0), straight(), RunOptions(seed=0))
     lg = res.log
     assert res.metrics["success"] is True and res.metrics["collisions"] == 0
+    assert res.metrics["termination"] == "goal_reached"
     assert float(np.hypot(*(lg.robot_xy[-1] - [4.0, 0.0]))) <= 0.5 + 1e-9
     # it stopped at the first step within the tolerance, not at the time limit
     assert len(lg.t_s) < 100
@@ -235,3 +238,120 @@ def test_different_seeds_give_different_episodes():
     # the run seed alone (sensors, odometry) changes the episode even in the same scenario
     c = _run(1, scenario_seed=0)
     assert not np.array_equal(a.log.robot_xy, c.log.robot_xy)
+
+
+# ------------------------------------------------------------------ how an episode ends
+
+
+def test_the_scenario_time_limit_ends_an_episode_as_time_limit():
+    sc = dataclasses.replace(open_floor(8.0), time_limit_s=1.5)
+    m = run_episode(sc, straight(), RunOptions(seed=0)).metrics
+    assert m["termination"] == "time_limit" and m["success"] is False
+    assert m["termination_detail"].startswith("goal not reached within 1.5 s")
+
+
+def test_a_robot_held_in_front_of_the_pipe_by_the_reflex_is_blocked_by_guard():
+    # the straight planner aims past the pipe; the reflex stops the robot in front of it for good
+    s = dataclasses.replace(straight(), guards=dataclasses.replace(StackSettings().guards,
+                                                                      stages=("input", "reflex")))
+    res = run_episode(build_scenario("protruding-pipe", seed=0), s, RunOptions(seed=0, max_time_s=10.0))
+    m = res.metrics
+    assert m["termination"] == "blocked_by_guard", m["termination_detail"]
+    assert m["termination_detail"].startswith("blocked by reflex: ")
+    assert m["collisions"] == 0 and m["intervention_cycles_by_guard"]["reflex"] > 0
+
+
+def test_a_simulator_exception_ends_the_episode_as_an_error_not_a_traceback(monkeypatch):
+    real = Simulation.advance
+
+    def advance(self, command, dt_s, timings=None):
+        if self.time_s >= 0.45:
+            raise FloatingPointError("crowd exploded")
+        real(self, command, dt_s, timings)
+    monkeypatch.setattr(Simulation, "advance", advance)
+    res = run_episode(open_floor(8.0), straight(), RunOptions(seed=0))
+    m = res.metrics
+    assert m["termination"] == "error"
+    assert "FloatingPointError: crowd exploded" in m["termination_detail"]
+    assert len(res.log.t_s) == 5 and m["time_s"] == pytest.approx(0.5)  # the steps before it
+    res.log.validate()
+
+
+def test_a_simulator_that_fails_at_once_still_gives_a_result(monkeypatch):
+    def sense(self, timings=None):
+        raise RuntimeError("lidar unplugged")
+    monkeypatch.setattr(Simulation, "sense", sense)
+    res = run_episode(open_floor(), straight(), RunOptions(seed=0))
+    assert res.metrics["termination"] == "error" and "lidar unplugged" in res.metrics["termination_detail"]
+    assert len(res.log.t_s) == 1
+
+
+def test_a_failing_control_stack_stays_fail_closed_and_ends_as_error(monkeypatch):
+    from g2nav_safe.pipeline import ControlStack
+
+    def broken(self, inp, timings):
+        raise ZeroDivisionError("bad cycle")
+    monkeypatch.setattr(ControlStack, "_step", broken)
+    res = run_episode(open_floor(), straight(), RunOptions(seed=0, max_time_s=1.0))
+    m = res.metrics
+    assert m["termination"] == "error" and "ZeroDivisionError: bad cycle" in m["termination_detail"]
+    assert "fail-closed" in m["termination_detail"]
+    assert res.log.robot_speed_mps.max() == 0.0  # it never moved
+
+
+def test_no_plan_for_the_last_seconds_is_goal_unreachable(monkeypatch):
+    from planners.base import PlanResult
+    from planners.straight import StraightPlanner
+
+    def no_path(self, costmap, start, goal, warm_start=None):
+        return PlanResult(False, None, math.inf, 0, 0.0, self.name, "no path")
+    monkeypatch.setattr(StraightPlanner, "plan", no_path)
+    s = straight()
+    s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, fallback=()))
+    m = run_episode(open_floor(), s, RunOptions(seed=0, max_time_s=6.0)).metrics
+    assert m["termination"] == "goal_unreachable", m["termination_detail"]
+    assert "no planner found a path" in m["termination_detail"]
+
+
+def test_decide_termination_precedence():
+    from g2nav_safe.sim.runner import CycleStatus, decide_termination
+
+    still = [CycleStatus(0.1 * i, np.zeros(2), "reflex", "near_field_intrusion", True) for i in range(60)]
+    kw = {"end_xy": np.zeros(2), "goal_xy": np.array([5.0, 0.0]), "elapsed_s": 6.0, "limit_s": 6.0,
+          "stopped_early": False}
+    assert decide_termination(still, goal_reached=True, sim_error=None, **kw)[0] == "goal_reached"
+    assert decide_termination(still, goal_reached=False, sim_error="X: y", **kw) == (
+        "error", "simulator error at 6.0 s: X: y")
+    reason, detail = decide_termination(still, goal_reached=False, sim_error=None, **kw)
+    assert reason == "blocked_by_guard" and detail.startswith("blocked by reflex: near_field_intrusion (50 of 50")
+    # held only a third of the window: not blocked
+    mixed = [dataclasses.replace(st, guard=None, reason="") if i % 3 else st for i, st in enumerate(still)]
+    assert decide_termination(mixed, goal_reached=False, sim_error=None, **kw)[0] == "time_limit"
+    # held but moving (a LIMIT while driving): not blocked
+    moving = [dataclasses.replace(st, xy=np.array([0.1 * i, 0.0])) for i, st in enumerate(still)]
+    assert decide_termination(moving, goal_reached=False, sim_error=None,
+                              **{**kw, "end_xy": np.array([6.0, 0.0])})[0] == "time_limit"
+    unplanned = [dataclasses.replace(st, planned=False) for st in still]
+    assert decide_termination(unplanned, goal_reached=False, sim_error=None, **kw)[0] == "goal_unreachable"
+    failing = still[:-1] + [dataclasses.replace(still[-1], stack_error="ValueError: v")]
+    assert decide_termination(failing, goal_reached=False, sim_error=None, **kw)[0] == "error"
+
+
+# ------------------------------------------------------------------ the run's count = the audit's count
+
+
+def test_the_runs_intervention_cycles_equal_the_audit_summarys(tmp_path):
+    from guards.audit import AuditLog, summarise_log
+
+    s = dataclasses.replace(straight(), guards=dataclasses.replace(StackSettings().guards,
+                                                                      stages=("input", "reflex", "cbf")))
+    path = tmp_path / "audit.jsonl"
+    with AuditLog(path) as audit:
+        res = run_episode(build_scenario("step-in", seed=0), s, RunOptions(seed=0, max_time_s=8.0), audit=audit)
+    m = res.metrics
+    summary = summarise_log(path)
+    assert m["intervention_cycles"] > 0
+    assert m["intervention_cycles"] == summary.intervention_cycles
+    assert m["intervention_cycles"] == sum(m["intervention_cycles_by_guard"].values())
+    # the records are more: returns to PASS, planner records, and one record per guard that did not PASS
+    assert summary.records > summary.intervention_cycles
