@@ -272,18 +272,17 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from g2nav_safe.sim.replay import find_replay_data
     from g2nav_safe.sim.scenarios import describe_scenarios
 
     for name, desc in describe_scenarios():
         print(f"{name:16s} {desc}")
-    try:
-        from g2nav_safe.sim.replay import list_replay_scenes
-
-        scenes = sorted(list_replay_scenes())
-    except G2NavError:
-        scenes = []
-    if scenes:
-        print("\nreplayed real crowds (g2nav-safe run --replay NAME): " + ", ".join(scenes))
+    data = find_replay_data()
+    if data.scenes:
+        print(f"\nreplayed real crowds (g2nav-safe run --replay NAME), from {data.root}: "
+              + ", ".join(sorted(data.scenes)))
+    else:
+        print(f"\nreplayed real crowds (g2nav-safe run --replay NAME): none: {data.problem}")
     return 0
 
 

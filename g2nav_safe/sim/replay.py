@@ -31,8 +31,8 @@ from g2nav_safe.sim.shapes import DynamicShapes, FloatArray
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BusyMoment", "ReplayCrowd", "Trajectories", "busiest_moment", "busiest_time", "default_data_dir",
-           "list_replay_scenes", "load_trajectories", "replay_extent"]
+__all__ = ["BusyMoment", "ReplayCrowd", "ReplayData", "Trajectories", "busiest_moment", "busiest_time",
+           "default_data_dir", "find_replay_data", "list_replay_scenes", "load_trajectories", "replay_extent"]
 
 #: video frame rate of the ETH/UCY recordings [frames/s]
 FPS = 25.0
@@ -120,6 +120,47 @@ def list_replay_scenes(root: Path | str | None = None) -> dict[str, Path]:
         for f in files:
             scenes[sub.name if len(files) == 1 else f"{sub.name}/{f.stem}"] = f
     return scenes
+
+
+class ReplayData(NamedTuple):
+    """What :func:`find_replay_data` found.
+
+    Attributes:
+        scenes: scene name -> trajectory file (empty if none).
+        root: the data root searched, or ``None`` if none was found.
+        problem: one line saying why there are no scenes and how to point
+            ``$G2NAV_DATA`` at them; ``""`` when there are scenes.
+    """
+
+    scenes: dict[str, Path]
+    root: Path | None
+    problem: str
+
+
+_HOW = (f"set {DATA_ENV} to the data root, the folder that holds pedestrians/ "
+        f"(e.g. export {DATA_ENV}=/path/to/shared/data), or place it at shared/data in or above the "
+        "working directory (../shared/data beside a checkout)")
+
+
+def find_replay_data(root: Path | str | None = None) -> ReplayData:
+    """The replayable scenes, or why there are none, without raising (for listings).
+
+    Args:
+        root: the data root; default :func:`default_data_dir`.
+    """
+    try:
+        base = default_data_dir() if root is None else Path(root)
+    except G2NavError as exc:
+        reason = str(exc).split(";")[0] if os.environ.get(DATA_ENV) else "no ETH/UCY data found"
+        return ReplayData({}, None, f"{reason}: {_HOW}")
+    try:
+        scenes = list_replay_scenes(base)
+    except G2NavError:
+        scenes = {}
+    if not scenes:
+        where = base / "pedestrians" if (base / "pedestrians").is_dir() else base
+        return ReplayData({}, base, f"no ETH/UCY scenes (folders of Social-GAN *.txt files) in {where}: {_HOW}")
+    return ReplayData(scenes, base, "")
 
 
 @dataclass(frozen=True, eq=False)

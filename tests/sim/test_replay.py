@@ -11,27 +11,19 @@ import pytest
 from g2nav_safe.errors import G2NavError, InputError
 from g2nav_safe.sim.replay import (
     ReplayCrowd,
+    ReplayData,
     Trajectories,
     busiest_moment,
     busiest_time,
     default_data_dir,
+    find_replay_data,
     list_replay_scenes,
     load_trajectories,
     replay_extent,
 )
+from tests.conftest import replay_scene
 
-
-def _real_scenes() -> dict[str, Path]:
-    try:
-        return list_replay_scenes()
-    except G2NavError:
-        return {}
-
-
-REAL = _real_scenes()
-needs_data = pytest.mark.skipif(
-    not REAL, reason="ETH/UCY data not found: set G2NAV_DATA to the data root (holding pedestrians/) "
-                     "or place it at shared/data beside the repository")
+# the real recordings come from the ``replay_data`` fixture (tests/conftest.py): absent data skips, with the reason
 
 # from the data README, section 1.1: rows, pedestrians, distinct frames, first/last frame id, max people
 README_COUNTS = {
@@ -96,17 +88,34 @@ def test_scene_listing_keeps_only_trajectory_files(tmp_path):
         list_replay_scenes(tmp_path / "nothing")
 
 
-@needs_data
-def test_the_four_real_scenes_are_listed():
-    assert set(REAL) == set(README_COUNTS)
+def test_the_four_real_scenes_are_listed(replay_data):
+    assert set(replay_data) == set(README_COUNTS)
+
+
+def test_find_replay_data_gives_the_scenes_or_one_line_on_how_to_point_at_them(tmp_path, monkeypatch):
+    monkeypatch.setenv("G2NAV_DATA", str(tmp_path / "missing"))
+    data = find_replay_data()
+    assert isinstance(data, ReplayData) and data.scenes == {} and data.root is None
+    assert "G2NAV_DATA" in data.problem and "pedestrians/" in data.problem and "\n" not in data.problem
+    monkeypatch.setenv("G2NAV_DATA", str(tmp_path))
+    data = find_replay_data()
+    assert data.scenes == {} and data.root == tmp_path.resolve() and str(tmp_path) in data.problem
+    (tmp_path / "pedestrians" / "biwi_hotel").mkdir(parents=True)
+    (tmp_path / "pedestrians" / "biwi_hotel" / "biwi_hotel.txt").write_text("0\t1\t1.0\t2.0\n")
+    data = find_replay_data()
+    assert list(data.scenes) == ["biwi_hotel"] and data.problem == ""
+
+
+def test_a_scene_missing_from_a_partial_copy_skips_with_its_name():
+    with pytest.raises(pytest.skip.Exception, match="'ucy_zara01' not in the data found"):
+        replay_scene({"biwi_hotel": Path("x")}, "ucy_zara01")
 
 
 # ------------------------------------------------------------------ loading real data
-@needs_data
 @pytest.mark.parametrize("scene", sorted(README_COUNTS))
-def test_real_file_loads_with_the_readme_counts(scene):
+def test_real_file_loads_with_the_readme_counts(scene, replay_data):
     rows, peds, frames, first, last, busiest = README_COUNTS[scene]
-    traj = load_trajectories(REAL[scene])
+    traj = load_trajectories(replay_scene(replay_data, scene))
     assert (traj.n_rows, traj.n_pedestrians) == (rows, peds)
     assert np.unique(traj.frames).size == frames
     assert (traj.frames.min(), traj.frames.max()) == (first, last)
@@ -122,9 +131,8 @@ def test_real_file_loads_with_the_readme_counts(scene):
     assert xmin < xmax and ymin < ymax and np.isfinite([xmin, ymin, xmax, ymax]).all()
 
 
-@needs_data
-def test_replay_positions_at_sample_times_equal_the_file_values():
-    path = REAL["ucy_zara01"]
+def test_replay_positions_at_sample_times_equal_the_file_values(replay_data):
+    path = replay_scene(replay_data, "ucy_zara01")
     lines = [ln.split("\t") for ln in path.read_text().splitlines() if ln.strip()]
     by_ped: dict[int, list[tuple[int, float, float]]] = {}
     for f, p, x, y in lines:
@@ -141,9 +149,8 @@ def test_replay_positions_at_sample_times_equal_the_file_values():
             assert np.allclose(crowd.positions[agent], (x, y), atol=1e-9)
 
 
-@needs_data
-def test_busiest_moment_has_the_most_people_in_the_replay():
-    traj = load_trajectories(REAL["biwi_hotel"])
+def test_busiest_moment_has_the_most_people_in_the_replay(replay_data):
+    traj = load_trajectories(replay_scene(replay_data, "biwi_hotel"))
     moment = busiest_moment(traj)
     crowd = ReplayCrowd(traj, t0_s=moment.time_s)
     assert crowd.active.sum() == moment.people == 18

@@ -292,3 +292,52 @@ def test_protruding_pipe_is_at_the_robots_chest_height_next_to_its_path():
     assert float(sc.world.clearance(line, 0.35, (0.0, 0.55)).min()) < 0.0
     # but the pipe does not block a robot that keeps to the far side
     assert float(sc.world.clearance(line + [0.0, 0.9], 0.35, (0.0, 0.55)).min()) > 0.0
+
+
+# ------------------------------------------------------------------ g2nav-safe scenarios: the replayable scenes
+
+SCENE_LINE = "0\t1\t1.0\t2.0\n10\t1\t1.5\t2.0\n"
+
+
+def _fake_data(root):
+    for scene in ("biwi_hotel", "ucy_zara01"):
+        (root / "pedestrians" / scene).mkdir(parents=True)
+        (root / "pedestrians" / scene / f"{scene}.txt").write_text(SCENE_LINE)
+    return root
+
+
+def _replay_line(capsys) -> str:
+    from g2nav_safe.cli import main
+
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines[:10]] == NAMES  # the scenarios first, as before
+    (line,) = [x for x in lines if x.startswith("replayed real crowds")]
+    return line
+
+
+def test_scenarios_lists_the_replayable_scenes_of_the_data_root(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("G2NAV_DATA", str(_fake_data(tmp_path)))
+    line = _replay_line(capsys)
+    assert line.endswith(": biwi_hotel, ucy_zara01") and str(tmp_path) in line
+
+
+@pytest.mark.parametrize("where", ["missing", "empty"])
+def test_scenarios_says_in_one_line_when_there_is_no_data_and_how_to_point_at_it(tmp_path, monkeypatch, capsys,
+                                                                                 where):
+    target = tmp_path / "missing" if where == "missing" else tmp_path
+    monkeypatch.setenv("G2NAV_DATA", str(target))
+    line = _replay_line(capsys)
+    assert "none:" in line and "set G2NAV_DATA to the data root" in line and "pedestrians/" in line
+    assert str(target) in line
+
+
+def test_scenarios_without_g2nav_data_and_without_shared_data_says_so(monkeypatch, capsys):
+    from g2nav_safe.sim import replay
+
+    def nothing():
+        raise G2NavError("no data directory")
+    monkeypatch.delenv("G2NAV_DATA", raising=False)
+    monkeypatch.setattr(replay, "default_data_dir", nothing)
+    line = _replay_line(capsys)
+    assert "none: no ETH/UCY data found: set G2NAV_DATA" in line
