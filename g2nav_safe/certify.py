@@ -30,6 +30,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 import xml.etree.ElementTree as ET
 from concurrent.futures import ProcessPoolExecutor
@@ -182,7 +183,10 @@ def run_property_tests(root: Path | None = None) -> list[Check]:
     checks = [Check("properties", f, False, "file missing") for f in PROPERTY_TESTS if f not in files]
     if not files:
         return checks
-    xml = root / ".certify-junit.xml"
+    # the report goes to a temporary file: the tests' folder may be read-only (an installed copy)
+    fd, xml_name = tempfile.mkstemp(prefix="certify-junit-", suffix=".xml")
+    os.close(fd)
+    xml = Path(xml_name)
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={xml}", *files]
     proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=False)
     try:

@@ -207,3 +207,21 @@ def test_certify_reports_each_part_and_the_skipped_ones(monkeypatch, capsys, tmp
     assert "certify: sweep:" in err and "certify: sweep 32/32 episodes" in err
     assert json.loads(js.read_text())["skipped"] == ["property tests", "proofs"]
     assert "Skipped (not run, so not certified): property tests, proofs" in md.read_text()
+
+
+def test_property_tests_run_from_a_read_only_copy_one_check_per_test(tmp_path, monkeypatch):
+    root = tmp_path / "copy"
+    (root / "tests").mkdir(parents=True)
+    (root / "tests" / "test_props.py").write_text("def test_holds():\n    assert True\n\n\n"
+                                                  "def test_breaks():\n    assert 1 == 2\n")
+    monkeypatch.setattr(cert, "PROPERTY_TESTS", ("tests/test_props.py",))
+    assert cert.find_tests_root(root) == root.resolve()
+    (root / "tests").chmod(0o555)
+    root.chmod(0o555)
+    try:
+        checks = cert.run_property_tests(root)
+    finally:
+        root.chmod(0o755)
+        (root / "tests").chmod(0o755)
+    assert sorted((c.name.split("::")[-1], c.passed) for c in checks) == [("test_breaks", False), ("test_holds", True)]
+    assert sorted(p.name for p in root.iterdir()) == ["tests"]  # nothing written into the copy
