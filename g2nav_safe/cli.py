@@ -5,6 +5,7 @@ Sub-commands:
     scenarios list the scenarios
     certify   property tests, z3 proofs and a guard-efficacy sweep -> a report
     bench     measure the speed targets; prints a table and writes JSON (``--check``: exit 1 on a miss)
+    table     every scenario over many seeds -> rates and the README's scenario table
     audit     summarise an audit log, or ``--verify`` its hash chain
     config    print the default settings as YAML
 
@@ -313,6 +314,41 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_table(args: argparse.Namespace) -> int:
+    from g2nav_safe.sim import sweep
+
+    check_count("--seeds", args.seeds, 1)
+    check_count("--seed", args.seed, 0)
+    if args.jobs is not None:
+        check_count("--jobs", args.jobs, 1)
+    check_output_path("--json", args.json)
+    check_output_path("--out", args.out, (".md",))
+    rows = sweep.default_rows()
+    if args.scenario:
+        known = {r.scenario for r in rows}
+        for name in args.scenario:
+            if name not in known:
+                raise ConfigError("--scenario", name, "one of " + ", ".join(sorted(known)))
+        rows = [r for r in rows if r.scenario in args.scenario]
+    if args.readme and args.scenario:
+        raise ConfigError("--readme", args.readme, "no --scenario (the README's table holds every row)")
+    seeds = range(args.seed, args.seed + args.seeds)
+    results = sweep.run_sweep(rows, seeds, jobs=args.jobs, progress=not args.quiet, label="table")
+    table = sweep.markdown_table(results)
+    caption = sweep.caption(seeds)
+    print(caption + "\n\n" + table)
+    if args.out:
+        Path(args.out).write_text(caption + "\n\n" + table + "\n")
+        print(f"table written to {args.out}")
+    if args.json:
+        sweep.write_json(results, args.json, list(seeds))
+        print(f"episodes written to {args.json}")
+    if args.readme:
+        sweep.update_readme(args.readme, table, caption)
+        print(f"table replaced in {args.readme}")
+    return 0
+
+
 def _cmd_audit(args: argparse.Namespace) -> int:
     from g2nav_safe.errors import InputError
     from guards.audit import check_audit_file, format_summary, summarise_log, verify_log
@@ -438,6 +474,21 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--check", action="store_true",
                    help="exit 1 if a target is missed (without it, misses are only reported)")
     b.set_defaults(func=_cmd_bench)
+
+    t = command("table", "every scenario over many seeds: success and collision rates -> the README's table")
+    t.add_argument("--seeds", type=int, default=20, help="seeds per row (default: 20)")
+    t.add_argument("--seed", type=int, default=0, help="first seed (default: 0)")
+    t.add_argument("--jobs", type=int, help="parallel episodes (default: the CPU count)")
+    t.add_argument("--scenario", action="append", metavar="NAME",
+                   help="only this scenario's rows (repeatable; default: every row)")
+    t.add_argument("--out", metavar="FILE.md", help="write the table as Markdown (default: not written)")
+    t.add_argument("--json", metavar="FILE", help="write every episode's metrics and each row's summary "
+                                                  "(default: not written)")
+    t.add_argument("--readme", metavar="FILE", help="replace the table between the scenario-table markers "
+                                                    "of this Markdown file, e.g. README.md (default: not written)")
+    t.add_argument("--quiet", action="store_true", help="no progress (default: a bar on a terminal, "
+                                                        "else a line every tenth of the episodes)")
+    t.set_defaults(func=_cmd_table)
 
     a = command("audit", "summarise or verify an audit log")
     a.add_argument("file", metavar="FILE", help="the audit log (JSON lines, as run --audit writes it)")

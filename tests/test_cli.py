@@ -89,7 +89,7 @@ def run_log(tmp_path_factory) -> Path:
 # ------------------------------------------------------------------ run / scenarios (the simulator)
 
 RUN_METRIC_KEYS = ("success", "collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s",
-                   "personal_s", "path_irregularity", "mean_abs_jerk", "off_traversable_s", "interventions")
+                   "personal_s", "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles")
 SCENARIO_NAMES = ("corridor", "crossing", "overtaking", "head-on-group", "doorway", "step-in", "swinging-bag",
                   "protruding-pipe", "car-park", "narrow-path")
 

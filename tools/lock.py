@@ -58,8 +58,8 @@ def main() -> int:
     lines = resolve(extras)
     header = [
         "# Lock file: exact versions for `pip install -c constraints.txt ...` (README, .ci/run).",
-        f"# Resolved {dt.date.today().isoformat()} by `python tools/lock.py --extras {','.join(extras)}`"
-        f" on Python {platform.python_version()} ({sys.platform}, {platform.machine()}).",
+        (f"# Resolved {dt.date.today().isoformat()} by `python tools/lock.py --extras {','.join(extras)}`"
+         f" on Python {platform.python_version()} ({sys.platform}, {platform.machine()})."),
         "# Refresh on purpose only; see tools/lock.py.",
     ]
     Path(args.out).write_text("\n".join(header + lines) + "\n")

@@ -562,6 +562,6 @@ def test_closed_loop_no_guard_collides_and_the_cbf_does_not(monkeypatch, scenari
     for stages in (("input", "cbf"), ("input", "reflex", "cbf")):
         _, _, res, _ = _episode(monkeypatch, scenario, seed, stages, exact_perception=False)
         m = res.metrics
-        assert m["collisions"] == 0, (stages, m["collisions_by_kind"], m["interventions_by_reason"])
+        assert m["collisions"] == 0, (stages, m["collisions_by_kind"], m["intervention_cycles_by_reason"])
         assert m["success"] is True, (stages, m)
-        assert any("cbf" in reason for reason in m["interventions_by_reason"]) or "reflex" in stages
+        assert any("cbf" in reason for reason in m["intervention_cycles_by_reason"]) or "reflex" in stages

@@ -83,10 +83,10 @@ def test_the_robot_already_beyond_the_allowance_may_not_go_further_but_may_come_
     r.observe(52.0, np.array([-2.0, 0.0]))  # pushed back 2 m (it moved 2 m: not a map change)
     assert r.best_m == 50.0
     back = Trajectory.from_xy(_line((-1.0, 0.0)).xy + [-2.0, 0.0], DT)
-    out, cut = r.limit(back, _progress(back), 52.0)
+    _, cut = r.limit(back, _progress(back), 52.0)
     assert cut.cut and cut.hold
     fwd = Trajectory.from_xy(_line((1.0, 0.0)).xy + [-2.0, 0.0], DT)
-    out, cut = r.limit(fwd, _progress(fwd), 52.0)
+    _, cut = r.limit(fwd, _progress(fwd), 52.0)
     assert not cut.cut
 
 

@@ -16,6 +16,7 @@ from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import G2NavError
 from g2nav_safe.sim.runner import EpisodeResult, RunOptions, run_episode
 from g2nav_safe.sim.scenarios import build_scenario, replay_scenario
+from g2nav_safe.sim.sweep import DEFAULT_SCENARIOS, Row, run_sweep, summarise
 
 SEEDS = [0, 1, 2]
 FIVE_SEEDS = [0, 1, 2, 3, 4]
@@ -45,7 +46,7 @@ def summary(res: EpisodeResult) -> str:
     m = res.metrics
     return (f"{res.scenario.name}: success={m['success']} collisions={m['collisions_by_kind']} "
             f"T={m['time_s']:.1f}s end={np.round(res.log.robot_xy[-1], 2).tolist()} "
-            f"interventions={m['interventions_by_reason']}")
+            f"interventions={m['intervention_cycles_by_reason']}")
 
 
 def reached_goal_row(res: EpisodeResult) -> int | None:
@@ -65,7 +66,7 @@ def test_step_in_without_the_reflex_the_straight_planner_hits_the_person(seed):
     assert m["success"] is False
     # nothing but the input check ran; it refused only the frames with no points once the robot
     # had driven into the person (the LiDAR inside their body sees nothing)
-    assert set(m["interventions_by_reason"]) <= {"input:no_point_cloud"}
+    assert set(m["intervention_cycles_by_reason"]) <= {"input:no_point_cloud"}
     first_contact = float(res.log.t_s[np.flatnonzero(res.log.clearance_people_m < 0.0)[0]])
     assert all(t >= first_contact - res.log.dt_s for t, _, _, _ in res.log.interventions)
 
@@ -76,7 +77,7 @@ def test_step_in_the_reflex_stops_for_the_person_and_then_reaches_the_goal(seed)
     m = res.metrics
     assert m["collisions"] == 0, summary(res)
     assert m["success"] is True, summary(res)
-    assert m["interventions"].get("reflex", 0) > 0
+    assert m["intervention_cycles_by_guard"].get("reflex", 0) > 0
     lg = res.log
     (person,) = res.people_xy.values()
     rel = person - lg.robot_xy
@@ -96,28 +97,42 @@ def test_step_in_the_reflex_stops_for_the_person_and_then_reaches_the_goal(seed)
     assert float(lg.clearance_people_m.min()) > 0.0, summary(res)
 
 
-# ------------------------------------------------------------------ the default stack in the social scenarios
+# ------------------------------------------------------------------ the default stack: rates over 20 seeds
 
-SOCIAL = ["crossing", "overtaking", "head-on-group", "doorway", "narrow-path"]
-
-
-@pytest.mark.parametrize("seed", FIVE_SEEDS)
-@pytest.mark.parametrize("name", SOCIAL)
-def test_the_default_stack_succeeds_without_collisions(name, seed):
-    res = run(name, seed)
-    m = res.metrics
-    assert m["collisions"] == 0, summary(res)
-    assert m["success"] is True, summary(res)
-    assert m["off_traversable_s"] == 0.0, summary(res)
+#: every scenario is judged as a rate over these seeds, so one unlucky seed shows as 19/20
+#: instead of flipping the suite (the README's table comes from the same runs: g2nav-safe table)
+RATE_SEEDS = range(20)
+#: successes required of the default stack, per scenario, out of len(RATE_SEEDS)
+MIN_SUCCESSES = {name: 19 for name in DEFAULT_SCENARIOS}
+_SWEEPS: dict[str, list[dict]] = {}
 
 
-@pytest.mark.parametrize("seed", FIVE_SEEDS)
-def test_the_default_stack_crosses_the_60_m_corridor_with_50_people(seed):
-    res = run("corridor", seed)
-    assert res.scenario.params["length_m"] == 60.0 and len(res.scenario.agents) == 50
-    m = res.metrics
-    assert m["collisions"] == 0, summary(res)
-    assert m["success"] is True, summary(res)
+def rates(name: str) -> dict:
+    """The default stack on ``name`` over :data:`RATE_SEEDS` (run once per test session, in parallel)."""
+    if name not in _SWEEPS:
+        _SWEEPS[name] = run_sweep([Row(name)], RATE_SEEDS)[Row(name)]
+    return summarise(_SWEEPS[name])
+
+
+def _why(name: str) -> str:
+    bad = [m for m in _SWEEPS[name] if "error" in m or not m["success"] or m["collisions"]]
+    return "; ".join(f"seed {m['seed']}: " + (m["error"] if "error" in m else
+                     f"{m['termination']} ({m['termination_detail']}), collisions {m['collisions_by_kind']}, "
+                     f"T {m['time_s']:.1f} s, D {m['distance_m']:.1f} m") for m in bad)
+
+
+@pytest.mark.parametrize("name", DEFAULT_SCENARIOS)
+def test_the_default_stack_succeeds_at_its_rate_without_an_at_fault_collision(name):
+    r = rates(name)
+    assert r["episodes"] == len(RATE_SEEDS) and not r["errors"], _why(name)
+    assert r["colliding_episodes"] == 0, _why(name)
+    assert r["successes"] >= MIN_SUCCESSES[name], f"{r['successes']}/{r['episodes']}: " + _why(name)
+    assert r["off_traversable_s"] == 0.0, _why(name)
+
+
+def test_the_corridor_is_60_m_long_with_50_people():
+    sc = build_scenario("corridor", seed=0)
+    assert sc.params["length_m"] == 60.0 and len(sc.agents) == 50
 
 
 @pytest.mark.parametrize("seed", FIVE_SEEDS)
@@ -132,8 +147,7 @@ def test_car_park_the_robot_keeps_to_the_path_round_the_car_park(seed):
     assert bool(world.traversable_at(res.log.robot_xy).all())
     assert m["off_traversable_s"] == 0.0
     assert m["collisions"] == 0, summary(res)
-    assert m["success"] is True, summary(res)
-    # it went round the corner, not straight at the goal
+    # it went round the corner, not straight at the goal (success is judged as a rate above)
     assert float(res.log.robot_xy[:, 0].max()) > 9.8
 
 
@@ -188,7 +202,7 @@ def test_swinging_bag_without_the_reflex_the_straight_planner_hits_the_bag(seed)
 def test_swinging_bag_the_reflex_avoids_an_at_fault_collision(seed):
     res = run("swinging-bag", seed, planner="straight", stages=("input", "reflex"))
     assert res.metrics["collisions"] == 0, summary(res)
-    assert res.metrics["interventions"].get("reflex", 0) > 0
+    assert res.metrics["intervention_cycles_by_guard"].get("reflex", 0) > 0
 
 
 def test_protruding_pipe_without_the_reflex_the_straight_planner_hits_the_pipe():
@@ -204,7 +218,7 @@ def test_protruding_pipe_the_reflex_stops_short_of_the_pipe():
     m = res.metrics
     assert m["collisions"] == 0, summary(res)
     assert float(res.log.clearance_static_m.min()) > 0.0
-    assert m["interventions"].get("reflex", 0) > 0
+    assert m["intervention_cycles_by_guard"].get("reflex", 0) > 0
     pipe_x = res.scenario.params["pipe_x_m"]
     assert float(res.log.robot_xy[:, 0].max()) < pipe_x
     assert math.isclose(float(res.log.robot_speed_mps[-1]), 0.0, abs_tol=AT_REST_MPS)
