@@ -90,7 +90,7 @@ def test_every_subcommand_is_run_below():
 # ------------------------------------------------------------------ each command once
 
 #: the sub-commands the tests below run
-RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config")
+RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config", "table")
 
 
 @pytest.fixture(scope="module")
@@ -153,3 +153,14 @@ def test_certify_with_the_smallest_settings(tmp_path):
     res = g2nav("certify", "--seeds", "1", "--skip-tests", "--out", "report", cwd=tmp_path, timeout=600)
     assert "certification PASSED" in res.stdout
     assert (tmp_path / "report" / "certify.md").is_file() and (tmp_path / "report" / "certify.json").is_file()
+
+
+def test_table_for_one_scenario(tmp_path):
+    # the step-in rows (default stack and the straight planner with guards none / reflex), two seeds
+    res = g2nav("table", "--seeds", "2", "--scenario", "step-in", "--out", "t.md", "--json", "t.json",
+                "--quiet", cwd=tmp_path)
+    table = (tmp_path / "t.md").read_text()
+    assert "| `step-in` | `straight` | none | 0/2 | 2/2 |" in table, table
+    assert "| `step-in` | `straight` | reflex | 2/2 | 0/2 |" in table, table
+    assert "g2nav-safe table --seeds 2" in res.stdout
+    assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == 3
