@@ -70,7 +70,7 @@ class SweepCell:
     successes: int = 0
     min_clearance_m: float = math.inf
     #: intervention cycles (the run metrics' ``intervention_cycles_by_reason``), summed over the seeds
-    interventions_by_reason: dict[str, int] = field(default_factory=dict)
+    intervention_cycles_by_reason: dict[str, int] = field(default_factory=dict)
     intervention_times_s: list[float] = field(default_factory=list)
     error: str = ""
 
@@ -240,7 +240,7 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
     m = res.metrics
     return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "collisions": m["collisions"],
             "success": m["success"], "min_clearance_m": m["min_clearance_m"],
-            "interventions_by_reason": m["intervention_cycles_by_reason"],
+            "intervention_cycles_by_reason": m["intervention_cycles_by_reason"],
             "times": [t for t, _, _, _ in res.log.interventions]}
 
 
@@ -322,8 +322,8 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
         cell.successes += int(bool(r["success"]))
         if r["min_clearance_m"] is not None:
             cell.min_clearance_m = min(cell.min_clearance_m, float(r["min_clearance_m"]))
-        for k, v in r["interventions_by_reason"].items():
-            cell.interventions_by_reason[k] = cell.interventions_by_reason.get(k, 0) + int(v)
+        for k, v in r["intervention_cycles_by_reason"].items():
+            cell.intervention_cycles_by_reason[k] = cell.intervention_cycles_by_reason.get(k, 0) + int(v)
         cell.intervention_times_s.extend(r["times"])
     return cells
 
@@ -362,7 +362,7 @@ def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> N
             if c is None or g == "none" or c.error:
                 continue
             hist, _ = np.histogram(c.intervention_times_s, bins=bins)
-            ax.step(bins[:-1], hist, where="post", label=f"{g} ({sum(c.interventions_by_reason.values())})")
+            ax.step(bins[:-1], hist, where="post", label=f"{g} ({sum(c.intervention_cycles_by_reason.values())})")
         ax.set_title(sc, fontsize=9)
         ax.set_ylabel("intervention cycles")
         ax.legend(fontsize=7, loc="upper right")
@@ -397,7 +397,7 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
                   ("| scenario | guards | seeds | collisions | colliding episodes | successes | min clearance [m] | "
                    "intervention cycles by reason |"), "|---|---|---|---|---|---|---|---|"]
         for (sc, g), c in cells.items():
-            iv = ", ".join(f"{k} {v}" for k, v in sorted(c.interventions_by_reason.items())) or "-"
+            iv = ", ".join(f"{k} {v}" for k, v in sorted(c.intervention_cycles_by_reason.items())) or "-"
             mc = "n/a" if c.error or not math.isfinite(c.min_clearance_m) else f"{c.min_clearance_m:.3f}"
             lines.append(f"| {sc} | {g} | {c.seeds} | {c.collisions if not c.error else 'n/a'} | "
                          f"{c.colliding_episodes} | {c.successes} | {mc} | {iv if not c.error else c.error} |")
@@ -407,7 +407,7 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
             "checks": [dataclasses.asdict(c) for c in checks],
             "sweep": [{**{k: v for k, v in dataclasses.asdict(c).items() if k != "intervention_times_s"},
                        "min_clearance_m": c.min_clearance_m if math.isfinite(c.min_clearance_m) else None,
-                       "interventions_total": sum(c.interventions_by_reason.values())} for c in cells.values()]}
+                       "intervention_cycles_total": sum(c.intervention_cycles_by_reason.values())} for c in cells.values()]}
     js.write_text(json.dumps(data, indent=2))
     return md, js, png
 

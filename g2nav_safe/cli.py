@@ -237,7 +237,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if render:
         from g2nav_safe.sim.render import render as draw
 
-        draw(res, render)
+        draw(res, render, progress=progress)  # --quiet (or no terminal) silences the GIF's bar too
         print(f"picture written to {render}")
     if args.audit:
         print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")

@@ -55,12 +55,12 @@ def test_report_says_failed_when_any_check_fails(tmp_path):
     checks = [cert.Check("proofs", "p1", True), cert.Check("efficacy", "step-in / reflex", False, "1 collision")]
     cells = {("step-in", "reflex"): cell("step-in", "reflex", colliding=1)}
     cells[("step-in", "reflex")].intervention_times_s = [1.0, 1.1, 4.0]
-    cells[("step-in", "reflex")].interventions_by_reason = {"reflex:predicted_contact": 3}
+    cells[("step-in", "reflex")].intervention_cycles_by_reason = {"reflex:predicted_contact": 3}
     md, js, png = cert.write_report(checks, cells, tmp_path, 1.0)
     data = json.loads(js.read_text())
     assert data["passed"] is False
     assert [c["passed"] for c in data["checks"]] == [True, False]
-    assert data["sweep"][0]["interventions_total"] == 3
+    assert data["sweep"][0]["intervention_cycles_total"] == 3
     text = md.read_text()
     assert "FAILED" in text.splitlines()[0] and "**FAIL**" in text
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -72,7 +72,7 @@ def test_sweep_on_step_in_guards_off_collide_and_the_reflex_does_not(monkeypatch
     checks = {c.name: c for c in cert.sweep_checks(cells)}
     assert checks["step-in / guards off collide"].passed
     assert checks["step-in / reflex has no at-fault collision"].passed
-    assert cells[("step-in", "reflex")].interventions_by_reason
+    assert cells[("step-in", "reflex")].intervention_cycles_by_reason
     assert cells[("step-in", "reflex")].intervention_times_s
 
 
@@ -183,7 +183,7 @@ def test_everything_missing_is_named_in_one_error(no_checkout, monkeypatch):
 def fake_episode(job):
     scenario, guard_set, seed = job
     return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "collisions": int(guard_set == "none"),
-            "success": guard_set != "none", "min_clearance_m": 0.3, "interventions_by_reason": {}, "times": []}
+            "success": guard_set != "none", "min_clearance_m": 0.3, "intervention_cycles_by_reason": {}, "times": []}
 
 
 def test_without_a_terminal_the_sweep_prints_plain_progress_lines(monkeypatch, capsys):

@@ -44,21 +44,16 @@ PERSONAL_M = 1.2
 CONTACT_KINDS = ("person", "object", "obstacle")
 #: how an episode ended (``termination``), in order of precedence when several hold
 TERMINATION_REASONS = ("goal_reached", "error", "goal_unreachable", "blocked_by_guard", "time_limit")
-#: old names of two keys of :func:`compute_metrics`, still present with the same values
-#: (deprecated: the audit log's "interventions" are stretches, a different count)
-DEPRECATED_ALIASES = {"interventions": "intervention_cycles_by_guard",
-                      "interventions_by_reason": "intervention_cycles_by_reason"}
 #: keys of :func:`compute_metrics`, in this order
 METRIC_KEYS = ("termination", "termination_detail", "success", "collisions", "svt_s", "time_s", "distance_m",
                "min_clearance_m", "intimate_s", "personal_s", "path_irregularity", "mean_abs_jerk",
                "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard", "collisions_by_kind",
-               "intervention_cycles_by_reason", *DEPRECATED_ALIASES)
+               "intervention_cycles_by_reason")
 #: scalar numeric keys of :func:`compute_metrics` that :func:`aggregate` summarises
 NUMERIC_KEYS = ("collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
                 "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles")
 #: keys of :func:`compute_metrics` holding counts by name, summed by :func:`aggregate`
-COUNT_KEYS = ("collisions_by_kind", "intervention_cycles_by_guard", "intervention_cycles_by_reason",
-              *DEPRECATED_ALIASES)
+COUNT_KEYS = ("collisions_by_kind", "intervention_cycles_by_guard", "intervention_cycles_by_reason")
 #: unit of each metric, as shown by :func:`format_metrics_table`
 UNITS: dict[str, str] = {
     "success": "-", "success_rate": "-", "successes": "count", "runs": "count", "collisions": "count",
@@ -645,8 +640,8 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
     ``intervention_cycles`` counts the control cycles in which the guard chain did not
     PASS (the entries of ``log.interventions`` that are not PASS), by deciding guard in
     ``intervention_cycles_by_guard`` and by ``"guard:reason"`` in
-    ``intervention_cycles_by_reason``; ``interventions`` and ``interventions_by_reason``
-    are deprecated aliases of the last two (:data:`DEPRECATED_ALIASES`). A metric that is not defined is ``None``:
+    ``intervention_cycles_by_reason`` (named apart from the audit summary's intervention
+    *stretches*, a different count). A metric that is not defined is ``None``:
     ``min_clearance_m`` when the world held nothing (clearance ``inf``), and
     ``mean_abs_jerk`` with fewer than four position samples.
 
@@ -685,8 +680,6 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
         "intervention_cycles_by_guard": by_guard,
         "collisions_by_kind": by_kind,
         "intervention_cycles_by_reason": by_reason,
-        "interventions": dict(by_guard),  # deprecated alias (DEPRECATED_ALIASES)
-        "interventions_by_reason": dict(by_reason),  # deprecated alias
     }
 
 
@@ -798,7 +791,7 @@ def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
     One row per metric with its value and unit. Counts by name (collisions by
     kind, intervention cycles) are indented rows under their metric. The
     ``termination_detail`` is an indented line under ``termination``, outside the
-    columns; the deprecated aliases (:data:`DEPRECATED_ALIASES`) are not shown. For an aggregate,
+    columns. For an aggregate,
     each numeric metric shows ``mean +/- std`` and ``[min, max]`` over the runs that
     have it. ``n/a`` marks an undefined value.
 
@@ -813,8 +806,6 @@ def format_metrics_table(metrics: Mapping[str, Any], title: str = "") -> str:
     notes: dict[int, str] = {}  # row index -> a free line printed after it
     for key, value in metrics.items():
         unit = UNITS.get(key, "")
-        if key in DEPRECATED_ALIASES and DEPRECATED_ALIASES[key] in metrics:
-            continue
         if key == "termination_detail":
             if value and rows:
                 notes[len(rows) - 1] = f"  {value}"

@@ -394,8 +394,7 @@ def test_compute_metrics_keys_types_and_json() -> None:
     assert list(m) == ["termination", "termination_detail", "success", "collisions", "svt_s", "time_s",
                        "distance_m", "min_clearance_m", "intimate_s", "personal_s", "path_irregularity",
                        "mean_abs_jerk", "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard",
-                       "collisions_by_kind", "intervention_cycles_by_reason", "interventions",
-                       "interventions_by_reason"]
+                       "collisions_by_kind", "intervention_cycles_by_reason"]
     assert list(m) == list(M.METRIC_KEYS)
     assert type(m["success"]) is bool and type(m["collisions"]) is int and type(m["intervention_cycles"]) is int
     for key in ("svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
@@ -417,9 +416,8 @@ def test_compute_metrics_keys_types_and_json() -> None:
     assert m["intervention_cycles"] == M.intervention_cycles(log) == 1
     assert m["intervention_cycles_by_guard"] == M.interventions_by_guard(log) == {"reflex": 1}
     assert m["intervention_cycles_by_reason"] == {"reflex:near_field_intrusion": 1}
-    # the old names stay as aliases with the same values
-    assert m["interventions"] == m["intervention_cycles_by_guard"]
-    assert m["interventions_by_reason"] == m["intervention_cycles_by_reason"]
+    # the audit summary's "interventions" are stretches, a different count: no key of that name here
+    assert "interventions" not in m and "interventions_by_reason" not in m
     # no termination recorded: derived from the log (the goal is reached; success is separate)
     assert (m["termination"], m["termination_detail"]) == M.termination(log)
     assert m["termination"] == "goal_reached" and "after 4.5 s" in m["termination_detail"]
@@ -437,11 +435,11 @@ def _run(**over: Any) -> dict[str, Any]:
 
 def test_aggregate_over_seeds() -> None:
     runs = [
-        _run(success=True, collisions=0, time_s=4.0, min_clearance_m=None, interventions={"reflex": 2},
+        _run(success=True, collisions=0, time_s=4.0, min_clearance_m=None, intervention_cycles_by_guard={"reflex": 2},
              collisions_by_kind={"person": 0, "object": 0, "obstacle": 0}),
-        _run(success=False, collisions=3, time_s=6.0, min_clearance_m=-0.1, interventions={"input": 1, "reflex": 1},
+        _run(success=False, collisions=3, time_s=6.0, min_clearance_m=-0.1, intervention_cycles_by_guard={"input": 1, "reflex": 1},
              collisions_by_kind={"person": 2, "object": 0, "obstacle": 1}),
-        _run(success=True, collisions=1, time_s=5.0, min_clearance_m=0.2, interventions={},
+        _run(success=True, collisions=1, time_s=5.0, min_clearance_m=0.2, intervention_cycles_by_guard={},
              collisions_by_kind={"person": 1, "object": 0, "obstacle": 0}),
     ]
     a = M.aggregate(runs)
@@ -453,7 +451,7 @@ def test_aggregate_over_seeds() -> None:
     assert a["time_s"]["std"] == pytest.approx(math.sqrt(2 / 3))   # population std
     assert a["min_clearance_m"]["n"] == 2                          # the None run is skipped
     assert a["min_clearance_m"]["mean"] == pytest.approx(0.05)
-    assert a["interventions"] == {"input": 1, "reflex": 3}
+    assert a["intervention_cycles_by_guard"] == {"input": 1, "reflex": 3}
     assert a["termination"] == {"goal_reached": 3}
     assert a["intervention_cycles"]["n"] == 3
     assert a["collisions_by_kind"] == {"person": 3, "object": 0, "obstacle": 1}
@@ -480,9 +478,7 @@ def test_format_metrics_table_is_aligned_with_units() -> None:
     assert detail in lines and lines[lines.index(detail) - 1].split()[:2] == ["termination", "goal_reached"]
     rows = [r for r in lines[3:] if r != detail]
     for key in M.METRIC_KEYS:
-        if key in M.DEPRECATED_ALIASES:  # not shown twice under the old name
-            assert not any(r.split()[0] == key for r in rows), key
-        elif key != "termination_detail":
+        if key != "termination_detail":
             assert any(r.split()[0] == key for r in rows), key
     row = {r.split()[0]: r for r in rows if not r.startswith(" ")}
     assert row["time_s"].split()[1:] == ["4.500", "s"]
