@@ -23,7 +23,11 @@ plan at its first waypoint with
 the best point reached, to make room, never more, and never further back than where
 the robot already is. The cut plan is the prefix, ending at rest; if that prefix
 ends behind a unicycle (it would have to turn round for a short step) or is shorter
-than one cell, the robot holds where it is and waits for the people to pass.
+than one cell, the robot holds where it is and waits for the people to pass. A
+unicycle also holds instead of *retreating* within the allowance: a plan that ends
+behind it and farther from the goal (by more than :data:`RETREAT_MIN_M`) would have
+it turn round, drive back and turn round again (seconds of rotation each way, in
+the way of the people it makes room for); a holonomic base may back off.
 
 When the map changes (a door closes, an obstacle appears), ``d`` at the robot jumps
 up by more than the robot moved; ``d_best`` is then re-based to the new ``d``, so a
@@ -53,6 +57,8 @@ logger = logging.getLogger(__name__)
 MAP_CHANGE_SLACK_M = 0.5
 #: a cut plan whose prefix ends closer than this to the start is a hold [m]
 MIN_PREFIX_M = 0.1
+#: a unicycle plan ending behind the robot this much farther from the goal is a retreat [m]
+RETREAT_MIN_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -62,7 +68,8 @@ class RegressCut:
     Attributes:
         cut: the plan was shortened (or replaced by a hold).
         hold: the robot holds where it is.
-        index: first waypoint beyond the allowed progress distance (``-1``: none).
+        index: first waypoint beyond the allowed progress distance (``-1``: none; a unicycle
+            retreat within the allowance is a hold with ``-1``).
         allowed_m: the allowed progress distance this cycle [m].
         best_m: the best (least) progress distance reached so far [m].
         robot_m: progress distance at the robot this cycle [m].
@@ -141,19 +148,25 @@ class ProgressRatchet:
         # an unknown distance (a lethal or unreachable cell) is not a regress: verification and the
         # guards deal with those (the straight test planner drives through them on purpose)
         over = np.flatnonzero(np.isfinite(d[1:]) & (d[1:] > allowed)) + 1
-        if len(over) == 0:
-            return trajectory, RegressCut(False, False, -1, allowed, self.best_m, robot_m)
-        i = int(over[0])
+        i = int(over[0]) if len(over) else n
         xy = trajectory.xy
         end = xy[i - 1]
         start_theta = float(heading_rad)
         behind = self.unicycle and float(end[0] - xy[0, 0]) * math.cos(start_theta) \
             + float(end[1] - xy[0, 1]) * math.sin(start_theta) < 0.0
-        hold = i == 1 or behind or float(np.hypot(*(end - xy[0]))) < MIN_PREFIX_M
+        if i == n:
+            # within the allowance; but a unicycle would turn round to retreat (and turn back
+            # after): it waits facing the way it is going instead
+            retreat = behind and math.isfinite(robot_m) and bool(d[n - 1] > robot_m + RETREAT_MIN_M)
+            if not retreat:
+                return trajectory, RegressCut(False, False, -1, allowed, self.best_m, robot_m)
+            hold = True
+        else:
+            hold = i == 1 or behind or float(np.hypot(*(end - xy[0]))) < MIN_PREFIX_M
         keep = xy[:1] if hold else xy[:i]
         padded = np.vstack([keep, np.repeat(keep[-1:], n - len(keep), axis=0)])
         cut = Trajectory.from_xy(padded, _dt(trajectory), frame=trajectory.frame, start_theta=start_theta)
-        return cut, RegressCut(True, hold, i, allowed, self.best_m, robot_m)
+        return cut, RegressCut(True, hold, i if i < n else -1, allowed, self.best_m, robot_m)
 
 
 def _dt(trajectory: Trajectory) -> float:

@@ -133,3 +133,24 @@ def test_settings_validate_the_regress_limit():
     with pytest.raises(ConfigError, match="planner.limit_regress"):
         from_mapping(StackSettings, {"planner": {"limit_regress": "yes"}})
     assert StackSettings().planner.max_regress_m == 1.0
+
+
+def test_a_unicycle_waits_instead_of_turning_round_to_retreat_within_the_allowance():
+    r = ProgressRatchet(1.0)
+    r.observe(50.0, np.zeros(2))
+    t = _line((-1.0, 0.0), n=3)  # 0.6 m straight back: within the 1 m allowance, but behind
+    out, cut = r.limit(t, _progress(t), 50.0)
+    assert cut.cut and cut.hold and cut.index == -1
+    assert np.allclose(out.xy, 0.0)
+    # the same step back for a robot already facing that way is driven
+    _, cut = r.limit(t, _progress(t), 50.0, heading_rad=math.pi)
+    assert not cut.cut
+    # and a sideways step (making room at the wall) is driven too
+    side = _line((0.1, -1.0), n=3)
+    _, cut = r.limit(side, _progress(side), 50.0)
+    assert not cut.cut
+    # a holonomic base may back off
+    h = ProgressRatchet(1.0, unicycle=False)
+    h.observe(50.0, np.zeros(2))
+    _, cut = h.limit(t, _progress(t), 50.0)
+    assert not cut.cut
