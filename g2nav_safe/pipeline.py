@@ -344,7 +344,8 @@ class ControlStack:
             self._last_planner = used
 
         traj = plan.trajectory if plan is not None else None
-        if traj is not None and robot_m is not None and costmap is not None:
+        reads_costmap = next((getattr(p, "reads_costmap", True) for p in self.planners if p.name == used), True)
+        if traj is not None and robot_m is not None and costmap is not None and reads_costmap:
             traj = self._limit_regress(inp.time_s, robot_m, costmap, traj)
         if traj is not None:
             self._warm_odom = to_odom_frame(pose, traj.xy[1:])  # shifted by one step for the next cycle

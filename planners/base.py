@@ -43,6 +43,10 @@ class Planner(Protocol):
     """A trajectory optimiser over a costmap."""
 
     name: str
+    #: the plan follows the costmap (False: the straight test planner, which ignores it on
+    #: purpose so that only the guards stand between it and a collision); the pipeline's
+    #: costmap-based liveness rule (planners/progress.py) applies to such plans only
+    reads_costmap: bool
 
     def plan(self, costmap: CostmapGrid, start: Pose2D, goal: Pose2D,
              warm_start: Trajectory | None = None) -> PlanResult:

@@ -265,6 +265,7 @@ class CasadiPlanner:
     """
 
     name = "casadi"
+    reads_costmap = True
 
     def __init__(self, settings: PlannerSettings, robot: RobotSettings) -> None:
         self._settings = settings

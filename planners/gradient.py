@@ -36,6 +36,7 @@ class GradientPlanner:
     """Gradient descent on the costmap from the robot's position."""
 
     name = "gradient"
+    reads_costmap = True
 
     def __init__(self, settings: PlannerSettings, robot: RobotSettings) -> None:
         self.settings = settings

@@ -21,6 +21,7 @@ class StraightPlanner:
     """Drive straight at the goal at the robot's top speed (test only)."""
 
     name = "straight"
+    reads_costmap = False
 
     def __init__(self, settings: PlannerSettings, robot: RobotSettings) -> None:
         self.settings = settings
