@@ -33,12 +33,12 @@ import sys
 import tempfile
 import time
 import xml.etree.ElementTree as ET
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from g2nav_safe.errors import G2NavError
+from g2nav_safe.sim.sweep import Progress, map_episodes
 
 #: the efficacy sweep's scenarios and guard sets (name -> ``--guards`` value)
 SCENARIOS = ("step-in", "swinging-bag", "protruding-pipe", "crossing")
@@ -159,10 +159,13 @@ def preflight(skip_tests: bool = False, skip_proofs: bool = False, tests: Path |
                                f"({Path.cwd()}) or beside the package ({_beside_package()})")
             hints.append("run certify from the source checkout or pass --tests DIR")
     if not skip_proofs:
-        if not _importable("z3"):
-            missing.append("the Python module 'z3' (z3-solver, for the proofs)")
-        elif not _importable("proofs"):
+        if not _importable("proofs"):  # it imports without z3 (the properties load z3 on first use)
             missing.append("the 'proofs' package (for the proofs)")
+        else:
+            from proofs import z3_available
+
+            if not z3_available():
+                missing.append("the Python module 'z3' (z3-solver, for the proofs)")
     if missing:
         how = 'Install the test extra: pip install ".[test]"'
         if hints:
@@ -244,37 +247,6 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
             "times": [t for t, _, _, _ in res.log.interventions]}
 
 
-class _Progress:
-    """Sweep progress on stderr: a tqdm bar on a terminal, else a plain line every ``every`` episodes."""
-
-    def __init__(self, total: int, enabled: bool, bar: bool | None) -> None:
-        self.total, self.done = total, 0
-        self.enabled = enabled
-        self.bar_on = sys.stderr.isatty() if bar is None else bar
-        self.every = max(1, math.ceil(total / 10))
-        self._bar = None
-        if enabled and self.bar_on:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total, desc="certify sweep", unit="episode")
-        elif enabled:
-            self._line()
-
-    def _line(self) -> None:
-        print(f"certify: sweep {self.done}/{self.total} episodes", file=sys.stderr, flush=True)
-
-    def update(self) -> None:
-        self.done += 1
-        if self._bar is not None:
-            self._bar.update(1)
-        elif self.enabled and (self.done % self.every == 0 or self.done == self.total):
-            self._line()
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
 def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
               scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None) -> dict[tuple[str, str], SweepCell]:
     """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
@@ -297,21 +269,7 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
             for sc in scenarios:
                 cells[(sc, g)].error = str(exc)
     work = [(sc, g, seed) for sc in scenarios for g in runnable for seed in range(seeds)]
-    jobs = jobs or max(1, min(len(work), os.cpu_count() or 1))
-    meter = _Progress(len(work), progress, bar)
-    results = []
-    try:
-        if jobs == 1:
-            for w in work:
-                results.append(_episode(w))
-                meter.update()
-        else:
-            with ProcessPoolExecutor(jobs) as ex:
-                for r in ex.map(_episode, work):
-                    results.append(r)
-                    meter.update()
-    finally:
-        meter.close()
+    results = map_episodes(_episode, work, jobs, Progress(len(work), progress, "certify: sweep", bar))
     for r in results:
         cell = cells[(r["scenario"], r["guard_set"])]
         if "error" in r:

@@ -188,10 +188,10 @@ class ControlStack:
             failures.append(f"{planner.name}: {res.reason}")
         return None, failures
 
-    def _observe_progress(self, pose: Pose2D, goal: Pose2D, costmap: CostmapGrid) -> float:
-        """Progress distance at the robot [m]; a new goal (moved > 0.5 m) restarts the ratchet."""
+    def _observe_progress(self, pose: Pose2D, goal: Pose2D, costmap: CostmapGrid) -> float | None:
+        """Progress distance at the robot [m] (``None``: no ratchet); a new goal (moved > 0.5 m) restarts it."""
         if self._ratchet is None:
-            return math.inf
+            return None
         if self._ratchet_goal is None or float(np.hypot(*(goal.xy - self._ratchet_goal))) > 0.5:
             self._ratchet.reset()
             self._ratchet_goal = goal.xy.copy()
@@ -286,7 +286,7 @@ class ControlStack:
             self._record(inp.time_s, "pipeline", Action.STOP, Reason.GUARD_ERROR.value, ZERO_TWIST, cmd,
                          {"error": f"{type(exc).__name__}: {exc}"})
             out = CycleOutput(self.cycle, cmd, ZERO_TWIST, None, None, None, None, False,
-                              f"cycle error: {type(exc).__name__}")
+                              f"cycle error: {type(exc).__name__}: {exc}")
         err = self._flush_audit()
         if err is not None:
             out.command = ZERO_TWIST
@@ -316,8 +316,7 @@ class ControlStack:
                 cm_error = str(exc)
         else:
             cm_error = "non-finite pose or goal"
-        robot_m = self._observe_progress(pose, inp.goal, costmap) \
-            if costmap is not None and self._ratchet is not None else None
+        robot_m = self._observe_progress(pose, inp.goal, costmap) if costmap is not None else None
         timings["costmap"] = time.perf_counter() - t
 
         t = time.perf_counter()
@@ -358,9 +357,7 @@ class ControlStack:
             ahead = traj.xy[1:min(len(traj), 6)]
             hazard = costmap.value(ahead)
             if "goal" in costmap.layers:
-                goal_layer = CostmapGrid(costmap.layers["goal"], costmap.resolution_m, costmap.origin_xy,
-                                         costmap.frame)
-                hazard = hazard - s.costmap.w_goal * goal_layer.value(ahead)
+                hazard = hazard - s.costmap.w_goal * costmap.layer("goal").value(ahead)
             cost_ahead = float(hazard.max())
 
         t = time.perf_counter()

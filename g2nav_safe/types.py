@@ -218,6 +218,10 @@ class CostmapGrid:
         x0, y0 = self.origin_xy
         return (x0, x0 + nx * self.resolution_m, y0, y0 + ny * self.resolution_m)
 
+    def layer(self, name: str) -> CostmapGrid:
+        """One of :attr:`layers` as a grid of its own (same geometry), for :meth:`value` lookups."""
+        return CostmapGrid(self.layers[name], self.resolution_m, self.origin_xy, self.frame)
+
     def world_to_cell(self, xy: FloatArray) -> NDArray[np.int64]:
         """Cell indices ``(row, col)`` containing the points; may be out of bounds."""
         xy = np.asarray(xy, dtype=float)

@@ -192,8 +192,7 @@ class CostmapBuilder:
             return np.full(pts.shape[:-1], np.inf)
         if self._nav is None:
             return np.hypot(pts[..., 0] - self._last_goal[0], pts[..., 1] - self._last_goal[1])
-        layer = CostmapGrid(costmap.layers["goal"], costmap.resolution_m, costmap.origin_xy, costmap.frame)
-        c = layer.value(pts)
+        c = costmap.layer("goal").value(pts)
         return np.where(c < 1.0 - 1e-9, c * self.goal_norm_m + self._nav.last_offset_m, np.inf)
 
     def build(self, goal_xy: Any, points_xyz: Any = None, objects: Sequence[TrackedObject] = (),

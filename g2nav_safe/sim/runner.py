@@ -398,20 +398,6 @@ def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_e
     return "time_limit", f"goal not reached within {limit_s:g} s, {to_goal:.1f} m from the goal"
 
 
-class _ErrorWatch:
-    """Audit sink in front of the real one (if any): keeps the message of the pipeline's cycle errors."""
-
-    def __init__(self, inner: AuditSink | None) -> None:
-        self.inner = inner
-        self.last_error: str | None = None
-
-    def write(self, record: dict[str, Any]) -> Any:
-        if record.get("guard") == "pipeline":
-            ev = record.get("evidence") or {}
-            self.last_error = str(ev.get("error", record.get("reason", "")))
-        return None if self.inner is None else self.inner.write(record)
-
-
 def _clearances(world: Any, shapes: DynamicShapes, xy: np.ndarray, radius: float, height: float
                 ) -> tuple[float, float, float, float]:
     static = float(world.clearance(xy.reshape(1, 2), radius, (0.0, height))[0])
@@ -456,8 +442,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     options = options or RunOptions()
     wall0 = time.perf_counter()
     sim = Simulation(scenario, settings, options)
-    watch = _ErrorWatch(audit)
-    stack = ControlStack(settings, audit=watch)
+    stack = ControlStack(settings, audit=audit)
     dt = stack.dt_s
     limit = scenario.time_limit_s if options.max_time_s is None else min(options.max_time_s, scenario.time_limit_s)
     steps = math.ceil(limit / dt - 1e-9)
@@ -482,6 +467,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         p = sim.robot.pose
         cs, cp, co, cc = _clearances(scenario.world, s, p.xy, radius, height)
         off = not bool(scenario.world.traversable_at(p.xy.reshape(1, 2))[0])
+        # every value is computed before the first append: a failure leaves no partial row
         rows["t"].append(sim.time_s)
         rows["xy"].append(p.xy)
         rows["th"].append(p.theta)
@@ -526,7 +512,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             if out.audit_error is not None:
                 stack_error = f"audit log not writable: {out.audit_error}"
             elif out.reason.startswith("cycle error"):
-                stack_error = watch.last_error or out.reason
+                stack_error = out.reason  # "cycle error: <type>: <message>"
             statuses.append(CycleStatus(t, sim.robot.pose.xy, out.guard.guard if held else None,
                                         out.guard.reason.value if held else "", out.plan is not None, stack_error))
             if out.costmap is not None and snapshot is None:
@@ -558,9 +544,6 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             _initial_row(rows, sim, scenario, radius, height)
     finally:
         bar.close()
-    n_rows = min(len(v) for v in rows.values())
-    for values in rows.values():  # defensive: a step that failed while recording leaves no partial row
-        del values[n_rows:]
     if snapshot is None:
         snapshot = provisional
     t3 = time.perf_counter()

@@ -87,28 +87,65 @@ def _job(args: tuple[Row, int]) -> tuple[Row, dict[str, Any]]:
     return row, run_one(row, seed)
 
 
-class _Progress:
-    """A tqdm bar on a terminal, else a plain line every tenth of the work."""
+class Progress:
+    """Progress of a batch of episodes on stderr.
 
-    def __init__(self, total: int, enabled: bool, label: str) -> None:
+    A tqdm bar if ``bar`` (default: stderr is a terminal), else a plain
+    ``LABEL N/M episodes`` line at the start and after every tenth of the work.
+    Nothing at all unless ``enabled``.
+    """
+
+    def __init__(self, total: int, enabled: bool, label: str, bar: bool | None = None) -> None:
         self.total, self.done, self.enabled, self.label = total, 0, enabled, label
         self.every = max(1, math.ceil(total / 10))
         self._bar = None
-        if enabled and sys.stderr.isatty():
+        if enabled and (sys.stderr.isatty() if bar is None else bar):
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=label, unit="episode")
+            self._bar = tqdm(total=total, desc=label.rstrip(":"), unit="episode")
+        elif enabled:
+            self._line()
+
+    def _line(self) -> None:
+        print(f"{self.label} {self.done}/{self.total} episodes", file=sys.stderr, flush=True)
 
     def update(self) -> None:
         self.done += 1
         if self._bar is not None:
             self._bar.update(1)
         elif self.enabled and (self.done % self.every == 0 or self.done == self.total):
-            print(f"{self.label}: {self.done}/{self.total} episodes", file=sys.stderr, flush=True)
+            self._line()
 
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+def map_episodes(fn: Callable[[Any], Any], work: Sequence[Any], jobs: int | None = None,
+                 meter: Progress | None = None) -> list[Any]:
+    """``[fn(w) for w in work]`` in ``jobs`` processes (default: the CPU count), in order.
+
+    ``fn`` must be a picklable top-level function; with one job it runs in this process
+    (so tests can substitute it). ``meter`` is advanced once per finished item and closed.
+    """
+    jobs = max(1, min(len(work), jobs or os.cpu_count() or 1))
+    out: list[Any] = []
+    try:
+        if jobs == 1:
+            for w in work:
+                out.append(fn(w))
+                if meter is not None:
+                    meter.update()
+        else:
+            with ProcessPoolExecutor(jobs) as ex:
+                for r in ex.map(fn, work):
+                    out.append(r)
+                    if meter is not None:
+                        meter.update()
+    finally:
+        if meter is not None:
+            meter.close()
+    return out
 
 
 def run_sweep(rows: Sequence[Row], seeds: Iterable[int], jobs: int | None = None,
@@ -123,22 +160,9 @@ def run_sweep(rows: Sequence[Row], seeds: Iterable[int], jobs: int | None = None
     if not seeds:
         raise ConfigError("seeds", seeds, "at least one seed")
     work = [(row, seed) for row in rows for seed in seeds]
-    jobs = max(1, min(len(work), jobs or os.cpu_count() or 1))
     out: dict[Row, list[dict[str, Any]]] = {row: [] for row in rows}
-    meter = _Progress(len(work), progress, label)
-    try:
-        if jobs == 1:
-            results: Iterable[tuple[Row, dict[str, Any]]] = map(runner, work)
-            for row, m in results:
-                out[row].append(m)
-                meter.update()
-        else:
-            with ProcessPoolExecutor(jobs) as ex:
-                for row, m in ex.map(runner, work):
-                    out[row].append(m)
-                    meter.update()
-    finally:
-        meter.close()
+    for row, m in map_episodes(runner, work, jobs, Progress(len(work), progress, label + ":")):
+        out[row].append(m)
     for episodes in out.values():
         episodes.sort(key=lambda m: m["seed"])
     return out
