@@ -17,7 +17,6 @@ import math
 import os
 import sys
 import time
-from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -168,34 +167,35 @@ def run_sweep(rows: Sequence[Row], seeds: Iterable[int], jobs: int | None = None
     return out
 
 
-def _mean(values: list[float]) -> float | None:
-    vals = [v for v in values if v is not None and math.isfinite(v)]
-    return sum(vals) / len(vals) if vals else None
+#: columns of the table that are means over a row's episodes
+MEAN_KEYS = ("time_s", "distance_m", "svt_s", "intimate_s", "personal_s", "off_traversable_s")
 
 
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Counts and means over a row's episodes.
+    """Counts and means over a row's episodes, on :func:`g2nav_safe.sim.metrics.aggregate`.
 
     ``successes``/``episodes``; ``colliding_episodes`` (at least one at-fault collision)
-    and ``collisions`` (all of them); means over the episodes of ``time_s``,
-    ``distance_m``, ``svt_s``, ``intimate_s``, ``personal_s``, ``off_traversable_s``;
-    the minimum ``min_clearance_m``; ``terminations``: episodes per termination reason;
-    ``failed_seeds``: the seeds that did not succeed (or crashed); ``errors``.
+    and ``collisions`` (all of them); the means of :data:`MEAN_KEYS`; the minimum
+    ``min_clearance_m``; ``terminations``: episodes per termination reason;
+    ``failed_seeds``: the seeds that did not succeed (or crashed); ``errors``. A crashed
+    episode counts in ``episodes`` and ``errors`` only.
     """
+    from g2nav_safe.sim.metrics import aggregate
+
     ok = [m for m in episodes if "error" not in m]
-    clear = [m["min_clearance_m"] for m in ok if m.get("min_clearance_m") is not None]
+    agg = aggregate(ok) if ok else None
     out: dict[str, Any] = {
         "episodes": len(episodes),
-        "successes": sum(bool(m["success"]) for m in ok),
+        "successes": agg["successes"] if agg else 0,
         "colliding_episodes": sum(int(m["collisions"]) > 0 for m in ok),
-        "collisions": sum(int(m["collisions"]) for m in ok),
-        "min_clearance_m": min(clear) if clear else None,
-        "terminations": dict(Counter(m.get("termination", "unknown") for m in ok)),
+        "collisions": agg["collisions_total"] if agg else 0,
+        "min_clearance_m": agg["min_clearance_m"]["min"] if agg else None,
+        "terminations": agg["termination"] if agg else {},
         "failed_seeds": [m["seed"] for m in episodes if "error" in m or not m["success"]],
         "errors": {m["seed"]: m["error"] for m in episodes if "error" in m},
     }
-    for key in ("time_s", "distance_m", "svt_s", "intimate_s", "personal_s", "off_traversable_s"):
-        out[key] = _mean([m[key] for m in ok])
+    for key in MEAN_KEYS:
+        out[key] = agg[key]["mean"] if agg else None
     return out
 
 
