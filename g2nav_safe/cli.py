@@ -341,7 +341,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
         Path(args.out).write_text(caption + "\n\n" + table + "\n")
         print(f"table written to {args.out}")
     if args.json:
-        sweep.write_json(results, args.json, list(seeds))
+        write_json_file(args.json, sweep.to_json(results, list(seeds)))
         print(f"episodes written to {args.json}")
     if args.readme:
         sweep.update_readme(args.readme, table, caption)

@@ -78,7 +78,9 @@ def test_a_real_row_runs_in_worker_processes_and_writes_json(tmp_path):
     eps = res[row]
     assert [m["seed"] for m in eps] == [0, 1]
     assert all(m["collisions"] == 0 and m["termination"] for m in eps)
-    sweep.write_json(res, tmp_path / "t.json", [0, 1])
+    from g2nav_safe.cli import write_json_file
+
+    write_json_file(tmp_path / "t.json", sweep.to_json(res, [0, 1]))
     doc = json.loads((tmp_path / "t.json").read_text())
     assert doc["rows"][0]["summary"]["episodes"] == 2 and doc["seeds"] == [0, 1]
 
