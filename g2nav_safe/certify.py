@@ -27,7 +27,6 @@ import dataclasses
 import importlib
 import json
 import math
-import os
 import subprocess
 import sys
 import tempfile
@@ -186,19 +185,18 @@ def run_property_tests(root: Path | None = None) -> list[Check]:
     checks = [Check("properties", f, False, "file missing") for f in PROPERTY_TESTS if f not in files]
     if not files:
         return checks
-    # the report goes to a temporary file: the tests' folder may be read-only (an installed copy)
-    fd, xml_name = tempfile.mkstemp(prefix="certify-junit-", suffix=".xml")
-    os.close(fd)
-    xml = Path(xml_name)
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={xml}", *files]
-    proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, check=False)
-    try:
-        tree = ET.parse(xml)
-    except (OSError, ET.ParseError):
-        return checks + [Check("properties", "pytest", False, f"no report (exit {proc.returncode}): "
-                                                              f"{proc.stdout[-300:]}{proc.stderr[-300:]}")]
-    finally:
-        xml.unlink(missing_ok=True)
+    # pytest runs in a scratch directory: the tests' folder may be read-only (an installed copy),
+    # and the report and whatever plugins write beside it (.hypothesis, .benchmarks) land there
+    with tempfile.TemporaryDirectory(prefix="certify-run-") as scratch:
+        xml = Path(scratch) / "junit.xml"
+        cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--rootdir={root}",
+               f"--junitxml={xml}", *(str(root / f) for f in files)]
+        proc = subprocess.run(cmd, cwd=scratch, capture_output=True, text=True, check=False)
+        try:
+            tree = ET.parse(xml)
+        except (OSError, ET.ParseError):
+            return checks + [Check("properties", "pytest", False, f"no report (exit {proc.returncode}): "
+                                                                  f"{proc.stdout[-300:]}{proc.stderr[-300:]}")]
     for case in tree.iter("testcase"):
         name = f"{case.get('classname', '')}::{case.get('name', '')}"
         bad = next((c for c in case if c.tag in ("failure", "error")), None)
