@@ -163,6 +163,7 @@ class TrackedObject:
         score: social score in [-1, 5]; ``None`` means "not analysed yet" and the
             costmap uses the default score.
         label: text tag from the detector.
+        stamp_s: time of the track's last update [s] (``None``: not known).
     """
 
     object_id: int
@@ -171,6 +172,7 @@ class TrackedObject:
     radius_m: float = 0.3
     score: float | None = None
     label: str = "person"
+    stamp_s: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(2))

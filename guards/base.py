@@ -11,7 +11,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,6 +56,8 @@ class Reason(str, enum.Enum):
     CBF_INFEASIBLE = "cbf_infeasible"    # inside an obstacle's radius, or no command keeps every barrier
     CBF_UNSOLVED = "cbf_unsolved"        # the QP solver failed
     CBF_UNVERIFIED = "cbf_unverified"    # the solution violates its own constraints
+    STALE_PLAN = "stale_plan"            # the newest plan is older than planner.max_plan_age_s
+    STALE_PERCEPTION = "stale_perception"  # the perception result is older than its allowed age
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,13 @@ class GuardInput:
         registered_mask: optional ``(N,)`` bool, points perception has assigned to
             an object's cluster.
         speed_limit_mps: speed cap from earlier stages [m/s].
+        last_sent: the command the stack sent last cycle (BRAKE ramps down from it; the
+            reflex zone is sized to cover it).
+        dt_s: the control period [s] (the BRAKE ramp's step).
+        perception_stamp_s: stamp of the perception result the objects and the
+            registered mask come from (``None``: no perception result; not checked).
+        obstacles: the cycle's shared obstacle-point preprocessing of ``points_xyz``
+            (``None``: each guard derives what it needs from ``points_xyz``).
     """
 
     time_s: float
@@ -89,6 +98,10 @@ class GuardInput:
     objects: tuple[TrackedObject, ...] = ()
     registered_mask: NDArray[np.bool_] | None = None
     speed_limit_mps: float = float("inf")
+    last_sent: Twist2D = Twist2D(0.0, 0.0, 0.0)
+    dt_s: float = 0.1
+    perception_stamp_s: float | None = None
+    obstacles: Any = None
 
 
 @dataclass(frozen=True)
