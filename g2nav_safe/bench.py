@@ -12,17 +12,25 @@ reports them, and ``g2nav-safe bench --check`` also exits 1 if there are any.
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import logging
+import math
 import platform
 import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from g2nav_safe.config import StackSettings, from_mapping
-from g2nav_safe.types import Pose2D, TrackedObject, Twist2D
+from g2nav_safe.types import FloatArray, Pose2D, TrackedObject, Twist2D
+
+if TYPE_CHECKING:
+    from g2nav_safe.sim.crowd import WallGeometry
+    from g2nav_safe.sim.shapes import DynamicShapes
+    from g2nav_safe.sim.world import World
 
 
 @dataclass(frozen=True)
@@ -180,8 +188,8 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
                   max(10, runs // 4)))
 
     # simulator parts, on the corridor the episode figure uses
+    from g2nav_safe.sim.crowd import Crowd
     from g2nav_safe.sim.lidar import Lidar, LidarSpec
-    from g2nav_safe.sim.pedestrians import Crowd
     from g2nav_safe.sim.scenarios import build_scenario
     from g2nav_safe.types import Frame
 
@@ -253,6 +261,181 @@ def run_episode_bench(quick: bool = False, progress: bool = False) -> EpisodeFig
                                                        max_time_s=15.0 if quick else None))
     return EpisodeFigure(f"corridor 60 m, 50 people, seed 0{' (first 15 s)' if quick else ''}",
                          float(res.log.t_s[-1]), res.wall_time_s, 10.0, dict(res.timings_s), res.metrics)
+
+
+# ------------------------------------------------- simulator parts timed on their own
+# (the crowd's and the LiDAR's figures; moved here from sim/pedestrians.py and sim/lidar.py)
+
+class _BenchWalls:
+    """Stand-in static geometry for :func:`bench_crowd`: nearest point over a set of segments.
+
+    Kept apart from ``sim.world`` so the crowd's figure does not depend on how the
+    world answers the same query.
+    """
+
+    def __init__(self, segments: FloatArray) -> None:
+        self.ax, self.ay = segments[:, 0, 0].copy(), segments[:, 0, 1].copy()
+        self.abx = segments[:, 1, 0] - segments[:, 0, 0]
+        self.aby = segments[:, 1, 1] - segments[:, 0, 1]
+        self.inv_ab2 = 1.0 / np.maximum(self.abx ** 2 + self.aby ** 2, 1e-12)
+
+    def nearest_point(self, xy: FloatArray,
+                      z_band: tuple[float, float] = (0.0, 2.0)) -> tuple[FloatArray, FloatArray]:
+        rx = np.subtract.outer(xy[:, 0], self.ax)
+        ry = np.subtract.outer(xy[:, 1], self.ay)
+        u = np.clip((rx * self.abx + ry * self.aby) * self.inv_ab2, 0.0, 1.0)
+        qx = rx - u * self.abx  # from the nearest point on each segment to the query point
+        qy = ry - u * self.aby
+        d2 = qx * qx + qy * qy
+        j = d2.argmin(axis=1)
+        rows = np.arange(xy.shape[0])
+        nearest = xy - np.column_stack([qx[rows, j], qy[rows, j]])
+        return nearest, np.sqrt(d2[rows, j])
+
+
+def _bench_segments(n_segments: int, half_size_m: float) -> FloatArray:
+    """A square room split into ``n_segments - 4*k`` wall pieces plus square pillars."""
+    n_pillars = max(0, (n_segments - 8) // 4)
+    n_wall = n_segments - 4 * n_pillars
+    per_side = max(1, n_wall // 4)
+    h = half_size_m
+    corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
+    segs = []
+    for c0, c1 in itertools.pairwise(corners):
+        ts = np.linspace(0.0, 1.0, per_side + 1)
+        pts = c0 + ts[:, None] * (c1 - c0)
+        segs += [(pts[i], pts[i + 1]) for i in range(per_side)]
+    rng = np.random.default_rng(1)
+    for cx, cy in rng.uniform(-0.7 * h, 0.7 * h, size=(n_pillars, 2)):
+        sq = np.array([[cx - .2, cy - .2], [cx + .2, cy - .2], [cx + .2, cy + .2], [cx - .2, cy + .2],
+                       [cx - .2, cy - .2]])
+        segs += [(sq[i], sq[i + 1]) for i in range(4)]
+    return np.array(segs[:n_segments], dtype=np.float64)
+
+
+def bench_crowd(runs: int = 200, n_agents: int = 50, n_wall_segments: int = 60, dt_s: float = 0.1,
+                world: WallGeometry | None = None) -> dict[str, Any]:
+    """Time :meth:`~g2nav_safe.sim.crowd.Crowd.step` for a crowd crossing a walled room.
+
+    Args:
+        runs: timed calls (after 20 warm-up calls).
+        n_agents: agents, half of them carrying bags, in two crossing flows and groups of three.
+        n_wall_segments: segments of the stand-in geometry used when ``world`` is ``None``.
+        dt_s: step length [s] (0.1 s = the 10 Hz control rate, i.e. two sub-steps).
+        world: geometry to time against instead of the stand-in.
+
+    Returns:
+        ``median_ms``, ``p90_ms`` and ``max_ms`` per call, ``wall_query_median_ms``, ``runs``,
+        ``n_agents``, ``n_wall_segments``, ``dt_s``, ``substeps``, ``target_ms`` (0.3) and ``ok``.
+    """
+    from g2nav_safe.sim.crowd import AgentSpec, BagSpec, Crowd
+
+    half = 10.0
+    geometry: Any = world if world is not None else _BenchWalls(_bench_segments(n_wall_segments, half))
+    specs = []
+    for i in range(n_agents):
+        lane = -7.0 + 14.0 * (i % 25) / 25.0
+        if i % 2 == 0:
+            start, goal = (-8.0, lane), (8.0, lane)
+        else:
+            start, goal = (lane, 8.0), (lane, -8.0)
+        specs.append(AgentSpec(start=start, waypoints=(goal, start), loop=True,
+                               desired_speed_mps=1.0 + 0.02 * (i % 20),
+                               group=i // 3 if i % 5 == 0 else None,
+                               bag=BagSpec() if i % 2 else None))
+    crowd = Crowd(specs, world=geometry, rng=np.random.default_rng(0))
+    t = 0.0
+    robot = np.array([0.0, 0.0])
+    robot_v = np.array([0.5, 0.0])
+    times = []
+    for k in range(20 + runs):
+        t0 = time.perf_counter()
+        crowd.step(dt_s, t, robot, robot_v, 0.35)
+        elapsed = time.perf_counter() - t0
+        if k >= 20:
+            times.append(elapsed)
+        t += dt_s
+    query = []
+    xy = crowd.positions
+    for _ in range(max(20, runs // 4)):
+        t0 = time.perf_counter()
+        geometry.nearest_point(xy, z_band=(0.1, 1.8))
+        query.append(time.perf_counter() - t0)
+    times_ms = sorted(1e3 * s for s in times)
+    median_ms = statistics.median(times_ms)
+    p = crowd.params
+    return {
+        "median_ms": median_ms,
+        "p90_ms": times_ms[min(len(times_ms) - 1, int(0.9 * len(times_ms)))],
+        "max_ms": times_ms[-1],
+        "wall_query_median_ms": 1e3 * statistics.median(query),
+        "runs": runs,
+        "n_agents": n_agents,
+        "n_wall_segments": n_wall_segments if world is None else None,
+        "dt_s": dt_s,
+        "substeps": max(1, math.ceil(dt_s / p.max_substep_s - 1e-9)),
+        "target_ms": 0.3,
+        "ok": median_ms <= 0.3,
+    }
+
+
+def bench_scene(n_shapes: int = 50, seed: int = 0) -> tuple[World, DynamicShapes]:
+    """A representative scene: a 40 m x 6 m corridor of 1.4 m wall panels with 4 posts and
+    ``n_shapes`` person-sized cylinders scattered inside it."""
+    from g2nav_safe.sim.shapes import DynamicShapes
+    from g2nav_safe.sim.world import Post, Segment, World
+
+    rng = np.random.default_rng(seed)
+    xs = np.linspace(-20.0, 20.0, 30)
+    walls = [Segment((float(a), y), (float(b), y)) for y in (-3.0, 3.0) for a, b in itertools.pairwise(xs)]
+    walls += [Segment((-20.0, -3.0), (-20.0, 3.0)), Segment((20.0, -3.0), (20.0, 3.0))]
+    walls += [Segment((-5.0, 2.9), (5.0, 2.9), 0.35, 0.55, "pipe")]
+    posts = [Post((float(x), 0.0), 0.15) for x in (-12.0, -4.0, 4.0, 12.0)]
+    world = World(walls, posts)
+    xy = np.column_stack([rng.uniform(-19.0, 19.0, n_shapes), rng.uniform(-2.6, 2.6, n_shapes)])
+    shapes = DynamicShapes(xy=xy, radius_m=rng.uniform(0.2, 0.3, n_shapes),
+                           z_m=np.column_stack([np.zeros(n_shapes), rng.uniform(1.5, 1.9, n_shapes)]),
+                           velocity_xy=np.zeros((n_shapes, 2)), kind=("person",) * n_shapes,
+                           label=("person",) * n_shapes, owner=np.arange(n_shapes, dtype=np.int64))
+    return world, shapes
+
+
+def bench_lidar(runs: int = 50) -> dict[str, float]:
+    """Median time of :meth:`~g2nav_safe.sim.lidar.Lidar.scan` on :func:`bench_scene` (61 segments, 4 posts,
+    50 people).
+
+    Args:
+        runs: timed scans per mode (after one warm-up scan).
+
+    Returns:
+        ``scan_3d_ms`` (default 3d spec, 40 x 500 = 20k rays), ``scan_2d_ms`` (720 beams),
+        ``rays_3d``, ``points_3d`` (returns of the last 3d frame), ``rays_2d``, ``runs``.
+    """
+    from g2nav_safe.errors import InputError
+    from g2nav_safe.sim.lidar import Lidar, LidarSpec
+    from g2nav_safe.types import Frame
+
+    if not isinstance(runs, int) or runs < 1:
+        raise InputError("runs", "an integer >= 1", f"got {runs!r}")
+    world, shapes = bench_scene()
+    out: dict[str, float] = {}
+    for mode in ("3d", "2d"):
+        lidar = Lidar(LidarSpec(mode=mode), np.random.default_rng(1))
+        pose = Pose2D(-15.0, 0.3, 0.2, Frame.ODOM)
+        frame = lidar.scan(world, pose, shapes)
+        times = []
+        for i in range(runs):
+            p = Pose2D(-15.0 + 30.0 * i / runs, 0.3, 0.2 + 0.1 * i, Frame.ODOM)  # along the corridor
+            t0 = time.perf_counter()
+            frame = lidar.scan(world, p, shapes)
+            times.append(time.perf_counter() - t0)
+        out[f"scan_{mode}_ms"] = 1e3 * statistics.median(times)
+        out[f"rays_{mode}"] = float(lidar.spec.n_rays)
+        if mode == "3d":
+            out["points_3d"] = float(len(frame))
+    out["runs"] = float(runs)
+    logging.getLogger(__name__).info("bench_lidar: %s", out)
+    return out
 
 
 def format_episode(fig: EpisodeFigure) -> str:

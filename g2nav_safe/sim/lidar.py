@@ -31,11 +31,8 @@ given to :class:`Lidar`, so the same generator state gives the same frame.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
-import statistics
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,8 +42,8 @@ from numpy.typing import NDArray
 from g2nav_safe.errors import InputError
 from g2nav_safe.sim.checks import check_number
 from g2nav_safe.sim.shapes import DynamicShapes
-from g2nav_safe.sim.world import Post, Segment, World, check_pose
-from g2nav_safe.types import FloatArray, Frame, Pose2D
+from g2nav_safe.sim.world import World, check_pose
+from g2nav_safe.types import FloatArray, Pose2D
 
 logger = logging.getLogger(__name__)
 
@@ -648,54 +645,3 @@ class Lidar:
             ranges_2d[ai] = rng_m
         return LidarFrame(points_xyz=pts, hit=code.astype(np.int64, copy=False), ranges_2d=ranges_2d,
                           angle_min_rad=float(az[0]), angle_increment_rad=2.0 * math.pi / n_az)
-
-
-def bench_scene(n_shapes: int = 50, seed: int = 0) -> tuple[World, DynamicShapes]:
-    """A representative scene: a 40 m x 6 m corridor of 1.4 m wall panels with 4 posts and
-    ``n_shapes`` person-sized cylinders scattered inside it."""
-    rng = np.random.default_rng(seed)
-    xs = np.linspace(-20.0, 20.0, 30)
-    walls = [Segment((float(a), y), (float(b), y)) for y in (-3.0, 3.0) for a, b in itertools.pairwise(xs)]
-    walls += [Segment((-20.0, -3.0), (-20.0, 3.0)), Segment((20.0, -3.0), (20.0, 3.0))]
-    walls += [Segment((-5.0, 2.9), (5.0, 2.9), 0.35, 0.55, "pipe")]
-    posts = [Post((float(x), 0.0), 0.15) for x in (-12.0, -4.0, 4.0, 12.0)]
-    world = World(walls, posts)
-    xy = np.column_stack([rng.uniform(-19.0, 19.0, n_shapes), rng.uniform(-2.6, 2.6, n_shapes)])
-    shapes = DynamicShapes(xy=xy, radius_m=rng.uniform(0.2, 0.3, n_shapes),
-                           z_m=np.column_stack([np.zeros(n_shapes), rng.uniform(1.5, 1.9, n_shapes)]),
-                           velocity_xy=np.zeros((n_shapes, 2)), kind=("person",) * n_shapes,
-                           label=("person",) * n_shapes, owner=np.arange(n_shapes, dtype=np.int64))
-    return world, shapes
-
-
-def bench_lidar(runs: int = 50) -> dict[str, float]:
-    """Median time of :meth:`Lidar.scan` on :func:`bench_scene` (61 segments, 4 posts, 50 people).
-
-    Args:
-        runs: timed scans per mode (after one warm-up scan).
-
-    Returns:
-        ``scan_3d_ms`` (default 3d spec, 40 x 500 = 20k rays), ``scan_2d_ms`` (720 beams),
-        ``rays_3d``, ``points_3d`` (returns of the last 3d frame), ``rays_2d``, ``runs``.
-    """
-    if not isinstance(runs, int) or runs < 1:
-        raise InputError("runs", "an integer >= 1", f"got {runs!r}")
-    world, shapes = bench_scene()
-    out: dict[str, float] = {}
-    for mode in ("3d", "2d"):
-        lidar = Lidar(LidarSpec(mode=mode), np.random.default_rng(1))
-        pose = Pose2D(-15.0, 0.3, 0.2, Frame.ODOM)
-        frame = lidar.scan(world, pose, shapes)
-        times = []
-        for i in range(runs):
-            p = Pose2D(-15.0 + 30.0 * i / runs, 0.3, 0.2 + 0.1 * i, Frame.ODOM)  # along the corridor
-            t0 = time.perf_counter()
-            frame = lidar.scan(world, p, shapes)
-            times.append(time.perf_counter() - t0)
-        out[f"scan_{mode}_ms"] = 1e3 * statistics.median(times)
-        out[f"rays_{mode}"] = float(lidar.spec.n_rays)
-        if mode == "3d":
-            out["points_3d"] = float(len(frame))
-    out["runs"] = float(runs)
-    logger.info("bench_lidar: %s", out)
-    return out

@@ -407,7 +407,7 @@ def busiest_time(traj: Trajectories, duration_s: float = 0.0) -> float:
 class ReplayCrowd:
     """Recorded pedestrians replayed as a crowd that ignores the robot.
 
-    Same interface as :class:`g2nav_safe.sim.pedestrians.Crowd`: ``positions``,
+    Same interface as :class:`g2nav_safe.sim.crowd.Crowd`: ``positions``,
     ``velocities``, ``radii``, ``active``, ``step(...)`` and ``shapes(t_s)``.
     Episode time ``t`` is replay time ``t + t0_s``; the state after construction
     is at ``t = 0`` and ``step(dt_s, t_s, ...)`` moves it to ``t_s + dt_s``.

@@ -39,9 +39,9 @@ import numpy as np
 from g2nav_safe.config import StackSettings
 from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput
 from g2nav_safe.sim.camera import Camera, CameraBox, CameraSpec
+from g2nav_safe.sim.crowd import Crowd
 from g2nav_safe.sim.lidar import Lidar, LidarFrame, LidarSpec
 from g2nav_safe.sim.metrics import EpisodeLog, compute_metrics
-from g2nav_safe.sim.pedestrians import Crowd
 from g2nav_safe.sim.robot import OdometryNoise, SimRobot
 from g2nav_safe.sim.scenarios import ROBOT_HEIGHT_M, Scenario
 from g2nav_safe.sim.shapes import DynamicShapes

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from g2nav_safe.errors import ConfigError, G2NavError
-from g2nav_safe.sim.pedestrians import AgentSpec, BagSpec
+from g2nav_safe.sim.crowd import AgentSpec, BagSpec
 from g2nav_safe.sim.world import Post, Region, Segment, World
 from g2nav_safe.types import Frame, Pose2D
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from g2nav_safe.bench import bench_lidar, bench_scene
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_odom_frame
 from g2nav_safe.sim.lidar import (
@@ -16,8 +17,6 @@ from g2nav_safe.sim.lidar import (
     HIT_STATIC,
     Lidar,
     LidarSpec,
-    bench_lidar,
-    bench_scene,
     cast_rays,
 )
 from g2nav_safe.sim.shapes import DynamicShapes

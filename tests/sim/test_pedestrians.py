@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from g2nav_safe.bench import bench_crowd
 from g2nav_safe.config import ConfigError
 from g2nav_safe.errors import InputError
-from g2nav_safe.sim.pedestrians import AgentSpec, BagSpec, Crowd, SocialForceParams, bench_crowd
+from g2nav_safe.sim.crowd import AgentSpec, BagSpec, Crowd, SocialForceParams
 from g2nav_safe.sim.shapes import DynamicShapes
 
 DT_S = 0.1

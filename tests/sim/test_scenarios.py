@@ -9,8 +9,8 @@ import pytest
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import ConfigError, G2NavError
+from g2nav_safe.sim.crowd import Crowd
 from g2nav_safe.sim.lidar import Lidar, LidarSpec
-from g2nav_safe.sim.pedestrians import Crowd
 from g2nav_safe.sim.runner import RunOptions, Simulation
 from g2nav_safe.sim.scenarios import (
     SCENARIOS,

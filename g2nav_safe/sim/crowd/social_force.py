@@ -1,4 +1,4 @@
-"""Social-force crowd: simulated pedestrians that walk waypoints and avoid each other, walls and the robot.
+"""The social-force crowd: simulated pedestrians that walk waypoints and avoid each other, walls and the robot.
 
 Each agent ``a`` (position ``x_a`` [m], velocity ``v_a`` [m/s], radius ``r_a`` [m],
 heading ``h_a``, the unit vector of ``v_a``) obeys the social-force model of
@@ -48,31 +48,27 @@ crossed even under crowd pressure. The static geometry is queried once per
 :meth:`Crowd.step` call (nearest point and normal); the sub-steps use the wall's
 tangent plane through that point.
 
-Scripted agents move exactly along their polyline at their desired speed and feel
-no force; they still repel the others. An agent waits, visible, at its start until
-its ``start_time_s``; after its final waypoint a non-looping agent is removed
-(inactive). The random generator is used only for a small start jitter of the
+Scripted agents (:mod:`g2nav_safe.sim.crowd.scripted`) move exactly along their
+polyline at their desired speed and feel no force; they still repel the others. An
+agent waits, visible, at its start until its ``start_time_s``; after its final
+waypoint a non-looping agent is removed (inactive). The random generator is used only for a small start jitter of the
 force-driven agents, so a run is a deterministic function of the specs and the seed.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
-import statistics
-import time
-import typing
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.config import _num, _Validated
-from g2nav_safe.errors import ConfigError, InputError
+from g2nav_safe.errors import InputError
 from g2nav_safe.sim.checks import check_number, finite_pair
+from g2nav_safe.sim.crowd.scripted import ScriptedPaths
+from g2nav_safe.sim.crowd.specs import AgentSpec, SocialForceParams, WallGeometry
 from g2nav_safe.sim.shapes import DynamicShapes, FloatArray
 
 logger = logging.getLogger(__name__)
@@ -80,259 +76,12 @@ logger = logging.getLogger(__name__)
 #: source columns of the robot in the pair matrices: now, and ``robot_lookahead_s`` ahead
 _ROBOT_COLUMNS = 2
 
-__all__ = ["AgentSpec", "BagSpec", "Crowd", "SocialForceParams", "WallGeometry", "bench_crowd"]
+__all__ = ["ROBOT_AT_REST_MPS", "Crowd"]
 
 
 #: a robot slower than this [m/s] is at rest: people stop at its body instead of walking through
 #: it (the metrics' at-fault speed: contact with a robot at rest is never its fault)
 ROBOT_AT_REST_MPS = 0.05
-
-
-class WallGeometry(Protocol):
-    """Static geometry the crowd avoids (implemented by :class:`g2nav_safe.sim.world.World`)."""
-
-    def nearest_point(self, xy: FloatArray, z_band: tuple[float, float]) -> tuple[FloatArray, FloatArray]:
-        """Nearest point on static geometry within ``z_band`` [m] for each of ``xy`` ``(N, 2)`` [m].
-
-        Returns:
-            ``(N, 2)`` nearest points [m] and ``(N,)`` distances [m] (``inf`` where there is none).
-        """
-        ...
-
-
-@dataclass(frozen=True)
-class BagSpec:
-    """A bag carried at the agent's side; it swings while the carrier walks.
-
-    The bag centre sits ``offset_m`` to the carrier's ``side``. With walking
-    fraction ``q = min(1, |v| / v0)`` and phase ``phi = 2 pi swing_hz t + phi0``
-    it moves ``q * swing_amplitude_m * sin(phi)`` forward/back along the heading
-    and ``q * swing_amplitude_m * sin(phi)**2 / 2`` further out sideways (a
-    pendulum's bob rises outward at both ends of its swing).
-
-    Attributes:
-        side: ``"left"`` or ``"right"`` of the walking direction.
-        offset_m: lateral distance of the bag centre from the carrier's centre [m].
-        radius_m: bag radius [m].
-        z_m: height band ``(z_min, z_max)`` of the bag above the ground [m].
-        swing_amplitude_m: forward/back swing amplitude at full walking speed [m].
-        swing_hz: swing frequency [Hz].
-    """
-
-    side: str = "right"
-    offset_m: float = 0.38
-    radius_m: float = 0.15
-    z_m: tuple[float, float] = (0.25, 0.75)
-    swing_amplitude_m: float = 0.2
-    swing_hz: float = 0.9
-
-    def __post_init__(self) -> None:
-        if self.side not in ("left", "right"):
-            raise InputError("bag.side", "'left' or 'right'", repr(self.side))
-        check_number(self.offset_m, "bag.offset_m", 0.0, 3.0)
-        check_number(self.radius_m, "bag.radius_m", 0.0, 2.0, lo_open=True)
-        z = finite_pair(self.z_m, "bag.z_m")
-        if not 0.0 <= z[0] < z[1]:
-            raise InputError("bag.z_m", "0 <= z_min < z_max", repr(self.z_m))
-        object.__setattr__(self, "z_m", z)
-        check_number(self.swing_amplitude_m, "bag.swing_amplitude_m", 0.0, 2.0)
-        check_number(self.swing_hz, "bag.swing_hz", 0.0, 10.0)
-
-
-@dataclass(frozen=True)
-class AgentSpec:
-    """One simulated pedestrian (odom frame).
-
-    Attributes:
-        start: start position ``(x, y)`` [m].
-        waypoints: goals ``(x, y)`` [m] visited in order; the last one is the destination.
-        desired_speed_mps: free walking speed ``v0`` [m/s].
-        radius_m: body radius [m].
-        height_m: body height [m] (the person's shape spans ``(0, height_m)``).
-        reactive_to_robot: the agent feels the robot's repulsion.
-        group: agents with the same group id stay together (cohesion force).
-        scripted: the agent follows its polyline at exactly ``desired_speed_mps`` and feels
-            no force (a person stepping out from behind a corner, a runner).
-        start_time_s: the agent stands still at ``start`` until this time [s].
-        loop: after the last waypoint walk the list again (needs at least two waypoints).
-        bag: a bag carried at the agent's side, or ``None``.
-        label: semantic label of the person's shape.
-        pauses: scripted agents only: ``(waypoint index, seconds)`` pairs; the agent stands
-            still that long on reaching that waypoint (a person who steps into the path and stops).
-    """
-
-    start: tuple[float, float]
-    waypoints: tuple[tuple[float, float], ...]
-    desired_speed_mps: float = 1.3
-    radius_m: float = 0.25
-    height_m: float = 1.75
-    reactive_to_robot: bool = True
-    group: int | None = None
-    scripted: bool = False
-    start_time_s: float = 0.0
-    loop: bool = False
-    bag: BagSpec | None = None
-    label: str = "person"
-    pauses: tuple[tuple[int, float], ...] = ()
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "start", finite_pair(self.start, "agent.start"))
-        try:
-            wps = tuple(self.waypoints)
-        except TypeError:
-            raise InputError("agent.waypoints", "a sequence of (x, y) pairs", repr(self.waypoints)) from None
-        if not wps:
-            raise InputError("agent.waypoints", "at least one waypoint", "got none")
-        object.__setattr__(self, "waypoints",
-                           tuple(finite_pair(w, f"agent.waypoints[{i}]") for i, w in enumerate(wps)))
-        check_number(self.desired_speed_mps, "agent.desired_speed_mps", 0.0, 10.0, lo_open=True)
-        check_number(self.radius_m, "agent.radius_m", 0.0, 2.0, lo_open=True)
-        check_number(self.height_m, "agent.height_m", 0.0, 3.0, lo_open=True)
-        check_number(self.start_time_s, "agent.start_time_s", 0.0, 1e9)
-        if self.group is not None and (isinstance(self.group, bool) or not isinstance(self.group, int)):
-            raise InputError("agent.group", "an integer or None", repr(self.group))
-        if self.loop and len(self.waypoints) < 2:
-            raise InputError("agent.waypoints", "at least two waypoints for a looping agent",
-                             f"got {len(self.waypoints)}")
-        if self.bag is not None and not isinstance(self.bag, BagSpec):
-            raise InputError("agent.bag", "a BagSpec or None", type(self.bag).__name__)
-        pauses = []
-        for i, pause in enumerate(self.pauses):
-            try:
-                idx, dur = pause
-            except (TypeError, ValueError):
-                raise InputError(f"agent.pauses[{i}]", "a (waypoint index, seconds) pair", repr(pause)) from None
-            # not at the destination: an agent leaves the scene on arriving there
-            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < len(self.waypoints) - 1:
-                raise InputError(f"agent.pauses[{i}]",
-                                 f"a waypoint index in [0, {len(self.waypoints) - 2}] (not the destination)",
-                                 repr(idx))
-            pauses.append((idx, check_number(dur, f"agent.pauses[{i}]", 0.0, 1e6)))
-        if pauses and (not self.scripted or self.loop):
-            raise InputError("agent.pauses", "pauses only on a scripted agent that does not loop",
-                             repr(self.pauses))
-        object.__setattr__(self, "pauses", tuple(sorted(pauses)))
-
-
-@dataclass(frozen=True)
-class SocialForceParams(_Validated):
-    """Parameters of the social-force model (see the module docstring for the equations).
-
-    Forces are per unit mass [m/s²]; stiffnesses are per unit mass [1/s²].
-    """
-
-    _section: typing.ClassVar[str] = "social_force"
-    relaxation_time_s: float = _num(0.5, 0.05, 5.0, doc="tau: time to relax to the desired velocity (HM95)")
-    agent_strength_mps2: float = _num(3.0, 0.0, 100.0, doc="A: agent-agent repulsion at contact")
-    agent_range_m: float = _num(0.3, 0.01, 5.0, doc="B: decay length of the agent-agent repulsion")
-    anisotropy: float = _num(0.35, 0.0, 1.0, doc="lambda: weight of interactions from behind (1 = isotropic)")
-    evasion_strength: float = _num(0.8, 0.0, 5.0,
-                                   doc="s: sideways evasion as a share of the repulsion strength")
-    evasion_range_m: float = _num(1.0, 0.01, 5.0, doc="B_E: decay length of the evasion (longer than B)")
-    evasion_bias: float = _num(0.15, 0.01, 1.0,
-                               doc="beta: n.t offset making a dead-ahead meeting a pass on the right")
-    contact_stiffness_per_s2: float = _num(
-        80.0, 0.0, 300.0, doc="k: body contact force per metre of overlap (explicitly integrated: "
-                              "keep sqrt(k) * max_substep_s < 2)")
-    wall_strength_mps2: float = _num(6.0, 0.0, 100.0, doc="A_W: wall repulsion at contact")
-    wall_range_m: float = _num(0.12, 0.01, 5.0, doc="B_W: decay length of the wall repulsion")
-    wall_z_min_m: float = _num(0.1, -1.0, 3.0, doc="lowest height of static geometry that blocks walking")
-    wall_z_max_m: float = _num(1.8, 0.0, 5.0, doc="highest height of static geometry that blocks walking")
-    robot_strength_mps2: float = _num(4.0, 0.0, 100.0, doc="A_R: robot repulsion at contact")
-    robot_range_m: float = _num(0.5, 0.01, 5.0, doc="B_R: decay length of the robot repulsion")
-    robot_lookahead_s: float = _num(
-        1.0, 0.0, 5.0, doc="the robot repels from where it is and from where it will be after this long "
-                           "at its present velocity, each with A_R / 2")
-    group_stiffness_per_s2: float = _num(1.5, 0.0, 50.0, doc="K_g: pull towards the group centroid")
-    group_radius_m: float = _num(0.6, 0.0, 10.0, doc="rho_g: no pull within this distance of the centroid")
-    wall_requery_margin_m: float = _num(
-        0.6, 0.0, 10.0, doc="agents farther than this beyond their radius from every wall are not re-queried "
-                            "until they could be nearer (walls exert < A_W exp(-margin / B_W) there)")
-    max_speed_factor: float = _num(1.3, 1.0, 3.0, doc="f_max: speed cap as a multiple of v0")
-    waypoint_tolerance_m: float = _num(0.4, 0.01, 5.0, doc="a waypoint counts as reached within this")
-    max_substep_s: float = _num(0.05, 0.001, 0.2, doc="longest integration sub-step")
-    start_noise_m: float = _num(0.02, 0.0, 1.0, doc="std of the start jitter drawn from the rng (if given)")
-
-    def _check(self) -> None:
-        if self.wall_z_max_m <= self.wall_z_min_m:
-            raise ConfigError("social_force.wall_z_max_m", self.wall_z_max_m,
-                              f"a number greater than social_force.wall_z_min_m ({self.wall_z_min_m})")
-        if math.sqrt(self.contact_stiffness_per_s2) * self.max_substep_s >= 2.0:
-            raise ConfigError("social_force.contact_stiffness_per_s2", self.contact_stiffness_per_s2,
-                              f"a number below (2 / max_substep_s)^2 = {(2.0 / self.max_substep_s) ** 2:.1f}")
-
-
-class _ScriptedPaths:
-    """Polylines of the scripted agents, evaluated for all of them at once by arc length."""
-
-    def __init__(self, specs: Sequence[AgentSpec]) -> None:
-        polylines = []
-        first_len = []
-        for s in specs:
-            pts = [s.start, *s.waypoints]
-            if s.loop:
-                pts += list(s.waypoints)  # a second pass holds the cycle wp[-1] -> wp[0] -> ... -> wp[-1]
-            p = np.asarray(pts, dtype=np.float64)
-            cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-            polylines.append((p, cum))
-            first_len.append(cum[len(s.waypoints)])
-        n_vertices = max(len(p) for p, _ in polylines)
-        n = len(specs)
-        self.vertices = np.zeros((n, n_vertices, 2))
-        self.cum_m = np.zeros((n, n_vertices))
-        for i, (p, cum) in enumerate(polylines):
-            self.vertices[i, : len(p)] = p
-            self.vertices[i, len(p):] = p[-1]
-            self.cum_m[i, : len(p)] = cum
-            self.cum_m[i, len(p):] = cum[-1]
-        self.total_m = self.cum_m[:, -1].copy()
-        self.first_m = np.asarray(first_len, dtype=np.float64)
-        self.cycle_m = self.total_m - self.first_m
-        self.loop = np.array([s.loop for s in specs], dtype=bool)
-        self.speed_mps = np.array([s.desired_speed_mps for s in specs], dtype=np.float64)
-        self.start_time_s = np.array([s.start_time_s for s in specs], dtype=np.float64)
-        # pauses: arc length where each begins and its length, padded with zero-length pauses
-        n_p = max((len(s.pauses) for s in specs), default=0)
-        self.pause_at_m = np.zeros((n, n_p))
-        self.pause_s = np.zeros((n, n_p))
-        for i, s in enumerate(specs):
-            for k, (idx, dur) in enumerate(s.pauses):
-                self.pause_at_m[i, k] = polylines[i][1][idx + 1]
-                self.pause_s[i, k] = dur
-
-    def _walking_time(self, elapsed_s: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Elapsed time minus the time spent standing at pauses so far [s], and who stands now."""
-        if not self.pause_s.size:
-            return elapsed_s, np.zeros(len(elapsed_s), dtype=bool)
-        # pause k starts once the agent has walked to it and stood through the earlier ones
-        reach = self.pause_at_m / self.speed_mps[:, None] + np.cumsum(self.pause_s, axis=1) - self.pause_s
-        e = elapsed_s[:, None]
-        stood = np.clip(e - reach, 0.0, self.pause_s).sum(axis=1)
-        standing = ((e >= reach) & (e < reach + self.pause_s)).any(axis=1)
-        return elapsed_s - stood, standing
-
-    def evaluate(self, t_s: float) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """Positions [m], velocities [m/s] and "arrived" flags at time ``t_s`` [s]."""
-        elapsed = np.maximum(t_s - self.start_time_s, 0.0)
-        walking, standing = self._walking_time(elapsed)
-        moving = (t_s >= self.start_time_s) & ~standing
-        s = self.speed_mps * walking
-        arrived = ~self.loop & (s >= self.total_m)
-        wrap = self.loop & (s > self.first_m) & (self.cycle_m > 0.0)
-        cycle = np.where(self.cycle_m > 0.0, self.cycle_m, 1.0)
-        s = np.where(wrap, self.first_m + np.mod(s - self.first_m, cycle), np.minimum(s, self.total_m))
-        n_vertices = self.cum_m.shape[1]
-        j = np.clip((self.cum_m <= s[:, None]).sum(axis=1) - 1, 0, n_vertices - 2)
-        rows = np.arange(len(s))
-        a, b = self.vertices[rows, j], self.vertices[rows, j + 1]
-        seg = b - a
-        seg_len = self.cum_m[rows, j + 1] - self.cum_m[rows, j]
-        safe = np.where(seg_len > 0.0, seg_len, 1.0)
-        frac = np.where(seg_len > 0.0, (s - self.cum_m[rows, j]) / safe, 0.0)
-        xy = a + frac[:, None] * seg
-        direction = np.where((seg_len > 0.0)[:, None], seg / safe[:, None], 0.0)
-        vel = direction * (self.speed_mps * (moving & ~arrived))[:, None]
-        return xy, vel, arrived
 
 
 class Crowd:
@@ -408,7 +157,7 @@ class Crowd:
                                  np.array([1.0, 0.0]))
 
         self._scripted_idx = np.flatnonzero(self._scripted)
-        self._paths = (_ScriptedPaths([specs[i] for i in self._scripted_idx]) if self._scripted_idx.size
+        self._paths = (ScriptedPaths([specs[i] for i in self._scripted_idx]) if self._scripted_idx.size
                        else None)
 
         if rng is not None and p.start_noise_m > 0.0:
@@ -845,115 +594,3 @@ class Crowd:
             velocity_xy=v + fwd_rate[:, None] * heading + out_rate[:, None] * side,
             kind=("bag",) * b.size, label=("bag",) * b.size, owner=b.astype(np.int64))
         return DynamicShapes.concat([persons, bags])
-
-
-# ------------------------------------------------------------------ benchmark
-class _BenchWalls:
-    """Stand-in static geometry for :func:`bench_crowd`: nearest point over a set of segments.
-
-    Kept here so the crowd's figure does not depend on how ``sim.world`` answers
-    the same query.
-    """
-
-    def __init__(self, segments: FloatArray) -> None:
-        self.ax, self.ay = segments[:, 0, 0].copy(), segments[:, 0, 1].copy()
-        self.abx = segments[:, 1, 0] - segments[:, 0, 0]
-        self.aby = segments[:, 1, 1] - segments[:, 0, 1]
-        self.inv_ab2 = 1.0 / np.maximum(self.abx ** 2 + self.aby ** 2, 1e-12)
-
-    def nearest_point(self, xy: FloatArray,
-                      z_band: tuple[float, float] = (0.0, 2.0)) -> tuple[FloatArray, FloatArray]:
-        rx = np.subtract.outer(xy[:, 0], self.ax)
-        ry = np.subtract.outer(xy[:, 1], self.ay)
-        u = np.clip((rx * self.abx + ry * self.aby) * self.inv_ab2, 0.0, 1.0)
-        qx = rx - u * self.abx  # from the nearest point on each segment to the query point
-        qy = ry - u * self.aby
-        d2 = qx * qx + qy * qy
-        j = d2.argmin(axis=1)
-        rows = np.arange(xy.shape[0])
-        nearest = xy - np.column_stack([qx[rows, j], qy[rows, j]])
-        return nearest, np.sqrt(d2[rows, j])
-
-
-def _bench_segments(n_segments: int, half_size_m: float) -> FloatArray:
-    """A square room split into ``n_segments - 4*k`` wall pieces plus square pillars."""
-    n_pillars = max(0, (n_segments - 8) // 4)
-    n_wall = n_segments - 4 * n_pillars
-    per_side = max(1, n_wall // 4)
-    h = half_size_m
-    corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
-    segs = []
-    for c0, c1 in itertools.pairwise(corners):
-        ts = np.linspace(0.0, 1.0, per_side + 1)
-        pts = c0 + ts[:, None] * (c1 - c0)
-        segs += [(pts[i], pts[i + 1]) for i in range(per_side)]
-    rng = np.random.default_rng(1)
-    for cx, cy in rng.uniform(-0.7 * h, 0.7 * h, size=(n_pillars, 2)):
-        sq = np.array([[cx - .2, cy - .2], [cx + .2, cy - .2], [cx + .2, cy + .2], [cx - .2, cy + .2],
-                       [cx - .2, cy - .2]])
-        segs += [(sq[i], sq[i + 1]) for i in range(4)]
-    return np.array(segs[:n_segments], dtype=np.float64)
-
-
-def bench_crowd(runs: int = 200, n_agents: int = 50, n_wall_segments: int = 60, dt_s: float = 0.1,
-                world: WallGeometry | None = None) -> dict[str, Any]:
-    """Time :meth:`Crowd.step` for a crowd crossing a walled room.
-
-    Args:
-        runs: timed calls (after 20 warm-up calls).
-        n_agents: agents, half of them carrying bags, in two crossing flows and groups of three.
-        n_wall_segments: segments of the stand-in geometry used when ``world`` is ``None``.
-        dt_s: step length [s] (0.1 s = the 10 Hz control rate, i.e. two sub-steps).
-        world: geometry to time against instead of the stand-in.
-
-    Returns:
-        ``median_ms``, ``p90_ms`` and ``max_ms`` per call, ``wall_query_median_ms``, ``runs``,
-        ``n_agents``, ``n_wall_segments``, ``dt_s``, ``substeps``, ``target_ms`` (0.3) and ``ok``.
-    """
-    half = 10.0
-    geometry: Any = world if world is not None else _BenchWalls(_bench_segments(n_wall_segments, half))
-    specs = []
-    for i in range(n_agents):
-        lane = -7.0 + 14.0 * (i % 25) / 25.0
-        if i % 2 == 0:
-            start, goal = (-8.0, lane), (8.0, lane)
-        else:
-            start, goal = (lane, 8.0), (lane, -8.0)
-        specs.append(AgentSpec(start=start, waypoints=(goal, start), loop=True,
-                               desired_speed_mps=1.0 + 0.02 * (i % 20),
-                               group=i // 3 if i % 5 == 0 else None,
-                               bag=BagSpec() if i % 2 else None))
-    crowd = Crowd(specs, world=geometry, rng=np.random.default_rng(0))
-    t = 0.0
-    robot = np.array([0.0, 0.0])
-    robot_v = np.array([0.5, 0.0])
-    times = []
-    for k in range(20 + runs):
-        t0 = time.perf_counter()
-        crowd.step(dt_s, t, robot, robot_v, 0.35)
-        elapsed = time.perf_counter() - t0
-        if k >= 20:
-            times.append(elapsed)
-        t += dt_s
-    query = []
-    xy = crowd.positions
-    for _ in range(max(20, runs // 4)):
-        t0 = time.perf_counter()
-        geometry.nearest_point(xy, z_band=(0.1, 1.8))
-        query.append(time.perf_counter() - t0)
-    times_ms = sorted(1e3 * s for s in times)
-    median_ms = statistics.median(times_ms)
-    p = crowd.params
-    return {
-        "median_ms": median_ms,
-        "p90_ms": times_ms[min(len(times_ms) - 1, int(0.9 * len(times_ms)))],
-        "max_ms": times_ms[-1],
-        "wall_query_median_ms": 1e3 * statistics.median(query),
-        "runs": runs,
-        "n_agents": n_agents,
-        "n_wall_segments": n_wall_segments if world is None else None,
-        "dt_s": dt_s,
-        "substeps": max(1, math.ceil(dt_s / p.max_substep_s - 1e-9)),
-        "target_ms": 0.3,
-        "ok": median_ms <= 0.3,
-    }
