@@ -20,8 +20,8 @@ from g2nav_safe.costmap.goal import (
     goal_norm_m,
 )
 from g2nav_safe.errors import ConfigError
-from g2nav_safe.scenes import get_scene
 from g2nav_safe.types import CostmapGrid, Pose2D
+from tests.world_scenes import SCENES
 
 STACK = StackSettings()
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
@@ -43,8 +43,8 @@ def box_points(cx: float, cy: float, half: float) -> np.ndarray:
 
 
 def scene_grid(name: str, pose: Pose2D = ORIGIN):
-    scene = get_scene(name)
-    pts, objects, _ = scene.observe(pose, 0.0)
+    scene = SCENES[name]
+    pts, objects = scene.observe(pose)
     goal = scene.goal_in_robot_frame(pose)
     return build_at(goal, pts, objects), goal
 
@@ -152,7 +152,7 @@ def test_a_wall_across_the_whole_map_is_passed_outside_the_map():
 
 
 def test_a_goal_inside_an_obstacle_still_draws_the_robot_to_it():
-    pts, _, _ = get_scene("wall-ahead").observe(ORIGIN, 0.0)
+    pts, _ = SCENES["wall-ahead"].observe(ORIGIN)
     grid = build_at(np.array([2.5, 0.0]), pts)
     assert grid.is_lethal(np.array([2.5, 0.0]))
     v = goal_surface(grid).value(np.array([[0.0, 0.0], [1.0, 0.0], [1.8, 0.0]]))

@@ -9,11 +9,11 @@ import pytest
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.costmap import build_costmap
-from g2nav_safe.scenes import SCENES, get_scene
 from g2nav_safe.types import CostmapGrid, Pose2D
 from planners import available_planners, make_planner
 from planners.base import PlanResult
 from planners.verify import verify_trajectory
+from tests.world_scenes import SCENES
 
 SETTINGS = StackSettings()
 COSTMAP_AWARE = ("casadi", "gradient")
@@ -21,8 +21,8 @@ START = Pose2D(0.0, 0.0, 0.0)
 
 
 def scene_costmap(name: str) -> tuple[CostmapGrid, Pose2D]:
-    scene = get_scene(name)
-    pts, objects, _ = scene.observe(START, 0.0)
+    scene = SCENES[name]
+    pts, objects = scene.observe(START)
     goal = scene.goal_in_robot_frame(START)
     cm = build_costmap(SETTINGS.costmap, SETTINGS.robot, goal, pts, objects)
     return cm, Pose2D(float(goal[0]), float(goal[1]), 0.0)
