@@ -11,7 +11,52 @@ from numpy.typing import NDArray
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import TrackedObject, TraversableMask
 
-__all__ = ["PerceptionResult", "RegisteredCloud"]
+__all__ = ["Detection", "PerceptionResult", "RegisteredCloud"]
+
+
+def _finite(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One 2D detection in an image: what a camera detector reports about one object.
+
+    Attributes:
+        box_xyxy: ``(x0, y0, x1, y1)`` [px], ``x0 <= x1``, ``y0 <= y1``.
+        label: semantic label (``"person"``, ``"bag"``, ...).
+        confidence: the detector's confidence in ``[0, 1]``.
+        depth_m: optical-axis depth the detector attaches to the box [m], ``None`` if it gives none
+            (an RGB-D or stereo detector can be wrong here: attached to the background).
+        tags: free-form attributes the detector adds (e.g. ``"child"``), for later stages.
+
+    Raises:
+        InputError: a field is not as described (the field is named).
+    """
+
+    box_xyxy: tuple[float, float, float, float]
+    label: str
+    confidence: float = 1.0
+    depth_m: float | None = None
+    tags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        box = tuple(self.box_xyxy)
+        if len(box) != 4 or not all(_finite(v) for v in box):
+            raise InputError("detection.box_xyxy", "four finite pixel coordinates (x0, y0, x1, y1)", repr(box))
+        if box[0] > box[2] or box[1] > box[3]:
+            raise InputError("detection.box_xyxy", "x0 <= x1 and y0 <= y1", repr(box))
+        if not isinstance(self.label, str):
+            raise InputError("detection.label", "a string", repr(self.label))
+        if not _finite(self.confidence) or not 0.0 <= self.confidence <= 1.0:
+            raise InputError("detection.confidence", "a number in [0, 1]", repr(self.confidence))
+        if self.depth_m is not None and (not _finite(self.depth_m) or self.depth_m < 0.0):
+            raise InputError("detection.depth_m", "None or a finite depth >= 0 [m]", repr(self.depth_m))
+        tags = tuple(self.tags)
+        if not all(isinstance(t, str) for t in tags):
+            raise InputError("detection.tags", "a tuple of strings", repr(self.tags))
+        object.__setattr__(self, "box_xyxy", tuple(float(v) for v in box))
+        object.__setattr__(self, "tags", tags)
 
 
 @dataclass(frozen=True)
@@ -67,3 +112,19 @@ class PerceptionResult:
     cloud: RegisteredCloud | None
     objects: tuple[TrackedObject, ...] = ()
     traversable: TraversableMask | None = None
+
+    @classmethod
+    def of_points(cls, points_xyz: NDArray[np.float64] | None, stamp_s: float,
+                  objects: tuple[TrackedObject, ...] = (), registered: NDArray[np.bool_] | None = None,
+                  traversable: TraversableMask | None = None) -> PerceptionResult:
+        """A result from a bare cloud (``registered`` defaults to no point registered).
+
+        For a robot without a perception stage, and for tests. ``points_xyz=None``
+        gives a result without a cloud (the guards STOP: no point cloud).
+        """
+        cloud = None
+        if points_xyz is not None:
+            pts = np.asarray(points_xyz, dtype=float)
+            reg = np.zeros(len(pts), dtype=bool) if registered is None else registered
+            cloud = RegisteredCloud(pts, reg, stamp_s)
+        return cls(stamp_s, cloud, tuple(objects), traversable)

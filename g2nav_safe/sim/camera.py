@@ -6,7 +6,8 @@ robot +x, pitched down by ``pitch_rad`` (positive = nose down, as a rotation abo
 projects to ``u = fx X / Z + cx``, ``v = fy Y / Z + cy`` [px], and ``Z`` is its depth [m].
 
 A shape (a vertical cylinder of :class:`~g2nav_safe.sim.shapes.DynamicShapes`) gives a box
-when all of these hold:
+(a :class:`CameraBox`: the :class:`~g2nav_safe.perception.types.Detection` a detector would
+report, with the ground truth behind it) when all of these hold:
 
 * its centre at mid-height is in front of the camera (depth > 0), no farther than
   ``max_range_m`` (3D distance), and the camera is not inside its footprint;
@@ -44,6 +45,7 @@ from numpy.typing import NDArray
 
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.perception.types import Detection
 from g2nav_safe.sim.checks import check_number
 from g2nav_safe.sim.lidar import HIT_NONE, cast_rays, shape_arrays
 from g2nav_safe.sim.shapes import DynamicShapes
@@ -132,21 +134,34 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class CameraBox:
-    """One detection.
+    """One simulated detection: what the camera reports, and the ground truth behind it.
 
     Attributes:
-        label: the shape's semantic label.
-        box_xyxy: ``(x0, y0, x1, y1)`` [px], clipped to the image, ``x0 <= x1``, ``y0 <= y1``.
+        detection: what a detector would report (:class:`~g2nav_safe.perception.types.Detection`):
+            the box ``(x0, y0, x1, y1)`` [px] clipped to the image, the shape's label,
+            confidence 1, and the optical-axis depth the box is attached to [m].
         shape_index: index into the :class:`DynamicShapes` observed (ground truth).
-        depth_m: optical-axis depth the box is attached to [m].
-        wrong_depth: True when ``depth_m`` is the background's, not the shape's.
+        wrong_depth: True when the detection's depth is the background's, not the shape's (ground truth).
     """
 
-    label: str
-    box_xyxy: tuple[float, float, float, float]
+    detection: Detection
     shape_index: int
-    depth_m: float
     wrong_depth: bool
+
+    @property
+    def label(self) -> str:
+        """The detection's label (the shape's semantic label)."""
+        return self.detection.label
+
+    @property
+    def box_xyxy(self) -> tuple[float, float, float, float]:
+        """The detection's box [px]."""
+        return self.detection.box_xyxy
+
+    @property
+    def depth_m(self) -> float | None:
+        """The depth the detection's box is attached to [m] (the simulated camera always gives one)."""
+        return self.detection.depth_m
 
 
 class Camera:
@@ -286,7 +301,7 @@ class Camera:
             if wrong[k]:
                 depth_m, is_wrong = self._background_depth(world, pose, cam3, box_j, float(dist_h[k] + radius[k]),
                                                            true_depth, float(offset[k])), True
-            out.append(CameraBox(label=str(shapes.label[k]), box_xyxy=box_j, shape_index=int(k), depth_m=depth_m,
+            out.append(CameraBox(Detection(box_j, str(shapes.label[k]), depth_m=depth_m), shape_index=int(k),
                                  wrong_depth=is_wrong))
         logger.debug("camera: %d of %d shapes seen", len(out), m)
         return tuple(out)
