@@ -83,6 +83,7 @@ class GuardInput:
         dt_s: the control period [s] (the BRAKE ramp's step).
         perception_stamp_s: stamp of the perception result the objects and the
             registered mask come from (``None``: no perception result; not checked).
+        plan_stamp_s: stamp of the plan the command follows (``None``: no plan; not checked).
         obstacles: the cycle's shared obstacle-point preprocessing of ``points_xyz``
             (``None``: each guard derives what it needs from ``points_xyz``).
     """
@@ -101,6 +102,7 @@ class GuardInput:
     last_sent: Twist2D = Twist2D(0.0, 0.0, 0.0)
     dt_s: float = 0.1
     perception_stamp_s: float | None = None
+    plan_stamp_s: float | None = None
     obstacles: Any = None
 
 

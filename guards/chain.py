@@ -1,10 +1,21 @@
 """The guard chain: ordered stages, the most restrictive action wins.
 
-Each stage sees the speed limit and the command as limited by the stages
-before it. The chain's result is the most restrictive action (by
+The chain judges the candidate command the stack is about to send, and what
+it lets through is what is sent. Each stage sees the speed limit and the
+command as limited by the stages before it:
+
+- PASS: the command goes on unchanged; LIMIT: it is scaled down to the limit
+  (:func:`limit_command`, or the stage's own filtered command);
+- BRAKE: it becomes one step of the ramp to rest from the command sent last
+  cycle (``GuardInput.last_sent``) at the braking deceleration the chain was
+  built with (:func:`~planners.pure_pursuit.brake_ramp`), never faster than the
+  command it replaces; later stages (the CBF-QP filter, last) still judge it;
+- STOP: zero at once, and it stays zero.
+
+The chain's result is the most restrictive action (by
 :class:`~guards.base.Action` order; the first stage to reach it decides, and
-among LIMITs the lowest limit), the lowest speed limit, the command limited to
-it (zero for BRAKE/STOP), every stage's result, the stages' cost injections and
+among LIMITs the lowest limit), the lowest speed limit, the command that comes
+out of the last stage, every stage's result, the stages' cost injections and
 the audit records of the cycle.
 
 Audit records (as Nav2's collision monitor logs state): one per non-PASS stage
@@ -31,6 +42,7 @@ from g2nav_safe.errors import InputError
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Trajectory, Twist2D
 from guards.audit import make_record
 from guards.base import Action, Guard, GuardInput, GuardResult, Reason
+from planners.pure_pursuit import brake_ramp
 
 logger = logging.getLogger(__name__)
 
@@ -130,12 +142,18 @@ class GuardChain:
     Args:
         stages: the guards, in order. An empty chain passes everything (for
             ablations); the stack builds its chain from ``settings.guards.stages``.
+        brake_decel_mps2: deceleration of a BRAKE's ramp [m/s^2] (the robot's
+            ``max_decel_mps2``); ``inf`` makes a BRAKE zero at once.
 
     Raises:
-        InputError: a stage lacks ``name`` or ``apply``.
+        InputError: a stage lacks ``name`` or ``apply``, or the deceleration is not > 0.
     """
 
-    def __init__(self, stages: Sequence[Guard]) -> None:
+    def __init__(self, stages: Sequence[Guard], brake_decel_mps2: float = math.inf) -> None:
+        if not isinstance(brake_decel_mps2, (int, float)) or not brake_decel_mps2 > 0.0:
+            raise InputError("brake_decel_mps2", "a deceleration > 0 [m/s^2] (inf: stop at once)",
+                             repr(brake_decel_mps2))
+        self.brake_decel_mps2 = float(brake_decel_mps2)
         for i, stage in enumerate(stages):
             named = isinstance(getattr(stage, "name", None), str)
             if not named or not callable(getattr(stage, "apply", None)):
@@ -177,6 +195,8 @@ class GuardChain:
         trajectory = inp.trajectory
         results: list[GuardResult] = []
         records: list[dict[str, Any]] = []
+        stopped = False
+        braking: Twist2D | None = None
         for i, stage in enumerate(self.stages):
             stage_inp = dataclasses.replace(inp, speed_limit_mps=limit, command=command,
                                             trajectory=trajectory)
@@ -190,11 +210,17 @@ class GuardChain:
                 logger.exception("guard %s raised", stage.name)
                 res = _error_result(stage.name, stage_inp, type(exc).__name__, str(exc))
             results.append(res)
-            limit = min(limit, float(res.speed_limit_mps))
-            if res.action >= Action.BRAKE:
+            if res.action == Action.STOP or stopped:
+                stopped = True
                 limit = 0.0
                 command = ZERO_TWIST
+            elif res.action == Action.BRAKE:
+                if braking is None:
+                    braking = self._brake(inp, stage_inp.command)
+                command = braking if braking.speed <= stage_inp.command.speed else stage_inp.command
+                limit = min(limit, command.speed)
             else:
+                limit = min(limit, float(res.speed_limit_mps))
                 command = limit_command(res.command, limit)
             if isinstance(res.trajectory, Trajectory):
                 trajectory = res.trajectory
@@ -209,7 +235,7 @@ class GuardChain:
                                            stage_inp.command, command, res.evidence, changed))
         deciding = self._deciding(results)
         action = deciding.action if deciding is not None else Action.PASS
-        if action >= Action.BRAKE:
+        if action == Action.STOP:
             command = ZERO_TWIST
             limit = 0.0
         return ChainResult(
@@ -223,6 +249,16 @@ class GuardChain:
             injections=tuple(r.injection for r in results if r.injection is not None),
             records=tuple(records),
         )
+
+    def _brake(self, inp: GuardInput, command: Twist2D) -> Twist2D:
+        """A BRAKE's command: the ramp to rest from the last sent command (zero for bad input)."""
+        last, dt = inp.last_sent, inp.dt_s
+        if not isinstance(last, Twist2D) or not isinstance(dt, (int, float)):
+            return ZERO_TWIST
+        ramp = brake_ramp(last, float(dt), self.brake_decel_mps2)
+        if isinstance(command, Twist2D) and command.is_finite() and command.speed < ramp.speed:
+            ramp = limit_command(ramp, command.speed)
+        return ramp
 
     @staticmethod
     def _deciding(results: Sequence[GuardResult]) -> GuardResult | None:

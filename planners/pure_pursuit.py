@@ -1,8 +1,10 @@
 """Regulated Pure Pursuit: follow a robot-frame trajectory with regulated speed.
 
 The geometry and every speed regulation are pure functions, testable on their
-own; :class:`PurePursuit` only adds the memory of the last command needed for
-the acceleration ramp.
+own. The control stack calls :meth:`PurePursuit.target` (pure) and ramps the
+result from the command it sent last (:func:`candidate_command`, pure);
+:meth:`PurePursuit.compute` is the same with the memory of the last command
+kept inside, for using the follower on its own.
 
 Pure pursuit (Coulter 1992) steers a unicycle along the circular arc through
 the robot and a lookahead point ``(x, y)`` on the path, at distance ``L`` from
@@ -37,6 +39,8 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "PurePursuit",
     "PursuitMode",
+    "brake_ramp",
+    "candidate_command",
     "clamp_twist",
     "cost_speed_limit",
     "curvature_speed_limit",
@@ -381,6 +385,35 @@ def clamp_twist(t: Twist2D, robot: RobotSettings, speed_limit_mps: float) -> Twi
     return Twist2D(float(v), float(omega), float(vy))
 
 
+def candidate_command(last_sent: Twist2D, target: Twist2D, dt_s: float, robot: RobotSettings) -> Twist2D:
+    """The command to propose this cycle: ``target`` reached from ``last_sent`` within the ramp.
+
+    :func:`rate_limit` from the command the stack sent last cycle, then
+    :func:`clamp_twist` to the robot's limits. Pure; any non-finite input gives
+    the zero twist.
+    """
+    return clamp_twist(rate_limit(last_sent, target, dt_s, robot), robot, math.inf)
+
+
+def brake_ramp(last_sent: Twist2D, dt_s: float, decel_mps2: float) -> Twist2D:
+    """One step of braking to rest from ``last_sent`` at ``decel_mps2`` (a guard's BRAKE).
+
+    The translational speed falls by ``decel_mps2 * dt_s`` (to zero at least);
+    ``v``, ``vy`` and ``omega`` are scaled by the same factor, so the last
+    command's curvature is kept. A turn in place (speed 0) stops at once, as
+    does any non-finite input. ``decel_mps2 = inf`` is a STOP.
+    """
+    if not (last_sent.is_finite() and math.isfinite(dt_s)) or dt_s < 0.0 or math.isnan(decel_mps2):
+        return ZERO_TWIST
+    speed = last_sent.speed
+    if speed <= _EPS or decel_mps2 == math.inf:
+        return ZERO_TWIST
+    k = max(speed - decel_mps2 * dt_s, 0.0) / speed
+    if k <= 0.0:
+        return ZERO_TWIST
+    return Twist2D(last_sent.v * k, last_sent.omega * k, last_sent.vy * k)
+
+
 # --------------------------------------------------------------------------- follower
 
 
@@ -539,31 +572,28 @@ class PurePursuit:
         self._last = out
         return out
 
-    def preview(self, trajectory: Trajectory | None, measured: Twist2D,
-                speed_limit_mps: float = math.inf, cost_ahead: float = 0.0,
-                goal_distance_m: float = math.inf) -> Twist2D:
-        """The command this cycle would aim at, without the ramp and without state.
+    def target(self, trajectory: Trajectory | None, measured: Twist2D, cost_ahead: float = 0.0,
+               goal_distance_m: float = math.inf) -> tuple[Twist2D, PursuitMode]:
+        """The command this cycle aims at, before any ramp, and the mode that produced it (pure).
 
-        This is the nominal command handed to the guards: the regulated target
-        of :meth:`compute` (steps 1-4 of the class docstring) clamped to the
-        robot's limits and ``speed_limit_mps``. It neither reads nor changes
-        the last command or the mode.
+        The regulated target of steps 1-4 of the class docstring, clamped to the
+        robot's limits. It neither reads nor changes the last command or the
+        mode: the control stack ramps it from the command it last sent
+        (:func:`candidate_command`) and hands that candidate to the guards.
 
         Args:
             trajectory: plan to follow, robot frame; ``None`` or empty: zero.
             measured: measured twist (sets the lookahead distance).
-            speed_limit_mps: speed cap [m/s].
-            cost_ahead: costmap cost near the lookahead point.
+            cost_ahead: hazard cost along the plan ahead of the robot.
             goal_distance_m: distance to the goal [m]; ``inf`` if not known.
 
         Returns:
-            The unramped command; the zero twist for any non-finite input.
+            ``(command, mode)``; the zero twist and ``INVALID`` for any non-finite input.
         """
-        if not _inputs_valid(trajectory, measured, speed_limit_mps, cost_ahead, goal_distance_m):
-            return ZERO_TWIST
-        limit = max(speed_limit_mps, 0.0)
-        target, _ = self._target(trajectory, measured, limit, cost_ahead, goal_distance_m)
-        return clamp_twist(target, self.robot, limit)
+        if not _inputs_valid(trajectory, measured, math.inf, cost_ahead, goal_distance_m):
+            return ZERO_TWIST, PursuitMode.INVALID
+        target, mode = self._target(trajectory, measured, math.inf, cost_ahead, goal_distance_m)
+        return clamp_twist(target, self.robot, math.inf), mode
 
     def _target(self, trajectory: Trajectory | None, measured: Twist2D, limit: float,
                 cost_ahead: float, goal_distance_m: float) -> tuple[Twist2D, PursuitMode]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 from g2nav_safe.config import StackSettings, from_mapping
 from g2nav_safe.errors import AuditWriteError
+from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.pipeline import ControlStack, CycleInput
 from g2nav_safe.types import Frame, Pose2D, Twist2D
 from guards.audit import MemoryAuditSink
@@ -26,9 +28,12 @@ REST = Twist2D(0.0, 0.0)
 
 
 def cycle_input(t: float, *, points=EMPTY, measured=REST, pose=ORIGIN, goal=GOAL,
-                points_age_s=0.0, odom_age_s=0.0, **kw) -> CycleInput:
+                points_age_s=0.0, odom_age_s=0.0, objects=(), registered_mask=None, traversable=None
+                ) -> CycleInput:
+    perceived = PerceptionResult.of_points(points, t - points_age_s, objects, registered_mask, traversable)
+    perceived = dataclasses.replace(perceived, stamp_s=t)  # perception itself is fresh
     return CycleInput(time_s=t, pose=pose, measured=measured, odom_stamp_s=t - odom_age_s, goal=goal,
-                      points_xyz=points, points_stamp_s=None if points is None else t - points_age_s, **kw)
+                      perception=perceived)
 
 
 def person_ahead(x: float) -> np.ndarray:
@@ -99,9 +104,9 @@ def test_failed_solve_falls_back_to_gradient_and_says_so():
 def test_no_planner_succeeds_means_stop_and_a_no_plan_record():
     sink = MemoryAuditSink()
     stack = ControlStack(audit=sink)
-    stack.planners = [_FailingPlanner()]
+    stack.planning.planners = [_FailingPlanner()]
     out = stack.step(cycle_input(0.0, measured=Twist2D(0.5, 0.0)))
-    assert out.plan is None and out.reason == "no plan"
+    assert out.plan is None and out.reason.startswith("no plan: casadi: forced failure")
     assert out.command.v < 0.5  # slowing to rest, never speeding up
     assert any(r["reason"] == Reason.NO_PLAN.value for r in sink.records)
 

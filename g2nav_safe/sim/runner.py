@@ -37,7 +37,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput
+from g2nav_safe.errors import ConfigError
+from g2nav_safe.perception.types import PerceptionResult, RegisteredCloud
+from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput, CycleOutput
 from g2nav_safe.sim.camera import Camera, CameraBox, CameraSpec
 from g2nav_safe.sim.crowd import Crowd
 from g2nav_safe.sim.lidar import Lidar, LidarFrame, LidarSpec
@@ -119,6 +121,9 @@ class RunOptions:
         progress: show a progress bar.
         robot_height_m: the robot body's height band top for contact checks [m].
         max_time_s: stop earlier than the scenario's time limit (``None``: its limit).
+        plan_rate_hz: run the planning stage at this rate (``None``: every cycle).
+        plan_latency_s: a plan reaches the follow stage this long after the data it was
+            made from [s] (simulated time; 0: at once).
     """
 
     seed: int = 0
@@ -131,6 +136,43 @@ class RunOptions:
     progress: bool = False
     robot_height_m: float = ROBOT_HEIGHT_M
     max_time_s: float | None = None
+    plan_rate_hz: float | None = None
+    plan_latency_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        rate, lat = self.plan_rate_hz, self.plan_latency_s
+        if rate is not None and (not isinstance(rate, (int, float)) or not 0.0 < rate <= 1000.0):
+            raise ConfigError("plan_rate_hz", rate, "a rate in (0, 1000] Hz, or None to plan every cycle")
+        if not isinstance(lat, (int, float)) or not 0.0 <= lat <= 60.0:
+            raise ConfigError("plan_latency_s", lat, "a delay in [0, 60] s")
+
+
+class PlanSchedule:
+    """When the planning stage runs in simulated time (deterministic).
+
+    Synchronous (``rate_hz=None``, ``latency_s=0``): plan and follow every cycle. Otherwise the
+    planning stage runs at ``rate_hz`` on the data of the cycle it starts in (every cycle when
+    ``rate_hz`` is None), and its plan reaches the follow stage ``latency_s`` later; the follow
+    stage runs every cycle on the newest plan that has arrived.
+    """
+
+    def __init__(self, rate_hz: float | None, latency_s: float) -> None:
+        self.period_s = None if rate_hz is None else 1.0 / rate_hz
+        self.latency_s = latency_s
+        self._next_s = -math.inf
+
+    @property
+    def synchronous(self) -> bool:
+        return self.period_s is None and self.latency_s == 0.0
+
+    def step(self, stack: ControlStack, inp: CycleInput) -> CycleOutput:
+        if self.synchronous:
+            return stack.step(inp)
+        if inp.time_s >= self._next_s - 1e-9:
+            stack.plan(inp, latency_s=self.latency_s)
+            period = self.period_s or 0.0
+            self._next_s = inp.time_s + period if self._next_s == -math.inf else self._next_s + period
+        return stack.follow(inp)
 
 
 def _make_crowd(sc: Scenario, rng: np.random.Generator) -> CrowdLike:
@@ -443,6 +485,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     wall0 = time.perf_counter()
     sim = Simulation(scenario, settings, options)
     stack = ControlStack(settings, audit=audit)
+    schedule = PlanSchedule(options.plan_rate_hz, options.plan_latency_s)
     dt = stack.dt_s
     limit = scenario.time_limit_s if options.max_time_s is None else min(options.max_time_s, scenario.time_limit_s)
     steps = math.ceil(limit / dt - 1e-9)
@@ -492,11 +535,11 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             trav = sim.traversable_mask(cm.size_m, cm.resolution_m)
             goal_odom = sim.robot.world_to_odom(goal_xy)
             t1 = time.perf_counter()
-            out = stack.step(CycleInput(
-                time_s=t, pose=frame.odom_pose, measured=frame.measured, odom_stamp_s=t,
-                goal=Pose2D(float(goal_odom[0]), float(goal_odom[1]), 0.0, Frame.ODOM),
-                points_xyz=frame.lidar.points_xyz, points_stamp_s=t, objects=objects,
-                registered_mask=registered, traversable=trav))
+            perceived = PerceptionResult(t, RegisteredCloud(frame.lidar.points_xyz, registered, t), objects, trav)
+            inp = CycleInput(time_s=t, pose=frame.odom_pose, measured=frame.measured, odom_stamp_s=t,
+                             goal=Pose2D(float(goal_odom[0]), float(goal_odom[1]), 0.0, Frame.ODOM),
+                             perception=perceived)
+            out = schedule.step(stack, inp)
             t2 = time.perf_counter()
             timings["perception_stand_in"] = timings.get("perception_stand_in", 0.0) + t1 - t0
             timings["stack"] = timings.get("stack", 0.0) + t2 - t1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -232,3 +233,31 @@ def test_make_chain_follows_the_configured_order():
     s = StackSettings(guards=GuardSettings(stages=("reflex", "input")))
     assert make_chain(s).names == ("reflex", "input")
     assert make_chain(StackSettings(guards=GuardSettings(stages=("input", "cbf")))).names == ("input", "cbf")
+
+
+def test_brake_ramps_from_the_last_sent_command_at_the_chain_deceleration():
+    inp = dataclasses.replace(make_input(), command=Twist2D(0.9, 0.2), last_sent=Twist2D(0.8, 0.4), dt_s=0.1)
+    res = GuardChain([Scripted("b", Action.BRAKE, Reason.HOLDING)], brake_decel_mps2=2.0).apply(inp)
+    assert res.action == Action.BRAKE
+    assert res.command.v == pytest.approx(0.6) and res.command.omega == pytest.approx(0.3)  # curvature kept
+    assert res.speed_limit_mps == pytest.approx(0.6)
+    # never faster than the command it replaces
+    slow = dataclasses.replace(inp, command=Twist2D(0.3, 0.0))
+    assert GuardChain([Scripted("b", Action.BRAKE)], brake_decel_mps2=2.0).apply(slow).command.speed \
+        == pytest.approx(0.3)
+    # the default chain (no deceleration given) brakes to zero at once
+    assert GuardChain([Scripted("b", Action.BRAKE)]).apply(inp).command == ZERO_TWIST
+
+
+def test_a_stage_after_a_brake_judges_the_ramp_and_a_stop_stays_zero():
+    inp = dataclasses.replace(make_input(), command=Twist2D(1.0, 0.0), last_sent=Twist2D(1.0, 0.0), dt_s=0.1)
+    later = Scripted("later")
+    res = GuardChain([Scripted("b", Action.BRAKE), later], brake_decel_mps2=2.5).apply(inp)
+    assert later.seen[0].command.v == pytest.approx(0.75) and res.command.v == pytest.approx(0.75)
+    res = GuardChain([Scripted("s", Action.STOP), Scripted("b", Action.BRAKE)], brake_decel_mps2=2.5).apply(inp)
+    assert res.action == Action.STOP and res.command == ZERO_TWIST
+
+
+def test_chain_refuses_a_deceleration_that_is_not_positive():
+    with pytest.raises(InputError, match="brake_decel_mps2"):
+        GuardChain([], brake_decel_mps2=0.0)

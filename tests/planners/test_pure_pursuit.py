@@ -16,6 +16,8 @@ from g2nav_safe.types import ZERO_TWIST, Trajectory, Twist2D
 from planners.pure_pursuit import (
     PurePursuit,
     PursuitMode,
+    brake_ramp,
+    candidate_command,
     clamp_twist,
     cost_speed_limit,
     curvature_speed_limit,
@@ -526,12 +528,43 @@ def test_soft_limited_output_only_ramps_down_towards_the_limit(case):
         prev_speed = out.speed
 
 
-def test_preview_gives_the_unramped_target_and_keeps_the_state():
+def test_target_gives_the_unramped_target_and_keeps_the_state():
     pp = moving_follower(0.5)
-    before = pp.last_command
-    nominal = pp.preview(straight_ahead(), Twist2D(0.5, 0.0), cost_ahead=0.0)
-    assert nominal == Twist2D(1.0, 0.0, 0.0)  # the target, not 0.5 + accel * dt
-    assert pp.last_command == before and pp.mode is PursuitMode.TRACK
-    assert pp.preview(straight_ahead(), Twist2D(0.5, 0.0), speed_limit_mps=0.2).v == pytest.approx(0.2)
-    assert pp.preview(None, Twist2D(0.5, 0.0)) == ZERO_TWIST
-    assert pp.preview(straight_ahead(), Twist2D(math.nan, 0.0)) == ZERO_TWIST
+    before, mode = pp.last_command, pp.mode
+    target, tmode = pp.target(straight_ahead(), Twist2D(0.5, 0.0), cost_ahead=0.0)
+    assert target == Twist2D(1.0, 0.0, 0.0) and tmode is PursuitMode.TRACK  # not 0.5 + accel * dt
+    assert pp.last_command == before and pp.mode is mode  # pure: no state read or written
+    assert pp.target(None, Twist2D(0.5, 0.0)) == (ZERO_TWIST, PursuitMode.IDLE)
+    assert pp.target(straight_ahead(), Twist2D(math.nan, 0.0)) == (ZERO_TWIST, PursuitMode.INVALID)
+    assert pp.target(straight_ahead(), Twist2D(0.5, 0.0), goal_distance_m=0.0)[1] is PursuitMode.GOAL
+
+
+def test_candidate_is_the_target_reached_from_the_last_sent_command_within_the_ramp():
+    robot = RobotSettings()
+    dt = 0.1
+    target = Twist2D(1.0, 0.0, 0.0)
+    c = candidate_command(Twist2D(0.5, 0.0), target, dt, robot)
+    assert c.v == pytest.approx(min(1.0, 0.5 + robot.max_accel_mps2 * dt))
+    down = candidate_command(Twist2D(1.0, 0.0), ZERO_TWIST, dt, robot)
+    assert down.v == pytest.approx(1.0 - robot.max_decel_mps2 * dt)
+    assert candidate_command(Twist2D(math.nan, 0.0), target, dt, robot) == ZERO_TWIST
+
+
+@given(v=st.floats(-1.0, 1.0), w=st.floats(-2.0, 2.0), vy=st.floats(-1.0, 1.0),
+       dt=st.floats(0.0, 0.5), decel=st.floats(0.1, 10.0))
+def test_brake_ramp_slows_by_the_deceleration_and_keeps_the_curvature(v, w, vy, dt, decel):
+    last = Twist2D(v, w, vy)
+    out = brake_ramp(last, dt, decel)
+    assert out.speed <= max(last.speed - decel * dt, 0.0) + 1e-12
+    if out.speed > 0.0:
+        k = out.speed / last.speed
+        assert out.v == pytest.approx(v * k) and out.omega == pytest.approx(w * k)
+    assert abs(out.omega) <= abs(w) + 1e-12
+    assert brake_ramp(last, dt, math.inf) == ZERO_TWIST
+
+
+def test_brake_ramp_of_bad_input_is_zero():
+    assert brake_ramp(Twist2D(math.nan, 0.0), 0.1, 2.5) == ZERO_TWIST
+    assert brake_ramp(Twist2D(1.0, 0.0), -0.1, 2.5) == ZERO_TWIST
+    assert brake_ramp(Twist2D(1.0, 0.0), 0.1, math.nan) == ZERO_TWIST
+    assert brake_ramp(Twist2D(0.0, 1.0), 0.1, 2.5) == ZERO_TWIST  # a turn in place stops at once
