@@ -25,7 +25,6 @@ The cycle (see ``docs/architecture.md``):
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol

@@ -168,3 +168,38 @@ def test_an_empty_lidar_frame_is_missing_data_and_stops():
     assert out.command == Twist2D(0.0, 0.0, 0.0)
     assert out.guard.action == Action.STOP and out.guard.reason == Reason.NO_POINTS
     assert any(r["reason"] == Reason.NO_POINTS.value for r in sink.records)
+
+
+def test_two_rates_the_follow_stage_uses_the_newest_arrived_plan_and_brakes_on_a_stale_one():
+    sink = MemoryAuditSink()
+    s = from_mapping(StackSettings, {"planner": {"name": "straight", "fallback": [], "max_plan_age_s": 0.5}})
+    stack = ControlStack(s, audit=sink)
+    # a plan made at t = 0 that arrives 0.3 s later
+    stack.plan(cycle_input(0.0), latency_s=0.3)
+    out = stack.follow(cycle_input(0.1))
+    assert out.plan is None and out.command == Twist2D(0.0, 0.0, 0.0)  # nothing has arrived yet
+    v = Twist2D(0.0, 0.0)
+    for k in range(3, 6):  # t = 0.3 .. 0.5: the plan has arrived and is young enough
+        out = stack.follow(cycle_input(0.1 * k, measured=v))
+        v = out.command
+        assert out.plan is not None and out.reason == "ok" and out.plan_age_s == pytest.approx(0.1 * k)
+    assert v.v > 0.0
+    out = stack.follow(cycle_input(0.6, measured=v))  # 0.6 s old: stale
+    assert out.guard.action == Action.BRAKE and out.guard.reason == Reason.STALE_PLAN
+    assert out.command.v == pytest.approx(max(v.v - s.robot.max_decel_mps2 * stack.dt_s, 0.0))
+    assert any(r["guard"] == "plan_age" and r["reason"] == Reason.STALE_PLAN.value for r in sink.records)
+    stack.plan(cycle_input(0.6))  # a fresh plan (no latency) releases it
+    out = stack.follow(cycle_input(0.7, measured=out.command))
+    assert out.guard.action == Action.PASS and out.plan_age_s == pytest.approx(0.1)
+
+
+def test_the_stack_sends_exactly_what_the_chain_let_through():
+    stack = ControlStack(from_mapping(StackSettings, {"planner": {"name": "straight", "fallback": []}}))
+    v = Twist2D(0.0, 0.0)
+    for k in range(20):
+        pts = np.vstack([EMPTY, person_ahead(2.5 - 0.1 * k)]) if k > 8 else EMPTY
+        out = stack.step(cycle_input(0.1 * k, points=pts, measured=v))
+        assert out.command == out.guard.command and stack.last_sent == out.command
+        # the chain judged the candidate: the target ramped from the command sent the cycle before
+        assert out.candidate.speed <= v.speed + stack.settings.robot.max_accel_mps2 * stack.dt_s + 1e-9
+        v = out.command

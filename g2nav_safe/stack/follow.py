@@ -27,14 +27,13 @@ import numpy as np
 from g2nav_safe.config import StackSettings
 from g2nav_safe.geometry import to_odom_frame, to_robot_frame
 from g2nav_safe.perception.types import PerceptionResult
+from g2nav_safe.stack.planning import Plan, move_trajectory
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Pose2D, Trajectory, Twist2D
 from guards.base import GuardInput
 from guards.chain import ChainResult, GuardChain
 from guards.plan_age import PlanAgeGuard
 from guards.registry import make_chain
 from planners.pure_pursuit import PurePursuit, PursuitMode, candidate_command, clamp_twist
-
-from g2nav_safe.stack.planning import Plan, move_trajectory
 
 __all__ = ["FollowResult", "FollowStage"]
 
