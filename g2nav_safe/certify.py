@@ -36,12 +36,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from g2nav_safe.errors import G2NavError
+from g2nav_safe.errors import ConfigError, G2NavError
 from g2nav_safe.sim.sweep import Progress, map_episodes
 
-#: the efficacy sweep's scenarios and guard sets (name -> ``--guards`` value)
+#: the efficacy sweep's scenarios and guard sets (name -> guard spec, :func:`guards.registry.guard_stages`)
 SCENARIOS = ("step-in", "swinging-bag", "protruding-pipe", "crossing")
-GUARD_SETS = {"none": "none", "reflex": "reflex", "cbf": "cbf", "reflex+cbf": "reflex,cbf"}
+GUARD_SETS = {"none": "none", "reflex": "reflex", "cbf": "cbf", "reflex+cbf": "reflex+cbf"}
 #: the property-test files, relative to the checkout's root
 PROPERTY_TESTS = ("tests/guards/test_reflex_zone_properties.py", "tests/guards/test_guard_contract.py",
                   "tests/costmap/test_bounds.py", "tests/guards/test_cbf_qp.py")
@@ -226,10 +226,10 @@ def run_proofs() -> list[Check]:
 
 def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
     scenario, guard_set, seed = job
-    from g2nav_safe.cli import guard_stages
     from g2nav_safe.config import StackSettings
     from g2nav_safe.sim.runner import RunOptions, run_episode
     from g2nav_safe.sim.scenarios import build_scenario
+    from guards.registry import guard_stages
 
     s = StackSettings()
     s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, name="straight"),
@@ -252,9 +252,8 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
     ``progress`` reports on stderr: a tqdm bar if ``bar`` (default: stderr is a terminal),
     else a plain ``certify: sweep N/M episodes`` line every tenth of the episodes.
     """
-    from g2nav_safe.cli import guard_stages
     from g2nav_safe.config import StackSettings
-    from guards.registry import GuardNotFound, make_chain
+    from guards.registry import guard_stages, make_chain
 
     cells = {(sc, g): SweepCell(sc, g, seeds) for sc in scenarios for g in GUARD_SETS}
     runnable = []
@@ -263,7 +262,7 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
         try:
             make_chain(dataclasses.replace(s, guards=dataclasses.replace(s.guards, stages=guard_stages(spec))))
             runnable.append(g)
-        except GuardNotFound as exc:
+        except ConfigError as exc:  # an unknown or unavailable guard, or a bad stage order
             for sc in scenarios:
                 cells[(sc, g)].error = str(exc)
     work = [(sc, g, seed) for sc in scenarios for g in runnable for seed in range(seeds)]

@@ -7,7 +7,7 @@ Sub-commands:
     bench     measure the speed targets; prints a table and writes JSON (``--check``: exit 1 on a miss)
     table     every scenario over many seeds -> rates and the README's scenario table
     audit     summarise an audit log, or ``--verify`` its hash chain
-    config    print the default settings as YAML
+    config    print the settings as YAML (``--check``: only validate them, names included)
 
 ``demo`` and ``scenes`` (a kinematic loop over four planner-contract scenes) were retired:
 ``run`` is the main job; naming them prints one line that says what to use instead.
@@ -144,28 +144,43 @@ def check_output_path(option: str, path: str | None, suffixes: tuple[str, ...] =
         raise ConfigError(option, path, "a writable file (it exists and is read-only)")
 
 
-def guard_stages(spec: str) -> tuple[str, ...]:
-    """``--guards`` value -> guard stages; the input-validity stage always runs first."""
-    names = [n.strip() for n in spec.split(",") if n.strip()]
-    if names == ["none"]:
-        return ("input",)
-    for n in names:
-        if n not in ("reflex", "cbf"):
-            raise ConfigError("--guards", spec, "reflex,cbf | reflex | cbf | none")
-    if not names:
-        raise ConfigError("--guards", spec, "reflex,cbf | reflex | cbf | none")
-    return ("input",) + tuple(dict.fromkeys(names))
+def _plan_timing(args: argparse.Namespace, settings: Any) -> tuple[Any, dict[str, Any]]:
+    """The run's planning rate and latency (RunOptions keywords), with --plan-max-age-s applied.
+
+    Raises:
+        ConfigError: a rate, latency or age out of range (naming the option).
+    """
+    import dataclasses
+
+    rate, latency, age = args.plan_rate_hz, args.plan_latency_s, args.plan_max_age_s
+    if rate is not None and not (math.isfinite(rate) and 0.0 < rate <= 1000.0):
+        raise ConfigError("--plan-rate-hz", rate, "a rate in (0, 1000] Hz")
+    if not (math.isfinite(latency) and 0.0 <= latency <= 60.0):
+        raise ConfigError("--plan-latency-s", latency, "a delay in [0, 60] s")
+    if age is not None:
+        try:
+            planner = dataclasses.replace(settings.planner, max_plan_age_s=age)
+        except ConfigError as exc:
+            raise ConfigError("--plan-max-age-s", age, exc.expected) from None
+        settings = dataclasses.replace(settings, planner=planner)
+    oldest = latency + (1.0 / rate if rate is not None else 0.0)
+    if oldest > settings.planner.max_plan_age_s:
+        print(f"warning: plans are up to {oldest:.2f} s old before the next one arrives, more than "
+              f"planner.max_plan_age_s ({settings.planner.max_plan_age_s:g} s): the follow stage brakes "
+              f"(stale_plan) until then; raise it with --plan-max-age-s", file=sys.stderr)
+    return settings, {"plan_rate_hz": rate, "plan_latency_s": latency}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from g2nav_safe.config import load_settings
+    from g2nav_safe.registries import validate_names
     from g2nav_safe.sim.metrics import aggregate, format_metrics_table
     from g2nav_safe.sim.runner import RunOptions, run_episode
     from g2nav_safe.sim.scenarios import build_scenario, load_scenario_file, replay_scenario
     from guards.audit import AuditLog
-    from guards.registry import make_chain
+    from guards.registry import guard_stages, make_chain
 
     # every refusal that needs no simulation comes first: a bad option costs no episode
     check_count("--seed", args.seed, 0)
@@ -175,7 +190,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     check_output_path("--json", args.json)
     check_output_path("--audit", args.audit)
     check_output_path("--render", args.render, (".png", ".gif"))
-    settings = load_settings(args.config)
+    settings = load_settings(args.config, check_names=False)  # names: after --planner/--guards
     changes = {}
     if args.planner:
         changes["planner"] = dataclasses.replace(settings.planner, name=args.planner)
@@ -183,7 +198,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         changes["guards"] = dataclasses.replace(settings.guards, stages=guard_stages(args.guards))
     if changes:
         settings = dataclasses.replace(settings, **changes)
-    make_chain(settings)  # refuse an unavailable guard before simulating anything
+    validate_names(settings)  # the registries refuse an unknown name or a bad stage order ...
+    make_chain(settings)  # ... and an unavailable guard, before anything is simulated
 
     def build(seed: int):
         if args.replay:
@@ -198,6 +214,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return build_scenario(args.scenario, seed=seed, **params)
 
     scenario = build(args.seed)
+    settings, timing = _plan_timing(args, settings)
     render = args.render or ""
     progress = sys.stderr.isatty() and not args.quiet
     header = f"planner {settings.planner.name}, guards {','.join(settings.guards.stages)}"
@@ -207,7 +224,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seeds = list(range(args.seed, args.seed + args.seeds))
         runs, wall, sim_t = [], 0.0, 0.0
         for seed in tqdm(seeds, desc=scenario.name, unit="episode", disable=not progress):
-            res = run_episode(build(seed), settings, RunOptions(seed=seed))
+            res = run_episode(build(seed), settings, RunOptions(seed=seed, **timing))
             runs.append(res.metrics)
             wall += res.wall_time_s
             sim_t += float(res.log.t_s[-1])
@@ -220,7 +237,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"metrics written to {args.json}")
         return 0
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
-                         snapshot_time_s=args.snapshot_s, progress=progress)
+                         snapshot_time_s=args.snapshot_s, progress=progress, **timing)
     audit = AuditLog(args.audit) if args.audit else None
     try:
         res = run_episode(scenario, settings, options, audit=audit)
@@ -372,7 +389,11 @@ def _cmd_config(args: argparse.Namespace) -> int:
 
     from g2nav_safe.config import load_settings, to_mapping
 
-    print(yaml.safe_dump(to_mapping(load_settings(args.config)), sort_keys=False), end="")
+    settings = load_settings(args.config)  # structure, ranges, and the names (asked of the registries)
+    if args.check:
+        print(f"settings OK: {args.config or 'the embedded defaults'}")
+        return 0
+    print(yaml.safe_dump(to_mapping(settings), sort_keys=False), end="")
     return 0
 
 
@@ -405,6 +426,13 @@ def package_version() -> str:
         return __version__
 
 
+def _planner_names() -> list[str]:
+    """The planner registry's names (``--planner`` choices)."""
+    from planners import known_planners
+
+    return known_planners()
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="g2nav-safe", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=HelpFormatter)
@@ -428,9 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scenario YAML file instead of a named one (default: none, use --scenario)")
     r.add_argument("--replay", metavar="SCENE",
                    help="replayed ETH/UCY crowd (e.g. ucy_zara01) instead of a scenario (default: none)")
-    r.add_argument("--planner", choices=["casadi", "gradient", "straight"],
+    r.add_argument("--planner", choices=_planner_names(),
                    help="planner (default: the settings' planner.name, casadi)")
-    r.add_argument("--guards", help="reflex,cbf | reflex | cbf | none; the input check always runs "
+    r.add_argument("--guards", help="reflex+cbf | reflex | cbf | none (or comma-separated); the input "
+                                    "check always runs first and cbf last "
                                     "(default: the settings' guards.stages, input + reflex)")
     r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors, an integer >= 0")
     r.add_argument("--seeds", type=int, default=1, help="run this many seeds from --seed on and aggregate")
@@ -445,6 +474,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="corridor length [m], 10 to 150 (corridor only; default: the scenario's, 60)")
     r.add_argument("--pedestrians", type=int, metavar="N",
                    help="number of people (corridor only; default: the scenario's, 50)")
+    r.add_argument("--plan-rate-hz", type=float, metavar="R",
+                   help="run the planning stage at R Hz; the guarded follow stage still runs every LiDAR "
+                        "frame (default: plan every cycle)")
+    r.add_argument("--plan-latency-s", type=float, default=0.0, metavar="L",
+                   help="each plan reaches the follow stage L s after its data, in simulated time (default: 0)")
+    r.add_argument("--plan-max-age-s", type=float, metavar="A",
+                   help="follow plans up to A s old, then brake (stale_plan) (default: the settings' "
+                        "planner.max_plan_age_s, 0.5)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
@@ -497,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = command("config", "print the settings (defaults, or a file merged over them)")
     c.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
+    c.add_argument("--check", action="store_true",
+                   help="only validate (ranges, and the guard and planner names against their registries); "
+                        "print one line")
     c.set_defaults(func=_cmd_config)
     return p
 

@@ -150,8 +150,40 @@ class CostmapSettings(_Validated):
 
 
 @dataclass(frozen=True)
+class InputCheckSettings(_Validated):
+    """Input-validity limits (``guards/input_check.py``): what every guard checks before it trusts its input.
+
+    The input-check stage applies all of them; the reflex and CBF guards apply the ones
+    they rely on (stamp ages, non-finite and missing points), so each is safe on its own.
+    Timing rule: an age ``time_s - stamp_s`` outside ``[-max_age, max_age]`` is stale (a
+    stamp from the future means the clocks disagree).
+    """
+
+    _section: typing.ClassVar[str] = "input_check"
+    max_points_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True,
+                                   doc="a LiDAR cloud older than this STOPs with stale_points")
+    max_odom_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True,
+                                 doc="odometry older than this STOPs with stale_odometry")
+    max_perception_age_s: float = _num(
+        0.3, 0.0, 10.0, lo_open=True,
+        doc="a perception result (tracked objects, registered mask) older than this STOPs with "
+            "stale_perception (checked when the input carries a perception stamp)")
+    drop_nonfinite_points: bool = False  # drop (and count) non-finite LiDAR rows instead of STOPping
+    min_frame_points: int = _int(1, 0, 1000000, doc="a LiDAR frame with fewer points is missing data (STOP "
+                                 "NO_POINTS): a 3D LiDAR always sees the ground; 0 for a planar scanner in the open")
+
+    def _check(self) -> None:
+        if not isinstance(self.drop_nonfinite_points, bool):
+            raise ConfigError("input_check.drop_nonfinite_points", self.drop_nonfinite_points, "true or false")
+
+
+@dataclass(frozen=True)
 class ReflexZoneSettings(_Validated):
-    """Reflex-zone guard (paper appendix eq. 1) and its near-field region."""
+    """Reflex-zone guard (paper appendix eq. 1) and its near-field region.
+
+    The input limits it applies (stamp ages, non-finite points, minimum frame size) are
+    in :class:`InputCheckSettings` (section ``input_check``).
+    """
 
     _section: typing.ClassVar[str] = "reflex_zone"
     horizon_s: float = _num(1.5, 0.0, 10.0, lo_open=True)
@@ -162,11 +194,6 @@ class ReflexZoneSettings(_Validated):
     known_object_margin_m: float = _num(0.2, 0.0, 2.0)
     min_points: int = _int(3, 1, 10000)
     release_delay_s: float = _num(0.3, 0.0, 10.0)
-    max_points_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
-    max_odom_age_s: float = _num(0.3, 0.0, 10.0, lo_open=True)
-    drop_nonfinite_points: bool = False
-    min_frame_points: int = _int(1, 0, 1000000, doc="a LiDAR frame with fewer points is missing data (STOP "
-                                 "NO_POINTS): a 3D LiDAR always sees the ground; 0 for a planar scanner in the open")
     max_inject_points: int = _int(64, 1, 100000)
     predict_contacts: bool = True
     contact_margin_m: float = _num(0.05, 0.0, 2.0, doc="gap to a tracked object's predicted path counted as contact")
@@ -174,9 +201,14 @@ class ReflexZoneSettings(_Validated):
     def _check(self) -> None:
         if not isinstance(self.predict_contacts, bool):
             raise ConfigError("reflex_zone.predict_contacts", self.predict_contacts, "true or false")
-        if not isinstance(self.drop_nonfinite_points, bool):
-            raise ConfigError("reflex_zone.drop_nonfinite_points", self.drop_nonfinite_points,
-                              "true or false")
+
+
+#: settings that moved to another section: old dotted name -> new dotted name (a file that still
+#: uses the old name is refused with a pointer to the new one)
+MOVED_SETTINGS: dict[str, str] = {
+    f"reflex_zone.{name}": f"input_check.{name}"
+    for name in ("max_points_age_s", "max_odom_age_s", "drop_nonfinite_points", "min_frame_points")
+}
 
 
 @dataclass(frozen=True)
@@ -212,10 +244,15 @@ class CasadiSettings(_Validated):
 
 @dataclass(frozen=True)
 class PlannerSettings(_Validated):
-    """Planner choice, fallback order and horizon."""
+    """Planner choice, fallback order and horizon.
+
+    The names (``name``, ``fallback``) are checked against the planner registry
+    (``planners.known_planners``) when the stack is built or the settings are loaded,
+    not here: this class checks structure only.
+    """
 
     _section: typing.ClassVar[str] = "planner"
-    name: str = _choice("casadi", ("casadi", "gradient", "straight"))
+    name: str = field(default="casadi", metadata={"doc": "the planner (a name in the planner registry)"})
     fallback: tuple[str, ...] = ("gradient",)
     steps: int = _int(20, 2, 500)
     dt_s: float = _num(0.2, 0.01, 5.0)
@@ -223,13 +260,16 @@ class PlannerSettings(_Validated):
     max_regress_m: float = _num(
         1.0, 0.0, 1000.0, doc="with limit_regress: a plan is cut where it goes farther than this back from the "
                               "best progress (geodesic distance to the goal) the robot has reached")
+    max_plan_age_s: float = _num(
+        0.5, 0.0, 10.0, lo_open=True,
+        doc="a plan older than this makes the follow stage BRAKE with stale_plan")
     gradient: GradientSettings = field(default_factory=GradientSettings)
     casadi: CasadiSettings = field(default_factory=CasadiSettings)
 
     def _check(self) -> None:
-        for i, name in enumerate(self.fallback):
-            if name not in ("casadi", "gradient", "straight"):
-                raise ConfigError(f"planner.fallback[{i}]", name, "one of casadi, gradient, straight")
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError("planner.name", self.name, "a planner name (a non-empty string)")
+        _check_names("planner.fallback", self.fallback, "a planner name (a non-empty string)")
 
 
 @dataclass(frozen=True)
@@ -292,17 +332,34 @@ class CbfSettings(_Validated):
             raise ConfigError("cbf.acceleration_limits", self.acceleration_limits, "true or false")
 
 
+def _check_names(section: str, names: Any, what: str) -> None:
+    """``names`` is a tuple of non-empty strings without duplicates (structure only: the
+    registries decide which names exist)."""
+    if not isinstance(names, tuple):
+        raise ConfigError(section, names, "a list")
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{section}[{i}]", name, what)
+        if name in seen:
+            raise ConfigError(f"{section}[{i}]", name, f"no duplicates ({name!r} is already {section}[{seen[name]}])")
+        seen[name] = i
+
+
 @dataclass(frozen=True)
 class GuardSettings(_Validated):
-    """Which guard stages run, in order."""
+    """Which guard stages run, in order.
+
+    The names are checked against the guard registry (``guards.registry``) when the
+    chain is built or the settings are loaded, as is the order rule (``cbf`` last); this
+    class checks structure only.
+    """
 
     _section: typing.ClassVar[str] = "guards"
     stages: tuple[str, ...] = ("input", "reflex")
 
     def _check(self) -> None:
-        for i, name in enumerate(self.stages):
-            if name not in ("input", "reflex", "cbf"):
-                raise ConfigError(f"guards.stages[{i}]", name, "one of input, reflex, cbf")
+        _check_names("guards.stages", self.stages, "a guard name (a non-empty string)")
 
 
 @dataclass(frozen=True)
@@ -313,6 +370,7 @@ class StackSettings(_Validated):
     control_rate_hz: float = _num(10.0, 0.1, 1000.0)
     robot: RobotSettings = field(default_factory=RobotSettings)
     costmap: CostmapSettings = field(default_factory=CostmapSettings)
+    input_check: InputCheckSettings = field(default_factory=InputCheckSettings)
     reflex_zone: ReflexZoneSettings = field(default_factory=ReflexZoneSettings)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     pure_pursuit: PurePursuitSettings = field(default_factory=PurePursuitSettings)
@@ -349,6 +407,9 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "")
     for key, value in data.items():
         name = f"{prefix}.{key}" if prefix else str(key)
         if key not in known:
+            moved = MOVED_SETTINGS.get(name)
+            if moved is not None:
+                raise ConfigError(name, value, f"no such setting: it moved to {moved}")
             raise ConfigError(name, value, "one of the settings " + ", ".join(sorted(known)))
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
@@ -366,11 +427,19 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "")
     return cls(**kwargs)
 
 
-def load_settings(path: str | Path | None = None) -> StackSettings:
-    """Load :class:`StackSettings` from a YAML file (``None``: the defaults)."""
-    if path is None:
-        return StackSettings()
-    return from_mapping(StackSettings, read_yaml_file(path, "config") or {})
+def load_settings(path: str | Path | None = None, *, check_names: bool = True) -> StackSettings:
+    """Load :class:`StackSettings` from a YAML file (``None``: the defaults).
+
+    With ``check_names`` the guard and planner names are also checked against their
+    registries (:func:`g2nav_safe.registries.validate_names`), so a file naming an unknown
+    stage or planner is refused here, naming the field and listing the available names.
+    """
+    settings = StackSettings() if path is None else from_mapping(StackSettings, read_yaml_file(path, "config") or {})
+    if check_names:
+        from g2nav_safe.registries import validate_names  # the registries import this module
+
+        validate_names(settings)
+    return settings
 
 
 def read_yaml_file(path: str | Path, field: str) -> Any:

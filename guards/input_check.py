@@ -7,10 +7,13 @@ never raise: a value of the wrong type is itself a problem
 :class:`~guards.base.GuardInput`; other guards call the ones they rely on, so a
 guard is safe on its own and not only behind the input stage.
 
-Timing rule (points and odometry alike): the age ``time_s - stamp_s`` must lie
-in ``[-max_age, max_age]``. Data from the future by more than the allowed age
-means the clocks disagree, and is treated like stale data (the evidence shows
-the negative age).
+The limits come from :class:`~g2nav_safe.config.InputCheckSettings` (settings
+section ``input_check``).
+
+Timing rule (points, odometry and the perception result alike): the age
+``time_s - stamp_s`` must lie in ``[-max_age, max_age]``. Data from the future by
+more than the allowed age means the clocks disagree, and is treated like stale
+data (the evidence shows the negative age).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.config import ReflexZoneSettings
+from g2nav_safe.config import InputCheckSettings
 from g2nav_safe.types import ZERO_TWIST, Frame, TrackedObject, Trajectory, Twist2D
 from guards.base import Action, GuardInput, GuardResult, Reason
 
@@ -35,6 +38,7 @@ __all__ = [
     "PointsCheck",
     "check_cycle",
     "check_objects",
+    "check_perception",
     "check_points",
     "check_registered_mask",
     "check_speed_limit",
@@ -136,6 +140,19 @@ def check_stamp(time_s: float, stamp_s: Any, max_age_s: float, field: str, stale
         detail = "older than allowed" if age > 0 else "from the future (clock mismatch)"
         return InputProblem(stale, field, detail, {"age_s": age, "max_age_s": max_age_s})
     return None
+
+
+def check_perception(time_s: float, stamp_s: Any, max_age_s: float) -> InputProblem | None:
+    """The perception stamp, if there is one, is finite and ``|time_s - stamp_s| <= max_age_s``.
+
+    ``None`` (no perception result; the objects and mask are not dated) is not checked.
+    A stale or future stamp gives STALE_PERCEPTION, a non-finite or non-numeric one
+    MALFORMED_INPUT.
+    """
+    if stamp_s is None:
+        return None
+    return check_stamp(time_s, stamp_s, max_age_s, "perception_stamp_s", Reason.STALE_PERCEPTION,
+                       Reason.STALE_PERCEPTION)
 
 
 def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
@@ -263,7 +280,7 @@ class CloudCheck(NamedTuple):
     n_dropped: int = 0
 
 
-def check_cloud(inp: GuardInput, time_s: float, settings: ReflexZoneSettings) -> CloudCheck:
+def check_cloud(inp: GuardInput, time_s: float, settings: InputCheckSettings) -> CloudCheck:
     """The cloud (:func:`check_points`), the registered mask against it, and the objects table."""
     pc = check_points(inp.points_xyz, inp.points_stamp_s, time_s, settings.max_points_age_s,
                       settings.drop_nonfinite_points, settings.min_frame_points)
@@ -310,6 +327,12 @@ def stop_result(guard: str, problem: InputProblem, inp: GuardInput) -> GuardResu
                        command=ZERO_TWIST, trajectory=traj, evidence=problem.evidence())
 
 
+def _speeds_up(command: Twist2D, last_sent: Any) -> bool:
+    """``command`` is faster than ``last_sent`` (a missing or broken last command counts as rest)."""
+    last = last_sent.speed if isinstance(last_sent, Twist2D) and last_sent.is_finite() else 0.0
+    return command.speed > last + 1e-12
+
+
 class InputCheckGuard:
     """STOP on non-finite, stale or malformed input; PASS otherwise.
 
@@ -324,15 +347,18 @@ class InputCheckGuard:
     command                   NONFINITE_COMMAND / MALFORMED_INPUT
     measured                  NONFINITE_ODOMETRY / MALFORMED_INPUT
     odom_stamp_s              STALE_ODOMETRY (missing, too old or future)
+    perception_stamp_s        STALE_PERCEPTION (too old or future; None is
+                              not checked) / MALFORMED_INPUT (not finite)
     points_xyz                NO_POINTS / MALFORMED_INPUT / STALE_POINTS /
                               NONFINITE_POINTS
     registered_mask           MALFORMED_INPUT
     objects                   NONFINITE_OBJECTS / MALFORMED_INPUT
     trajectory                NONFINITE_TRAJECTORY / MALFORMED_INPUT;
                               NO_PLAN when there is no plan but the command
-                              moves the robot
+                              is faster than the last sent one
     ========================  =============================================
 
+    The limits are ``settings`` (:class:`~g2nav_safe.config.InputCheckSettings`).
     With ``settings.drop_nonfinite_points`` non-finite points are not a
     problem here (the reflex guard drops them); their count is in the evidence.
     The guard has no state and never raises.
@@ -340,7 +366,7 @@ class InputCheckGuard:
 
     name = "input"
 
-    def __init__(self, settings: ReflexZoneSettings) -> None:
+    def __init__(self, settings: InputCheckSettings) -> None:
         self.settings = settings
 
     def reset(self) -> None:
@@ -361,6 +387,7 @@ class InputCheckGuard:
         if problem is None:
             problem = check_stamp(inp.time_s, inp.odom_stamp_s, s.max_odom_age_s, "odom_stamp_s",
                                   Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY)
+        problem = problem or check_perception(inp.time_s, inp.perception_stamp_s, s.max_perception_age_s)
         pts = PointsCheck(None)
         if problem is None:
             pts = check_points(inp.points_xyz, inp.points_stamp_s, inp.time_s, s.max_points_age_s,
@@ -370,8 +397,9 @@ class InputCheckGuard:
             n = 0 if inp.points_xyz is None else int(np.shape(inp.points_xyz)[0])
             problem = check_registered_mask(inp.registered_mask, n)
         problem = problem or check_objects(inp.objects) or check_trajectory(inp.trajectory)
-        if problem is None and inp.trajectory is None and (inp.command.v != 0.0 or inp.command.vy != 0.0):
-            problem = InputProblem(Reason.NO_PLAN, "trajectory", "no plan, but the command moves the robot",
+        if problem is None and inp.trajectory is None and _speeds_up(inp.command, inp.last_sent):
+            # without a plan the robot may only come to rest (from the last sent command)
+            problem = InputProblem(Reason.NO_PLAN, "trajectory", "no plan, but the command speeds the robot up",
                                    {"v": float(inp.command.v), "vy": float(inp.command.vy)})
         if problem is not None:
             return stop_result(self.name, problem, inp)
@@ -381,6 +409,8 @@ class InputCheckGuard:
             "points_age_s": float(inp.time_s) - float(inp.points_stamp_s),  # type: ignore[arg-type]
             "odom_age_s": float(inp.time_s) - float(inp.odom_stamp_s),  # type: ignore[arg-type]
         }
+        if inp.perception_stamp_s is not None:
+            evidence["perception_age_s"] = float(inp.time_s) - float(inp.perception_stamp_s)
         return GuardResult(guard=self.name, action=Action.PASS, reason=Reason.CLEAR,
                            speed_limit_mps=float(inp.speed_limit_mps), command=inp.command,
                            trajectory=inp.trajectory, evidence=evidence)

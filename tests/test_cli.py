@@ -128,6 +128,89 @@ def test_run_refuses_an_unknown_guards_value_naming_the_option(capsys, no_simula
     assert "--guards" in err
 
 
+@pytest.mark.parametrize("spec, stages", [
+    ("none", ("input",)),
+    ("reflex", ("input", "reflex")),
+    ("reflex+cbf", ("input", "reflex", "cbf")),
+    ("reflex,cbf", ("input", "reflex", "cbf")),
+    ("cbf+reflex", ("input", "reflex", "cbf")),  # cbf goes last
+    ("cbf, reflex, cbf", ("input", "reflex", "cbf")),
+    ("input+reflex", ("input", "reflex")),
+])
+def test_guard_specs_become_stages_with_input_first_and_cbf_last(spec, stages):
+    from guards.registry import guard_stages
+
+    assert guard_stages(spec) == stages
+    assert not hasattr(cli, "guard_stages")  # one home: guards.registry
+
+
+def test_an_unknown_guard_in_a_spec_lists_the_registered_ones(capsys, no_simulation):
+    assert main(["run", "--guards", "reflex+vlm", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--guards: unknown guard 'vlm'; available: cbf, input, reflex" in err
+
+
+def _config_file(tmp_path, text):
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("guards:\n  stages: [input, lidar]\n", "guards.stages[1]: unknown guard 'lidar'; available: cbf, input, reflex"),
+    ("guards:\n  stages: [input, cbf, reflex]\n",
+     "guards.stages: got ['input', 'cbf', 'reflex'], expected 'cbf' as the last stage"),
+    ("planner:\n  fallback: [gradient, rrt]\n", "planner.fallback[1]: unknown planner 'rrt'; available:"),
+])
+def test_run_and_config_refuse_unknown_names_and_a_bad_order_from_the_registries(tmp_path, capsys, no_simulation,
+                                                                                text, expected):
+    path = _config_file(tmp_path, text)
+    assert main(["run", "--config", path, "--quiet"]) == 2
+    assert expected in capsys.readouterr().err
+    for argv in (["config", "--config", path], ["config", "--check", "--config", path]):
+        assert main(argv) == 2
+        assert expected in capsys.readouterr().err
+
+
+def test_run_checks_the_names_after_the_command_line_overrides(tmp_path, monkeypatch, capsys):
+    from g2nav_safe.sim import runner
+
+    seen = []
+
+    def record(scenario, settings, *args, **kwargs):
+        seen.append(settings)
+        raise KeyboardInterrupt  # stop before simulating (main exits 130)
+
+    monkeypatch.setattr(runner, "run_episode", record)
+    path = _config_file(tmp_path, "planner:\n  name: rrt\n")
+    assert main(["run", "--config", path, "--planner", "straight", "--quiet"]) == 130
+    assert seen and seen[0].planner.name == "straight"
+
+
+def test_config_check_prints_one_line(tmp_path, capsys):
+    assert main(["config", "--check"]) == 0
+    assert capsys.readouterr().out == "settings OK: the embedded defaults\n"
+    path = _config_file(tmp_path, "input_check:\n  max_perception_age_s: 0.5\n")
+    assert main(["config", "--check", "--config", path]) == 0
+    assert capsys.readouterr().out == f"settings OK: {path}\n"
+
+
+def test_config_prints_the_input_check_section(capsys):
+    assert main(["config"]) == 0
+    data = yaml.safe_load(capsys.readouterr().out)
+    assert data["input_check"]["max_perception_age_s"] == 0.3
+    assert "max_points_age_s" in data["input_check"] and "max_points_age_s" not in data["reflex_zone"]
+    assert data["planner"]["max_plan_age_s"] == 0.5
+
+
+def test_the_planner_choices_come_from_the_registry():
+    from planners import known_planners
+
+    run = subcommands(build_parser())["run"]
+    action = next(a for a in run._actions if "--planner" in a.option_strings)
+    assert list(action.choices) == known_planners()
+
+
 def test_run_refuses_an_unknown_scenario_listing_the_available_ones(capsys, no_simulation):
     rc = main(["run", "--scenario", "roundabout", "--quiet"])
     assert rc == 2

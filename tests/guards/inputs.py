@@ -13,6 +13,7 @@ from guards.base import GuardInput
 
 SETTINGS = StackSettings()
 RZ = SETTINGS.reflex_zone
+IC = SETTINGS.input_check
 ROBOT = SETTINGS.robot
 COSTMAP = SETTINGS.costmap
 NEAR_FIELD_M = ROBOT.footprint_radius_m + RZ.near_field_margin_m

@@ -144,7 +144,7 @@ def _inf_velocity_object(inp: GuardInput) -> GuardInput:
     return dataclasses.replace(inp, objects=inp.objects + (bad,))
 
 
-RZ = SETTINGS.reflex_zone
+IC = SETTINGS.input_check
 BREAKERS = {
     "nan command": lambda i: dataclasses.replace(i, command=Twist2D(math.nan, i.command.omega)),
     "inf command yaw rate": lambda i: dataclasses.replace(i, command=Twist2D(i.command.v, math.inf)),
@@ -156,9 +156,9 @@ BREAKERS = {
     "inf object velocity": _inf_velocity_object,
     "nan time": lambda i: dataclasses.replace(i, time_s=math.nan),
     "negative speed limit": lambda i: dataclasses.replace(i, speed_limit_mps=-0.1),
-    "stale points": lambda i: dataclasses.replace(i, points_stamp_s=i.time_s - RZ.max_points_age_s - 0.05),
-    "points from the future": lambda i: dataclasses.replace(i, points_stamp_s=i.time_s + RZ.max_points_age_s + 0.05),
-    "stale odometry": lambda i: dataclasses.replace(i, odom_stamp_s=i.time_s - RZ.max_odom_age_s - 0.05),
+    "stale points": lambda i: dataclasses.replace(i, points_stamp_s=i.time_s - IC.max_points_age_s - 0.05),
+    "points from the future": lambda i: dataclasses.replace(i, points_stamp_s=i.time_s + IC.max_points_age_s + 0.05),
+    "stale odometry": lambda i: dataclasses.replace(i, odom_stamp_s=i.time_s - IC.max_odom_age_s - 0.05),
     "no odometry stamp": lambda i: dataclasses.replace(i, odom_stamp_s=None),
     "no points": lambda i: dataclasses.replace(i, points_xyz=None, points_stamp_s=None),
 }

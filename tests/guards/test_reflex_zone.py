@@ -14,6 +14,7 @@ from guards.base import Action, Reason
 from guards.reflex_zone import ReflexZoneGuard, near_field_mask, reflex_zone_mask
 from tests.guards.inputs import (
     COSTMAP,
+    IC,
     NEAR_FIELD_M,
     ROBOT,
     RZ,
@@ -529,8 +530,8 @@ def _nan_point():
 
 BAD_INPUTS = {
     "no cloud": ({"points": None}, Reason.NO_POINTS),
-    "stale cloud": ({"points_age_s": RZ.max_points_age_s + 0.05}, Reason.STALE_POINTS),
-    "stale odometry": ({"odom_age_s": RZ.max_odom_age_s + 0.05}, Reason.STALE_ODOMETRY),
+    "stale cloud": ({"points_age_s": IC.max_points_age_s + 0.05}, Reason.STALE_POINTS),
+    "stale odometry": ({"odom_age_s": IC.max_odom_age_s + 0.05}, Reason.STALE_ODOMETRY),
     "nan point": ({"points": _nan_point()}, Reason.NONFINITE_POINTS),
     "nan command": ({"command": Twist2D(math.nan, 0.0), "measured": Twist2D(1.0, 0.0)},
                     Reason.NONFINITE_COMMAND),
@@ -560,10 +561,10 @@ def test_registered_mask_of_the_wrong_length_is_malformed():
 def test_dropping_non_finite_points_when_allowed_counts_them():
     pts = with_points(_nan_point(), person_points(1.0, 0.0))
     mask = np.zeros(len(pts), dtype=bool)
-    res = guard(drop_nonfinite_points=True).apply(make_input(pts, registered_mask=mask))
+    res = ReflexZoneGuard(RZ, ROBOT, COSTMAP, dataclasses.replace(IC, drop_nonfinite_points=True)).apply(make_input(pts, registered_mask=mask))
     assert res.action == Action.BRAKE and res.evidence["n_dropped_nonfinite"] == 1
     mask[-12:] = True  # the mask still lines up with the points after the drop
-    res = guard(drop_nonfinite_points=True).apply(make_input(pts, registered_mask=mask))
+    res = ReflexZoneGuard(RZ, ROBOT, COSTMAP, dataclasses.replace(IC, drop_nonfinite_points=True)).apply(make_input(pts, registered_mask=mask))
     assert res.action == Action.PASS
 
 
