@@ -1,11 +1,13 @@
 """One closed-loop episode: the simulated world, its sensors, and the guarded control stack.
 
 :class:`Simulation` owns the world state (robot, crowd, sensors) and produces raw
-sensor data each control period (:class:`SensorFrame`: a LiDAR frame, camera boxes,
-odometry); :func:`ground_truth_tracks` stands in for the perception stage until it
-exists: it turns the people the LiDAR actually sees into tracked objects (robot
-frame) with sensor-like noise and the default score, and marks their points as
-registered. :func:`run_episode` wires both to a :class:`~g2nav_safe.pipeline.ControlStack`
+sensor data each control period: a :class:`~g2nav_safe.perception.SensorFrame` (LiDAR
+points, odometry, camera detections, each stamped) whose ``truth`` is a :class:`SimTruth`
+(true pose, shapes, LiDAR hit ids, camera boxes with their ground truth). The run's
+perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`;
+``"ground-truth"``, :class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`, is the
+stand-in until real perception exists) turns each frame into tracked objects, the
+registered cloud and the ground mask. :func:`run_episode` wires both to a :class:`~g2nav_safe.pipeline.ControlStack`
 and records an :class:`~g2nav_safe.sim.metrics.EpisodeLog`.
 
 Clocks: one control period ``dt = 1 / control_rate_hz`` (10 Hz by default, the
@@ -38,7 +40,8 @@ import numpy as np
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import ConfigError
-from g2nav_safe.perception.types import PerceptionResult, RegisteredCloud
+from g2nav_safe.perception import SensorFrame, make_perception
+from g2nav_safe.perception.ground_truth import TrackNoise
 from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput, CycleOutput
 from g2nav_safe.sim.camera import Camera, CameraBox, CameraSpec
 from g2nav_safe.sim.crowd import Crowd
@@ -47,12 +50,13 @@ from g2nav_safe.sim.metrics import EpisodeLog, compute_metrics
 from g2nav_safe.sim.robot import OdometryNoise, SimRobot
 from g2nav_safe.sim.scenarios import ROBOT_HEIGHT_M, Scenario
 from g2nav_safe.sim.shapes import DynamicShapes
-from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TrackedObject, TraversableMask, Twist2D
+from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2D
 
 log = logging.getLogger(__name__)
 
 __all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "END_WINDOW_S", "CrowdLike", "CycleStatus", "EpisodeResult",
-           "RunOptions", "SensorFrame", "Simulation", "decide_termination", "ground_truth_tracks", "run_episode"]
+           "RunOptions", "SensorFrame", "SimTruth", "Simulation", "TrackNoise", "decide_termination",
+           "run_episode"]
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
 END_WINDOW_S = 5.0
@@ -68,41 +72,36 @@ class CrowdLike(Protocol):
 
 
 @dataclass(frozen=True)
-class TrackNoise:
-    """Noise of the ground-truth stand-in for perception.
+class SimTruth:
+    """The simulator's ground truth behind one :class:`~g2nav_safe.perception.SensorFrame` (its ``truth``).
+
+    It has what :class:`~g2nav_safe.perception.ground_truth.GroundTruth` asks for, so
+    :class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception` can read it.
 
     Attributes:
-        position_m: position noise (std) [m].
-        velocity_mps: velocity noise (std) [m/s].
-        min_points: a person is tracked once the LiDAR returns this many points on them.
-        max_range_m: and they are within this range [m].
+        pose: the robot's true pose (world frame) at the frame's time.
+        shapes: the moving shapes at that time (world frame).
+        lidar: the LiDAR frame (its points are the frame's; ``hit``: the shape or surface each hit).
+        boxes: the camera boxes with their ground truth (empty if the camera is off).
+        world: the world (its ground decides the traversable mask).
     """
 
-    position_m: float = 0.05
-    velocity_mps: float = 0.1
-    min_points: int = 5
-    max_range_m: float = 15.0
-
-
-@dataclass
-class SensorFrame:
-    """Raw sensor data of one control period (robot frame unless named).
-
-    Attributes:
-        time_s: acquisition time [s].
-        lidar: the LiDAR frame (points in the robot frame, ground-truth hit ids).
-        boxes: camera boxes (empty if the camera is off).
-        odom_pose: odometry pose (``odom`` frame).
-        measured: measured body twist.
-        shapes: the moving shapes at ``time_s`` (ground truth, world frame).
-    """
-
-    time_s: float
+    pose: Pose2D
+    shapes: DynamicShapes
     lidar: LidarFrame
     boxes: tuple[CameraBox, ...]
-    odom_pose: Pose2D
-    measured: Twist2D
-    shapes: DynamicShapes
+    world: Any
+
+    @property
+    def hit(self) -> np.ndarray:
+        """Per LiDAR point: index into ``shapes``, or a negative ``HIT_*`` code."""
+        return self.lidar.hit
+
+    def traversable_mask(self, size_m: float, resolution_m: float) -> TraversableMask | None:
+        """Ground-truth traversable ground around the robot (robot frame), or ``None`` if all is."""
+        if not has_untraversable(self.world):
+            return None
+        return self.world.traversable_mask(self.pose, size_m, resolution_m)
 
 
 @dataclass(frozen=True)
@@ -115,7 +114,9 @@ class RunOptions:
         camera: camera model, or ``None`` to skip the camera (boxes are not used by
             the stack until the perception stage lands; off by default for speed).
         odometry_noise: odometry noise, or ``None`` for perfect odometry.
-        track_noise: noise of the perception stand-in.
+        track_noise: noise of the ground-truth perception.
+        perception: which perception turns the sensor frames into tracks (a name of
+            :func:`~g2nav_safe.perception.available_perception`; only ``"ground-truth"`` so far).
         snapshot_time_s: when to keep a costmap for the picture [s].
         record_frames: keep per-step state for an animation.
         progress: show a progress bar.
@@ -131,6 +132,7 @@ class RunOptions:
     camera: CameraSpec | None = None
     odometry_noise: OdometryNoise | None = field(default_factory=OdometryNoise)
     track_noise: TrackNoise = field(default_factory=TrackNoise)
+    perception: str = "ground-truth"
     snapshot_time_s: float | None = None
     record_frames: bool = False
     progress: bool = False
@@ -248,7 +250,7 @@ class Simulation:
         return self._shapes
 
     def sense(self, timings: dict[str, float] | None = None) -> SensorFrame:
-        """Sensor data at the current time."""
+        """Sensor data at the current time, every stream stamped now; its ``truth`` is a :class:`SimTruth`."""
         t0 = time.perf_counter()
         frame = self.lidar.scan(self.scenario.world, self.robot.pose, self._shapes)
         t1 = time.perf_counter()
@@ -258,7 +260,10 @@ class Simulation:
             timings["lidar"] = timings.get("lidar", 0.0) + t1 - t0
             timings["camera"] = timings.get("camera", 0.0) + t2 - t1
         odom, measured = self.robot.odometry()
-        return SensorFrame(self.time_s, frame, tuple(boxes), odom, measured, self._shapes)
+        t = self.time_s
+        truth = SimTruth(self.robot.pose, self._shapes, frame, tuple(boxes), self.scenario.world)
+        return SensorFrame(t, frame.points_xyz, t, odom, measured, t, image_stamp_s=t if self.camera else None,
+                           detections=tuple(b.detection for b in boxes), truth=truth)
 
     def advance(self, command: Twist2D, dt_s: float, timings: dict[str, float] | None = None) -> None:
         """Apply ``command`` to the robot and move the crowd over one period."""
@@ -288,39 +293,6 @@ def has_untraversable(world: Any) -> bool:
 
     kinds = [r.kind for r in world.regions] + [world.default_ground]
     return not all(REGION_TRAVERSABLE[k] for k in kinds)
-
-
-def ground_truth_tracks(frame: SensorFrame, pose: Pose2D, noise: TrackNoise, rng: np.random.Generator
-                        ) -> tuple[tuple[TrackedObject, ...], np.ndarray]:
-    """Tracked people and the registered-point mask, from what the LiDAR saw.
-
-    A person is tracked when at least ``noise.min_points`` LiDAR points hit them within
-    ``noise.max_range_m``; their position and velocity (robot frame) get Gaussian
-    noise; the score is left unset (the default score until social context exists).
-    Bags and other carried objects are not tracked: their points stay unregistered.
-    """
-    shapes = frame.shapes
-    hit = frame.lidar.hit
-    person = np.array([k == "person" for k in shapes.kind], dtype=bool)
-    counts = np.bincount(hit[hit >= 0], minlength=len(shapes)) if len(shapes) else np.zeros(0, dtype=np.int64)
-    c, s = math.cos(pose.theta), math.sin(pose.theta)
-    rot = np.array([[c, s], [-s, c]])  # world -> robot rotation
-    objects: list[TrackedObject] = []
-    tracked = np.zeros(len(shapes), dtype=bool)
-    for i in np.flatnonzero(person & (counts >= noise.min_points)):
-        rel = rot @ (shapes.xy[i] - pose.xy)
-        if float(np.hypot(*rel)) > noise.max_range_m:
-            continue
-        e = rng.standard_normal(4)
-        p = rel + noise.position_m * e[:2]
-        v = rot @ shapes.velocity_xy[i] + noise.velocity_mps * e[2:]
-        objects.append(TrackedObject(int(shapes.owner[i]), p, v, float(shapes.radius_m[i]), None, shapes.label[i]))
-        tracked[i] = True
-    registered = np.zeros(len(hit), dtype=bool)
-    if tracked.any():
-        ok = hit >= 0
-        registered[ok] = tracked[hit[ok]]
-    return tuple(objects), registered
 
 
 @dataclass
@@ -484,6 +456,8 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     options = options or RunOptions()
     wall0 = time.perf_counter()
     sim = Simulation(scenario, settings, options)
+    perception = make_perception(options.perception, settings, field="RunOptions.perception",
+                                 noise=options.track_noise, rng=sim.track_rng)
     stack = ControlStack(settings, audit=audit)
     schedule = PlanSchedule(options.plan_rate_hz, options.plan_latency_s)
     dt = stack.dt_s
@@ -531,17 +505,15 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             t = sim.time_s
             frame = sim.sense(timings)
             t0 = time.perf_counter()
-            objects, registered = ground_truth_tracks(frame, sim.robot.pose, options.track_noise, sim.track_rng)
-            trav = sim.traversable_mask(cm.size_m, cm.resolution_m)
+            perceived = perception.perceive(frame)
             goal_odom = sim.robot.world_to_odom(goal_xy)
             t1 = time.perf_counter()
-            perceived = PerceptionResult(t, RegisteredCloud(frame.lidar.points_xyz, registered, t), objects, trav)
-            inp = CycleInput(time_s=t, pose=frame.odom_pose, measured=frame.measured, odom_stamp_s=t,
+            inp = CycleInput(time_s=t, pose=frame.pose, measured=frame.measured, odom_stamp_s=frame.odom_stamp_s,
                              goal=Pose2D(float(goal_odom[0]), float(goal_odom[1]), 0.0, Frame.ODOM),
                              perception=perceived)
             out = schedule.step(stack, inp)
             t2 = time.perf_counter()
-            timings["perception_stand_in"] = timings.get("perception_stand_in", 0.0) + t1 - t0
+            timings["perception"] = timings.get("perception", 0.0) + t1 - t0
             timings["stack"] = timings.get("stack", 0.0) + t2 - t1
             for key, val in out.timings_s.items():
                 if key != "total":
@@ -568,7 +540,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
                 elif provisional is None and t >= 2.0:
                     provisional = (out.costmap, sim.robot.pose)
             if options.record_frames:
-                pts = frame.lidar.points_xyz
+                pts = frame.points_xyz
                 keep = pts[(pts[:, 2] > cm.min_height_m) & (pts[:, 2] < cm.max_height_m), :2][::8]
                 c, s_ = math.cos(sim.robot.pose.theta), math.sin(sim.robot.pose.theta)
                 world_pts = keep @ np.array([[c, s_], [-s_, c]]) + sim.robot.pose.xy

@@ -1,4 +1,7 @@
-"""The closed-loop runner: the perception stand-in, the episode log and metrics, determinism."""
+"""The closed-loop runner: the episode log and metrics, determinism.
+
+(The ground-truth perception's own tests are in tests/perception/.)
+"""
 
 from __future__ import annotations
 
@@ -10,131 +13,11 @@ import numpy as np
 import pytest
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.sim.lidar import HIT_GROUND, HIT_STATIC, Lidar, LidarFrame, LidarSpec
 from g2nav_safe.sim.metrics import METRIC_KEYS, compute_metrics
-from g2nav_safe.sim.runner import (
-    RunOptions,
-    SensorFrame,
-    Simulation,
-    TrackNoise,
-    ground_truth_tracks,
-    run_episode,
-)
+from g2nav_safe.sim.runner import RunOptions, Simulation, run_episode
 from g2nav_safe.sim.scenarios import Scenario, build_scenario
-from g2nav_safe.sim.shapes import DynamicShapes
 from g2nav_safe.sim.world import Region, World
-from g2nav_safe.types import Frame, Pose2D, TrackedObject, Twist2D
-
-EXACT = TrackNoise(position_m=0.0, velocity_mps=0.0)
-
-
-def shapes(xy, kind, velocity=None, owner=None, radius=None) -> DynamicShapes:
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    m = len(xy)
-    z = np.array([[0.0, 1.75] if k == "person" else [0.25, 0.75] for k in kind])
-    return DynamicShapes(
-        xy, np.asarray(radius if radius is not None else [0.25 if k == "person" else 0.15 for k in kind], float),
-        z, np.zeros((m, 2)) if velocity is None else np.asarray(velocity, dtype=float), tuple(kind),
-        tuple(kind), np.arange(m, dtype=np.int64) if owner is None else np.asarray(owner, dtype=np.int64))
-
-
-def sensor_frame(hit, s: DynamicShapes, pose: Pose2D) -> SensorFrame:
-    hit = np.asarray(hit, dtype=np.int64)
-    pts = np.column_stack([np.arange(len(hit), dtype=float), np.zeros(len(hit)), np.full(len(hit), 0.5)])
-    lidar = LidarFrame(points_xyz=pts, hit=hit, ranges_2d=None, angle_min_rad=-math.pi, angle_increment_rad=0.01)
-    return SensorFrame(0.0, lidar, (), pose, Twist2D(0.0, 0.0), s)
-
-
-def rot(theta: float) -> np.ndarray:
-    """World -> robot rotation."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, s], [-s, c]])
-
-
-# ------------------------------------------------------------------ ground_truth_tracks
-
-
-def test_a_person_seen_by_the_lidar_becomes_a_track_in_the_robot_frame():
-    pose = Pose2D(1.0, 2.0, 0.7, Frame.ODOM)
-    people = shapes([[5.0, 3.0], [0.0, 6.0]], ("person", "person"), velocity=[[-1.0, 0.5], [0.3, 0.0]],
-                    owner=[4, 9])
-    frame_lidar = Lidar(LidarSpec(), np.random.default_rng(0)).scan(World(), pose, people)
-    assert (frame_lidar.hit == 0).sum() >= 5 and (frame_lidar.hit == 1).sum() >= 5
-    frame = SensorFrame(0.0, frame_lidar, (), pose, Twist2D(0.0, 0.0), people)
-    objects, registered = ground_truth_tracks(frame, pose, EXACT, np.random.default_rng(0))
-    assert [o.object_id for o in objects] == [4, 9]
-    for o, i in zip(objects, (0, 1)):
-        assert isinstance(o, TrackedObject)
-        want = rot(pose.theta) @ (people.xy[i] - pose.xy)
-        np.testing.assert_allclose(o.position, want, atol=1e-12)
-        np.testing.assert_allclose(o.velocity, rot(pose.theta) @ people.velocity_xy[i], atol=1e-12)
-        assert o.radius_m == 0.25 and o.score is None and o.label == "person"
-    # the first person: 4.12 m away at bearing atan2(1, 4) - 0.7 (to the right of the heading)
-    assert float(np.hypot(*objects[0].position)) == pytest.approx(math.hypot(4.0, 1.0))
-    assert math.atan2(objects[0].position[1], objects[0].position[0]) == pytest.approx(math.atan2(1, 4) - 0.7)
-    # registered marks exactly the points that hit the two people
-    np.testing.assert_array_equal(registered, frame_lidar.hit >= 0)
-
-
-def test_track_noise_is_applied_and_seeded():
-    pose = Pose2D(0.0, 0.0, 0.3, Frame.ODOM)
-    people = shapes([[4.0, 0.0]], ("person",))
-    frame = sensor_frame([0] * 10, people, pose)
-    noise = TrackNoise(position_m=0.05, velocity_mps=0.1)
-    a, _ = ground_truth_tracks(frame, pose, noise, np.random.default_rng(5))
-    b, _ = ground_truth_tracks(frame, pose, noise, np.random.default_rng(5))
-    c, _ = ground_truth_tracks(frame, pose, noise, np.random.default_rng(6))
-    exact = rot(pose.theta) @ people.xy[0]
-    assert 0.0 < float(np.hypot(*(a[0].position - exact))) < 0.5
-    np.testing.assert_array_equal(a[0].position, b[0].position)
-    assert not np.array_equal(a[0].position, c[0].position)
-
-
-@pytest.mark.parametrize("min_points", [1, 5, 12])
-def test_a_person_is_tracked_from_min_points_returns(min_points):
-    pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
-    people = shapes([[3.0, 0.0], [4.0, 1.0]], ("person", "person"))
-    # person 0 gets exactly min_points returns, person 1 one fewer
-    hit = [0] * min_points + [1] * (min_points - 1) + [HIT_GROUND, HIT_STATIC]
-    frame = sensor_frame(hit, people, pose)
-    objects, registered = ground_truth_tracks(frame, pose, dataclasses.replace(EXACT, min_points=min_points),
-                                              np.random.default_rng(0))
-    assert [o.object_id for o in objects] == [0]
-    np.testing.assert_array_equal(registered, np.asarray(hit) == 0)
-
-
-def test_a_person_beyond_max_range_is_not_tracked():
-    pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
-    people = shapes([[14.0, 0.0], [16.0, 0.0]], ("person", "person"))
-    hit = [0] * 10 + [1] * 10
-    objects, registered = ground_truth_tracks(sensor_frame(hit, people, pose), pose, EXACT,
-                                              np.random.default_rng(0))
-    assert [o.object_id for o in objects] == [0]
-    assert registered.sum() == 10 and registered[:10].all()
-
-
-def test_bags_are_never_tracked_and_their_points_never_registered():
-    pose = Pose2D(2.0, -1.0, -1.2, Frame.ODOM)
-    # a person carrying a bag (both owned by agent 3), and a bag alone (owner 7)
-    s = shapes([[3.0, -4.0], [3.4, -4.0], [5.0, -2.0]], ("person", "bag", "bag"), owner=[3, 3, 7])
-    hit = [1] * 40 + [0] * 8 + [2] * 40 + [HIT_GROUND] * 5
-    objects, registered = ground_truth_tracks(sensor_frame(hit, s, pose), pose, EXACT, np.random.default_rng(0))
-    assert [o.object_id for o in objects] == [3]
-    assert objects[0].label == "person"
-    np.testing.assert_allclose(objects[0].position, rot(pose.theta) @ (s.xy[0] - pose.xy), atol=1e-12)
-    np.testing.assert_array_equal(registered, np.asarray(hit) == 0)
-    # only bags in view: nothing tracked, nothing registered
-    objects, registered = ground_truth_tracks(sensor_frame([1] * 40 + [2] * 40, s, pose), pose, EXACT,
-                                              np.random.default_rng(0))
-    assert objects == () and not registered.any()
-
-
-def test_no_shapes_gives_no_tracks():
-    pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
-    objects, registered = ground_truth_tracks(sensor_frame([HIT_GROUND, HIT_STATIC], DynamicShapes.empty(), pose),
-                                              pose, EXACT, np.random.default_rng(0))
-    assert objects == () and registered.shape == (2,) and not registered.any()
-
+from g2nav_safe.types import Frame, Pose2D
 
 # ------------------------------------------------------------------ episodes
 

@@ -268,8 +268,8 @@ def test_step_in_the_person_is_hidden_behind_the_block_from_the_start(seed):
     shapes = sim.shapes
     assert len(shapes) == 1 and shapes.kind == ("person",)
     frame = sim.sense()
-    assert len(frame.lidar) > 1000
-    assert not (frame.lidar.hit >= 0).any(), "no LiDAR return on the person from the start pose"
+    assert len(frame.points_xyz) > 1000
+    assert not (frame.truth.hit >= 0).any(), "no LiDAR return on the person from the start pose"
     # not a vacuous check: from beyond the block the same person is plainly seen
     lidar = Lidar(LidarSpec(), np.random.default_rng(seed))
     beyond = lidar.scan(sc.world, Pose2D(9.0, 0.0, math.pi, Frame.ODOM), shapes)
