@@ -31,8 +31,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.config import CostmapSettings, ReflexZoneSettings, RobotSettings
+from g2nav_safe.config import CostmapSettings, InputCheckSettings, ReflexZoneSettings, RobotSettings
 from g2nav_safe.errors import InputError
+from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Twist2D
 from guards.base import Action, GuardInput, GuardResult, Reason
 from guards.input_check import (
@@ -505,8 +506,11 @@ class _TravelFrame(NamedTuple):
         return ZoneBox(min(xs), max(xs), min(ys), max(ys))
 
 
-def _travel_frame(command: Twist2D, measured: Twist2D) -> _TravelFrame:
+def _travel_frame(command: Twist2D, measured: Twist2D, last_sent: Twist2D | None = None) -> _TravelFrame:
     speed = max(math.hypot(measured.v, measured.vy), math.hypot(command.v, command.vy))
+    if last_sent is not None and last_sent.is_finite():
+        # the chain may send a BRAKE ramp from the last command: the zone covers that speed too
+        speed = max(speed, math.hypot(last_sent.v, last_sent.vy))
     ref = command if (command.v != 0.0 or command.vy != 0.0) else measured
     if ref.vy == 0.0:
         mirror = ref.v < 0.0
@@ -551,8 +555,10 @@ class ReflexZoneGuard:
     alone is enough to brake.
 
     Zone: the union of :func:`reflex_zone_mask` for the commanded and for the
-    measured yaw rate, both at ``v = max(|measured|, |command|)`` (translational
-    speeds), so neither a lagging nor a leading command hides the path. Reverse
+    measured yaw rate, both at ``v = max(|measured|, |command|, |last sent|)``
+    (translational speeds), so neither a lagging nor a leading command hides the
+    path, and whatever the chain sends this cycle (the candidate, or a BRAKE
+    ramp from the last sent command) is no faster than the zone was sized for. Reverse
     (the command's ``v < 0``; the measured one when the command is zero) mirrors
     x and the sense of the turn (a reverse arc with yaw rate ``w`` is the mirror
     image of a forward arc with ``-w``). A holonomic command with ``vy != 0``
@@ -593,15 +599,17 @@ class ReflexZoneGuard:
     :meth:`reset` between runs.
 
     Bad input -> STOP with its own reason (see :mod:`guards.input_check`);
-    non-finite points STOP unless ``drop_nonfinite_points`` (then they are
+    non-finite points STOP unless ``input_check.drop_nonfinite_points`` (then they are
     dropped and counted in the evidence). Any unexpected exception -> STOP
     GUARD_ERROR with the exception type in the evidence; the guard never raises.
     """
 
     name = "reflex"
 
-    def __init__(self, reflex: ReflexZoneSettings, robot: RobotSettings, costmap: CostmapSettings) -> None:
+    def __init__(self, reflex: ReflexZoneSettings, robot: RobotSettings, costmap: CostmapSettings,
+                 input_check: InputCheckSettings | None = None) -> None:
         self.settings = reflex
+        self.input_check = InputCheckSettings() if input_check is None else input_check
         self.robot = robot
         self.costmap = costmap
         self._holding = False
@@ -645,27 +653,24 @@ class ReflexZoneGuard:
                                            "earlier than the last cycle",
                                            {"time_s": t, "last_time_s": self._last_time_s}), inp)
         self._last_time_s = t
-        problem = check_motion(inp, t, s.max_odom_age_s)
+        problem = check_motion(inp, t, self.input_check.max_odom_age_s)
         if problem is not None:
             return self._stop(problem, inp)
-        pc = check_cloud(inp, t, s)
+        pc = check_cloud(inp, t, self.input_check)
         if pc.problem is not None or pc.points is None or pc.objects is None:
             return self._stop(pc.problem or InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "unusable"), inp)
         table = pc.objects
-        reg_mask = pc.registered
-        pts_checked = pc.points
-        n_floor = 0
-        if pts_checked.ndim == 2 and pts_checked.shape[1] >= 3 and pts_checked.shape[0]:
-            # the same height band as the costmap: floor and overhead returns are not obstacles
-            z = pts_checked[:, 2]
-            band = (z >= self.costmap.min_height_m) & (z <= self.costmap.max_height_m)
-            if not band.all():
-                n_floor = int(band.size - np.count_nonzero(band))
-                pts_checked = pts_checked[band]
-                if reg_mask is not None:
-                    reg_mask = reg_mask[band]
+        shared = inp.obstacles
+        if shared is not None and not isinstance(shared, ObstaclePoints):
+            return self._stop(InputProblem(Reason.MALFORMED_INPUT, "obstacles", "not an ObstaclePoints",
+                                           {"type": type(shared).__name__}), inp)
+        # the costmap's height band and the self filter: the cycle's shared obstacle points
+        op = ObstaclePoints.reuse_or_build(shared, inp.points_xyz, inp.registered_mask,
+                                           min_height_m=self.costmap.min_height_m,
+                                           max_height_m=self.costmap.max_height_m,
+                                           self_filter_radius_m=s.self_filter_radius_m)
 
-        frame = _travel_frame(inp.command, inp.measured)
+        frame = _travel_frame(inp.command, inp.measured, inp.last_sent)
         zone_frame = frame
         v_release = _planned_speed(inp.trajectory, s.horizon_s, self.robot.max_speed_mps) if self._holding else 0.0
         if v_release > frame.speed:
@@ -673,13 +678,13 @@ class ReflexZoneGuard:
             zone_frame = frame._replace(speed=v_release)
         omega_cmd = frame.turn_sign * float(inp.command.omega)
         omega_meas = frame.turn_sign * float(inp.measured.omega)
-        scan = self._scan(as_points(pts_checked), reg_mask, table, zone_frame, omega_cmd, omega_meas)
+        scan = self._scan(op, table, zone_frame, omega_cmd, omega_meas)
 
         n_hit = int(scan.points_xy.shape[0])
         evidence: dict[str, float | int | str] = {
             "n_points": int(pc.points.shape[0]),
             "n_dropped_nonfinite": pc.n_dropped,
-            "n_outside_height_band": n_floor,
+            "n_outside_height_band": op.n_outside_band,
             "points_in_zone": scan.n_zone,
             "points_in_near_field": scan.n_near,
             "points_registered_in_zone": scan.n_registered,
@@ -734,9 +739,14 @@ class ReflexZoneGuard:
         return GuardResult(self.name, Action.PASS, Reason.CLEAR, float(inp.speed_limit_mps), inp.command,
                            inp.trajectory, evidence)
 
-    def _scan(self, pts: NDArray[np.float64], reg_mask: NDArray[np.bool_] | None,
-              objects: NDArray[np.float64], frame: _TravelFrame, omega_cmd: float,
+    def _scan(self, op: ObstaclePoints, objects: NDArray[np.float64], frame: _TravelFrame, omega_cmd: float,
               omega_meas: float) -> _Scan:
+        """Zone and near-field points of the obstacle points (height band, no self points).
+
+        Prefilter on the whole ``(M, 2)`` array (a bounding box), exact tests on the
+        candidates, registration only for the points that hit.
+        """
+        pts = op.xy
         s = self.settings
         T, W, eps = s.horizon_s, s.width_m, s.omega_eps
         outer = near_field_outer(self.robot.footprint_radius_m, s.near_field_margin_m)
@@ -768,7 +778,7 @@ class ReflexZoneGuard:
         if not hit.any():
             return _Scan(0, 0, 0, _EMPTY2, _EMPTY, _EMPTY)
         j = np.flatnonzero(hit)
-        reg = self._registered(cand[j], idx[j], reg_mask, objects)
+        reg = op.registered_at(idx[j], objects, s.known_object_margin_m, cand[j])
         zone_j, near_j = zone[j], near[j]
         counted = counted_points(zone_j, reg, near_j)
         n_zone = int(np.count_nonzero(zone_j & ~reg))
@@ -778,20 +788,6 @@ class ReflexZoneGuard:
         ttc = np.where(near[k], 0.0, along[k] / frame.speed if frame.speed > 0.0 else np.inf)
         dist = np.hypot(hit_xy[:, 0], hit_xy[:, 1])
         return _Scan(n_zone, int(np.count_nonzero(near_j)), n_registered, hit_xy, ttc, dist)
-
-    def _registered(self, pts: NDArray[np.float64], rows: NDArray[np.intp],
-                    reg_mask: NDArray[np.bool_] | None, objects: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Points explained by perception: flagged in the mask, or inside an object's reach.
-
-        ``objects`` is the ``(M, 6)`` table of :func:`~guards.input_check.objects_table`.
-        """
-        reg = reg_mask[rows].copy() if reg_mask is not None else np.zeros(rows.shape, dtype=bool)
-        if objects.shape[0]:
-            reach = objects[:, 4] + self.settings.known_object_margin_m
-            dx = pts[:, 0:1] - objects[:, 0]
-            dy = pts[:, 1:2] - objects[:, 1]
-            reg |= ((dx * dx + dy * dy) <= reach * reach).any(axis=1)
-        return reg
 
     def _injection(self, scan: _Scan) -> CostInjection:
         """Cost discs at (a thinned subset of) the offending points; sooner hit -> higher cost."""

@@ -1,10 +1,10 @@
 """Property 5: a command that satisfies the CBF row keeps the barrier over one control period.
 
-Formulas checked: :func:`guards.cbf_qp.barrier_value` (``h``), :func:`guards.cbf_qp.barrier_row`
+Formulas checked: :func:`guards.cbf.barrier.barrier_value` (``h``), :func:`guards.cbf.barrier.barrier_row`
 (the linear constraint ``ax*ux + ay*uy >= b`` the filter's QP imposes) and
-:func:`guards.cbf_qp.next_barrier` (the exact ``h`` after one period), run on z3 reals.
-They are imported when the property runs: without :mod:`guards.cbf_qp` the property fails
-with ``guards.cbf_qp not available``.
+:func:`guards.cbf.barrier.next_barrier` (the exact ``h`` after one period), run on z3 reals.
+They are imported when the property runs: without :mod:`guards.cbf.barrier` the property fails
+with ``guards.cbf.barrier not available``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ discs covering their points, and rounding."""
 
 def _cbf_functions() -> tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]] | None:
     try:
-        from guards.cbf_qp import barrier_row, barrier_value, next_barrier
+        from guards.cbf.barrier import barrier_row, barrier_value, next_barrier
     except Exception:  # noqa: BLE001 - a missing or broken module fails the property, not the run
         return None
     return barrier_value, barrier_row, next_barrier
@@ -53,7 +53,7 @@ def prove_cbf_forward_invariance(barrier_value: Callable[..., Any] | None = None
     if barrier_value is None or barrier_row is None or next_barrier is None:
         found = _cbf_functions()
         if found is None:
-            return Result(name, False, None, ASSUMPTIONS_5, "guards.cbf_qp not available", (),
+            return Result(name, False, None, ASSUMPTIONS_5, "guards.cbf.barrier not available", (),
                           time.perf_counter() - started)
         barrier_value = barrier_value or found[0]
         barrier_row = barrier_row or found[1]

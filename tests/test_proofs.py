@@ -137,7 +137,7 @@ def obstacle_cost_growing(d_cells, r_cells, reach_cells, resolution_m, cost_scal
 
 def cbf_row_without_delta(dx, dy, dist, h, wx, wy, delta, gamma, dt):
     """The CBF row without the robust term for the agent's velocity error."""
-    from guards.cbf_qp import barrier_row
+    from guards.cbf import barrier_row
     return barrier_row(dx, dy, dist, h, wx, wy, 0.0 * delta, gamma, dt)
 
 
@@ -181,7 +181,7 @@ def test_the_lethal_floor_counterexample_is_a_leader_on_a_wall():
 
 
 def test_the_cbf_counterexample_really_breaks_the_barrier():
-    from guards.cbf_qp import barrier_row, barrier_value, next_barrier
+    from guards.cbf import barrier_row, barrier_value, next_barrier
     cex = prove_cbf_forward_invariance(barrier_row=cbf_row_without_delta).counterexample
     assert cex is not None
     c = {k: float(v) for k, v in cex.items() if k != "check"}
@@ -197,7 +197,7 @@ def test_the_cbf_counterexample_really_breaks_the_barrier():
 
 
 def test_a_timeout_is_a_failure_reported_as_unknown():
-    cbf_qp = pytest.importorskip("guards.cbf_qp")
+    cbf_qp = pytest.importorskip("guards.cbf")
     vs = Vars()
     dx, dy, dist, r, ux, uy, wx, wy, wpx, wpy, gamma, dt, delta = vs.reals(
         "dx dy dist r ux uy wx wy wpx wpy gamma dt delta")
@@ -215,12 +215,12 @@ def test_a_timeout_is_a_failure_reported_as_unknown():
 
 
 def test_without_the_cbf_module_property_5_fails_without_crashing(monkeypatch):
-    monkeypatch.setitem(sys.modules, "guards.cbf_qp", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "guards.cbf.barrier", None)  # import raises ImportError
     r = prove_cbf_forward_invariance()
     assert not r.proved and r.counterexample is None
-    assert r.detail == "guards.cbf_qp not available"
-    assert r.line() == f"FAILED {r.name}: guards.cbf_qp not available"
-    assert next(x for x in run_all() if x.name == r.name).detail == "guards.cbf_qp not available"
+    assert r.detail == "guards.cbf.barrier not available"
+    assert r.line() == f"FAILED {r.name}: guards.cbf.barrier not available"
+    assert next(x for x in run_all() if x.name == r.name).detail == "guards.cbf.barrier not available"
 
 
 # --- the proofs' assumption about the settings is what StackSettings enforces ------------------------
@@ -344,7 +344,7 @@ def test_the_combination_and_the_reflex_layer_agree_with_their_z3_evaluation():
 
 
 def test_the_cbf_rows_the_guard_builds_agree_with_the_z3_formulas():
-    cbf_qp = pytest.importorskip("guards.cbf_qp")
+    cbf_qp = pytest.importorskip("guards.cbf")
     s = StackSettings()
     settings = getattr(s, "cbf", None)
     if settings is None:

@@ -40,11 +40,12 @@ import numpy as np
 from g2nav_safe.config import CostmapSettings, RobotSettings
 from g2nav_safe.costmap.bounds import CELL_TOLERANCE, combine
 from g2nav_safe.costmap.goal import NavigationFunction, auto_coarse_factor, goal_layer, goal_norm_m
-from g2nav_safe.costmap.obstacles import as_points, drop_nonfinite, obstacle_layer, occupancy_grid
+from g2nav_safe.costmap.obstacles import as_points, obstacle_layer, occupancy_of
 from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.costmap.social import SocialLayer
 from g2nav_safe.costmap.traversable import TraversableLayer
 from g2nav_safe.errors import InputError
+from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.types import CostInjection, CostmapGrid, FloatArray, Frame, TrackedObject, TraversableMask
 
 logger = logging.getLogger(__name__)
@@ -197,7 +198,8 @@ class CostmapBuilder:
 
     def build(self, goal_xy: Any, points_xyz: Any = None, objects: Sequence[TrackedObject] = (),
               traversable: TraversableMask | None = None,
-              injection: CostInjection | None = None) -> CostmapGrid:
+              injection: CostInjection | None = None, *,
+              obstacles: ObstaclePoints | None = None) -> CostmapGrid:
         """One costmap from this cycle's inputs, all in the robot frame.
 
         Args:
@@ -206,6 +208,11 @@ class CostmapBuilder:
             objects: tracked objects with their social scores.
             traversable: traversable-ground mask, or ``None`` (no ``C_trav``).
             injection: the reflex guard's cost injection, or ``None``.
+            obstacles: the cycle's shared obstacle points of ``points_xyz``
+                (:class:`~g2nav_safe.obstacle_points.ObstaclePoints`), or ``None`` to derive
+                them here. Used only when built from this very ``points_xyz`` with this
+                builder's height band; the result is the same either way (the costmap has no
+                self filter: the points within it count too).
 
         Returns:
             The grid: total ``cost``, ``lethal`` mask and the unweighted ``layers``
@@ -216,12 +223,17 @@ class CostmapBuilder:
         """
         s = self.settings
         goal = as_goal(goal_xy)
-        points, dropped = drop_nonfinite(as_points(points_xyz))
+        points = as_points(points_xyz)
+        if obstacles is not None and not isinstance(obstacles, ObstaclePoints):
+            raise InputError("obstacles", "an ObstaclePoints or None", f"got {type(obstacles).__name__}")
+        if obstacles is None or not obstacles.matches(points_xyz, obstacles.registered_mask, s.min_height_m,
+                                                      s.max_height_m, None):
+            obstacles = ObstaclePoints.build(points, min_height_m=s.min_height_m, max_height_m=s.max_height_m)
+        dropped = obstacles.n_nonfinite
         if objects is None:
             objects = ()
 
-        occ = occupancy_grid(points, s.min_height_m, s.max_height_m, self.origin_xy,
-                             self.resolution_m, self.shape)
+        occ = occupancy_of(obstacles, self.origin_xy, self.resolution_m, self.shape)
         c_obs, lethal = obstacle_layer(occ, self.footprint_cells, self.reach_cells,
                                        self.resolution_m, s.cost_scaling_per_m)
         # the geodesic goal term routes around this cycle's lethal cells: after the obstacles

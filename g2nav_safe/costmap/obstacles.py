@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from g2nav_safe.costmap.bounds import CELL_TOLERANCE, LETHAL_COST
 from g2nav_safe.costmap.ops import NUMPY_OPS
 from g2nav_safe.errors import InputError
+from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.types import FloatArray
 
 
@@ -72,8 +73,11 @@ def occupancy_grid(points: FloatArray, min_height_m: float, max_height_m: float,
                    shape: tuple[int, int]) -> NDArray[np.bool_]:
     """Cells holding at least one point inside the height band.
 
+    The points go through :class:`~g2nav_safe.obstacle_points.ObstaclePoints` (no self
+    filter), as in :meth:`CostmapBuilder.build <g2nav_safe.costmap.builder.CostmapBuilder.build>`.
+
     Args:
-        points: ``(N, 3)`` finite points [m], robot frame.
+        points: ``(N, 3)`` points [m], robot frame (non-finite rows are left out).
         min_height_m: lowest ``z`` kept [m] (inclusive).
         max_height_m: highest ``z`` kept [m] (inclusive).
         origin_xy: lower-left corner of cell ``[0, 0]`` [m].
@@ -83,18 +87,21 @@ def occupancy_grid(points: FloatArray, min_height_m: float, max_height_m: float,
     Returns:
         ``(ny, nx)`` bool occupancy.
     """
+    op = ObstaclePoints.build(points, min_height_m=min_height_m, max_height_m=max_height_m)
+    return occupancy_of(op, origin_xy, resolution_m, shape)
+
+
+def occupancy_of(points: ObstaclePoints, origin_xy: tuple[float, float], resolution_m: float,
+                 shape: tuple[int, int]) -> NDArray[np.bool_]:
+    """Cells holding at least one of the obstacle points, those within the self filter included.
+
+    A cell ``[row, col]`` holds the point ``(x, y)`` when ``col = floor((x - ox) / res)`` and
+    ``row = floor((y - oy) / res)``; points off the grid are ignored. The cell indices are
+    the ones :meth:`ObstaclePoints.grid_cells` keeps for this grid.
+    """
     ny, nx = shape
     occ = np.zeros(ny * nx, dtype=bool)
-    if points.shape[0] == 0:
-        return occ.reshape(ny, nx)
-    z = points[:, 2]
-    band = (z >= min_height_m) & (z <= max_height_m)
-    with np.errstate(over="ignore"):  # a huge coordinate becomes +-inf: off the grid, dropped below
-        col = np.floor((points[:, 0] - origin_xy[0]) / resolution_m)
-        row = np.floor((points[:, 1] - origin_xy[1]) / resolution_m)
-    keep = band & (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
-    flat = row[keep].astype(np.int64) * nx + col[keep].astype(np.int64)
-    occ[flat] = True
+    occ[points.grid_cells(origin_xy, resolution_m, shape, include_body=True)] = True
     return occ.reshape(ny, nx)
 
 

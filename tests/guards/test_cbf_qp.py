@@ -21,18 +21,16 @@ from g2nav_safe.errors import ConfigError
 from g2nav_safe.types import TrackedObject, Twist2D
 from guards import make_chain, make_guard
 from guards.base import Action, Reason
-from guards.cbf_qp import (
+from guards.cbf import (
     VERIFY_TOL,
     CbfQpGuard,
     Obstacles,
-    _DaqpBackend,
-    _OsqpBackend,
-    _QpResult,
     barrier_row,
     barrier_value,
     next_barrier,
     thin_points,
 )
+from guards.cbf.backends import DaqpBackend, OsqpBackend, QpResult
 from tests.guards.inputs import T0, make_input, person_points, wall_points, with_points
 
 SETTINGS = StackSettings()
@@ -332,11 +330,11 @@ def _violating_input():
 
 
 @pytest.mark.parametrize("answer, reason", [
-    (_QpResult(None, "daqp exitflag -4"), Reason.CBF_UNSOLVED),
-    (_QpResult(np.array([1.0, 0.0]), "solved"), Reason.CBF_UNVERIFIED),       # the nominal: violates a row
-    (_QpResult(np.array([0.3, 0.0, 0.0]), "solved"), Reason.CBF_UNVERIFIED),  # not a 2-vector
-    (_QpResult(np.array([math.nan, 0.0]), "solved"), Reason.CBF_UNVERIFIED),
-    (_QpResult(np.array([-0.5, 0.0]), "solved"), Reason.CBF_UNVERIFIED),      # outside the box
+    (QpResult(None, "daqp exitflag -4"), Reason.CBF_UNSOLVED),
+    (QpResult(np.array([1.0, 0.0]), "solved"), Reason.CBF_UNVERIFIED),       # the nominal: violates a row
+    (QpResult(np.array([0.3, 0.0, 0.0]), "solved"), Reason.CBF_UNVERIFIED),  # not a 2-vector
+    (QpResult(np.array([math.nan, 0.0]), "solved"), Reason.CBF_UNVERIFIED),
+    (QpResult(np.array([-0.5, 0.0]), "solved"), Reason.CBF_UNVERIFIED),      # outside the box
 ])
 def test_a_failed_or_wrong_solve_stops(monkeypatch, answer, reason):
     g = guard()
@@ -390,7 +388,7 @@ def test_bad_or_stale_input_stops(change, reason):
 def test_osqp_and_daqp_agree_and_osqp_in_place_updates_use_fresh_data():
     """A row with an exact zero coefficient, then the same slot non-zero: the fixed pattern keeps it."""
     rng = np.random.default_rng(11)
-    d, o = _DaqpBackend(), _OsqpBackend()
+    d, o = DaqpBackend(), OsqpBackend()
     weights, lo, hi = np.array([1.0, 0.05]), np.array([0.0, -1.5]), np.array([1.0, 1.5])
     problems = [(np.array([[-0.3, 0.0]]), np.array([-0.12]))]  # straight ahead: ay = 0 exactly
     problems += [(rng.normal(size=(m, 2)), rng.normal(size=m) - 1.0) for m in (1, 5, 12, 40)]
