@@ -102,7 +102,7 @@ def cbf_filter_case(settings: StackSettings) -> tuple[Any, Any, Twist2D, Twist2D
     Returns ``(guard, obstacles, nominal, measured)``; the filter solves a QP with 30 rows
     every call and warm-starts from the previous call's solution.
     """
-    from guards.cbf_qp import CbfQpGuard, Obstacles
+    from guards.cbf import CbfQpGuard, Obstacles
 
     guard = CbfQpGuard(settings.cbf, settings.robot, settings.costmap, settings.reflex_zone,
                        1.0 / settings.control_rate_hz)
@@ -122,7 +122,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     from g2nav_safe.costmap import CostmapBuilder
     from g2nav_safe.pipeline import ControlStack, CycleInput
     from guards.base import GuardInput
-    from guards.cbf_qp import CbfQpGuard
+    from guards.cbf import CbfQpGuard
     from guards.reflex_zone import ReflexZoneGuard, reflex_zone_mask
     from planners import available_planners, make_planner
 
