@@ -224,7 +224,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seeds = list(range(args.seed, args.seed + args.seeds))
         runs, wall, sim_t = [], 0.0, 0.0
         for seed in tqdm(seeds, desc=scenario.name, unit="episode", disable=not progress):
-            res = run_episode(build(seed), settings, RunOptions(seed=seed, **timing))
+            res = run_episode(build(seed), settings,
+                              RunOptions(seed=seed, perception=args.perception, **timing))
             runs.append(res.metrics)
             wall += res.wall_time_s
             sim_t += float(res.log.t_s[-1])
@@ -237,7 +238,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"metrics written to {args.json}")
         return 0
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
-                         snapshot_time_s=args.snapshot_s, progress=progress, **timing)
+                         snapshot_time_s=args.snapshot_s, progress=progress, perception=args.perception,
+                         **timing)
     audit = AuditLog(args.audit) if args.audit else None
     try:
         res = run_episode(scenario, settings, options, audit=audit)
@@ -482,6 +484,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plan-max-age-s", type=float, metavar="A",
                    help="follow plans up to A s old, then brake (stale_plan) (default: the settings' "
                         "planner.max_plan_age_s, 0.5)")
+    from g2nav_safe.perception import available_perception
+
+    r.add_argument("--perception", choices=available_perception(), default="ground-truth",
+                   help="what turns each sensor frame into tracks, the registered cloud and the ground mask; "
+                        "only the simulator's ground truth until real perception lands (default: ground-truth)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
