@@ -65,3 +65,15 @@ def test_an_unknown_perception_option_is_refused_before_the_episode():
     with pytest.raises(PerceptionNotFound, match=r"^RunOptions.perception: unknown perception 'radar'; "
                                                  r"available: ground-truth"):
         run_episode(sc, options=RunOptions(perception="radar", max_time_s=0.2))
+
+
+def test_run_takes_perception_from_the_registry(capsys):
+    from g2nav_safe.cli import build_parser
+
+    assert build_parser().parse_args(["run"]).perception == "ground-truth"
+    assert build_parser().parse_args(["run", "--perception", "ground-truth"]).perception == "ground-truth"
+    with pytest.raises(SystemExit) as exit_:
+        build_parser().parse_args(["run", "--perception", "radar"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "--perception" in err and "radar" in err and "ground-truth" in err
