@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import AuditWriteError
+from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.stack.follow import FollowResult, FollowStage
 from g2nav_safe.stack.planning import Plan, PlanningStage
@@ -117,6 +118,7 @@ class ControlStack:
         self.following = FollowStage(self.settings)
         self.plans: Latest[Plan] = Latest()
         self.dt_s = self.following.dt_s
+        self._shared: tuple[Any, ObstaclePoints | None] = (None, None)
 
     # convenient views of the stages' parts
     @property
@@ -146,6 +148,21 @@ class ControlStack:
         self.following.reset()
         self.plans.clear()
 
+    def _obstacles(self, perception: PerceptionResult | None) -> ObstaclePoints | None:
+        """The shared obstacle-point preprocessing of the perception result's cloud, built once per cloud.
+
+        The planning stage's costmap and the follow stage's guards of the same cloud share it
+        (``None`` for a missing or malformed cloud: each user derives and reports on its own).
+        """
+        cloud = perception.cloud if perception is not None else None
+        if cloud is None:
+            return None
+        if self._shared[0] is not cloud:
+            s = self.settings
+            self._shared = (cloud, ObstaclePoints.from_settings(cloud.points_xyz, cloud.registered,
+                                                                s.costmap, s.reflex_zone))
+        return self._shared[1]
+
     def _record(self, time_s: float, guard: str, action: Action, reason: str, cmd_in: Twist2D,
                 cmd_out: Twist2D, evidence: dict[str, Any], state_change: bool = True) -> None:
         self._pending.append(pipeline_record(time_s, self.cycle, guard, action, reason, cmd_in, cmd_out,
@@ -172,7 +189,8 @@ class ControlStack:
         stage then comes to rest) and a ``planner`` BRAKE record.
         """
         try:
-            plan = self.planning.plan(inp.time_s, inp.pose, inp.goal, inp.perception)
+            plan = self.planning.plan(inp.time_s, inp.pose, inp.goal, inp.perception,
+                                      self._obstacles(inp.perception))
         except Exception as exc:  # a bug in planning must not crash the loop
             logger.exception("planning stage failed")
             self._record(inp.time_s, "planner", Action.BRAKE, Reason.NO_PLAN.value, ZERO_TWIST, ZERO_TWIST,
@@ -195,7 +213,7 @@ class ControlStack:
         plan = newest.value if newest is not None else None
         try:
             res = self.following.step(inp.time_s, self.cycle, inp.pose, inp.measured, inp.odom_stamp_s,
-                                      inp.goal, inp.perception, plan)
+                                      inp.goal, inp.perception, plan, self._obstacles(inp.perception))
             self._pending.extend(res.chain.records)
             out = self._output(res, plan, inp.time_s)
         except Exception as exc:  # fail closed: zero command, reason logged

@@ -245,7 +245,7 @@ class PlanningStage:
                     goal_xy, cloud.points_xyz if cloud is not None else None,
                     perception.objects if perception is not None else (),
                     perception.traversable if perception is not None else None,
-                    self._injection(pose))
+                    self._injection(pose), obstacles=obstacles)
             except G2NavError as exc:
                 cm_error = str(exc)
         robot_m = self._observe_progress(pose, goal, costmap) if costmap is not None else None
