@@ -127,3 +127,18 @@ def test_unreadable_and_invalid_yaml_files_are_config_errors(tmp_path):
     bad.write_text("robot: [1, 2\n")
     with pytest.raises(ConfigError, match="valid YAML"):
         load_settings(bad)
+
+
+@pytest.mark.parametrize("changes, error, field", [
+    ({"guards": {"stages": ["input", "lidar"]}}, GuardNotFound, "guards.stages[1]"),
+    ({"guards": {"stages": ["cbf", "reflex"]}}, StageOrderError, "guards.stages"),
+    ({"planner": {"name": "rrt"}}, UnknownPlanner, "planner.name"),
+    ({"planner": {"fallback": ["straight", "rrt"]}}, UnknownPlanner, "planner.fallback[1]"),
+])
+def test_building_the_stack_fails_with_the_registries_error(changes, error, field):
+    from g2nav_safe.pipeline import ControlStack
+
+    with pytest.raises(error) as exc:
+        ControlStack(from_mapping(StackSettings, changes))
+    assert isinstance(exc.value, ConfigError) and exc.value.field == field
+    assert field in str(exc.value)
