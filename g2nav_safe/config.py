@@ -409,7 +409,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "")
         if key not in known:
             moved = MOVED_SETTINGS.get(name)
             if moved is not None:
-                raise ConfigError(name, value, f"no such setting: it moved to {moved}")
+                raise ConfigError(name, value, f"the setting under its new name {moved} (it moved there)")
             raise ConfigError(name, value, "one of the settings " + ", ".join(sorted(known)))
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
