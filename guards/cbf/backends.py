@@ -194,6 +194,13 @@ class OsqpBackend:
         return QpResult(None, f"osqp {status}")
 
 
+#: solver options for the qpsolvers route: tolerances tight enough for the 1e-6 verification
+#: (qpsolvers' OSQP defaults, 1e-3, fail it and the filter STOPs unverified)
+_QPSOLVERS_OPTIONS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000},
+}
+
+
 class QpsolversBackend:
     """Any solver qpsolvers has installed, through ``qpsolvers.solve_problem`` (``qpsolvers:<solver>``).
 
@@ -218,7 +225,8 @@ class QpsolversBackend:
         problem = self._qp.Problem(np.diag(w), -w * target, G, h, None, None,
                                    np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
         init = None if warm is None else np.clip(warm, lo, hi)
-        sol = self._qp.solve_problem(problem, solver=self.solver, initvals=init)
+        sol = self._qp.solve_problem(problem, solver=self.solver, initvals=init,
+                                     **_QPSOLVERS_OPTIONS.get(self.solver, {}))
         if sol.found and sol.x is not None:
             return QpResult(np.asarray(sol.x, dtype=np.float64), "solved")
         return QpResult(None, f"{self.name}: no solution")

@@ -426,44 +426,43 @@ def test_cbf_is_registered():
     assert chain.names == ("input", "reflex", "cbf")
 
 
-def test_the_command_leaving_the_stack_is_the_cbf_filtered_one():
-    """Step 5b: Pure Pursuit's command is filtered last, and what leaves the stack keeps every barrier."""
-    from g2nav_safe.pipeline import CBF_OUTPUT, ControlStack, CycleInput
+def test_the_command_the_stack_sends_satisfies_the_cbf_rows():
+    """The CBF stage is last and judges the candidate once: what it lets through is sent, and
+    that command satisfies the rows it built (:attr:`CbfQpGuard.last_problem`)."""
+    from g2nav_safe.perception.types import PerceptionResult
+    from g2nav_safe.pipeline import ControlStack, CycleInput
     from g2nav_safe.types import Frame, Pose2D
 
     s = from_mapping(StackSettings, {"planner": {"name": "straight", "fallback": []},
                                      "guards": {"stages": ["input", "cbf"]}})
     stack = ControlStack(s)
-    assert stack._cbf is not None
+    cbf = [g for g in stack.guards.stages if isinstance(g, CbfQpGuard)]
+    assert len(cbf) == 1 and stack.guards.names[-1] == "cbf"
     outs = []
+    measured = Twist2D(0.0, 0.0)
     for k in range(12):
         t = T0 + k * DT
-        measured = stack.follower.last_command or Twist2D(0.0, 0.0)
         obj = agent(2.2 - 0.05 * k, 0.1, vx=-0.3)
         out = stack.step(CycleInput(time_s=t, pose=Pose2D(0.0, 0.0, 0.0, Frame.ODOM), measured=measured,
                                     odom_stamp_s=t, goal=Pose2D(8.0, 0.0, 0.0, Frame.ODOM),
-                                    points_xyz=far_walls(), points_stamp_s=t, objects=(obj,)))
-        final = [r for r in out.guard.results if r.guard == CBF_OUTPUT]
-        assert len(final) == 1
-        res = final[0]
-        sent = Twist2D(0.0, 0.0, 0.0) if res.action == Action.STOP else res.command
-        assert out.command == sent
-        assert stack.follower.last_command == out.command
-        if res.action != Action.STOP:
-            # the sent command passes the filter unchanged: it satisfies every barrier row
-            obstacles = stack._cbf._obstacles(dataclasses.replace(
-                make_input(far_walls(), time_s=t, objects=(obj,)), command=out.command))[1]
-            again = stack._cbf.filter_command(obstacles, out.command, measured)
-            assert again.action == Action.PASS, again.evidence
-        outs.append(out)
-    assert any(o.guard.action == Action.LIMIT or o.guard.action == Action.STOP for o in outs)
-    assert any(o.command.v > 0.05 for o in outs)
+                                    perception=PerceptionResult.of_points(far_walls(), t, (obj,))))
+        res = [r for r in out.guard.results if r.guard == "cbf"]
+        assert len(res) == 1
+        problem = cbf[0].last_problem
+        assert problem is not None
+        if res[0].action != Action.STOP:
+            assert out.command == res[0].command
+            assert problem.satisfied(out.command), (problem.violation(out.command), res[0].evidence)
+        measured = out.command
+        outs.append((out, res[0]))
+    assert any(r.action in (Action.LIMIT, Action.STOP) for _, r in outs)
+    assert any(o.command.v > 0.05 for o, _ in outs)
 
 
-def test_without_a_cbf_stage_the_stack_is_unchanged():
+def test_without_a_cbf_stage_the_stack_has_no_cbf_guard():
     from g2nav_safe.pipeline import ControlStack
 
-    assert ControlStack(StackSettings())._cbf is None
+    assert not any(isinstance(g, CbfQpGuard) for g in ControlStack(StackSettings()).guards.stages)
 
 
 # ------------------------------------------------------------------ closed loop
@@ -519,10 +518,10 @@ def barrier_along_episode(sc, s, res, rows) -> tuple[int, int, int, float]:
     worst = math.inf
     for k in range(1, len(rows)):
         inp, out = rows[k]
-        final = [r for r in (out.guard.results if out.guard else ()) if r.guard == "cbf_output"]
+        final = [r for r in (out.guard.results if out.guard else ()) if r.guard == "cbf"]
         if not final or final[0].action == Action.STOP or out.guard.action == Action.STOP:
             continue  # infeasible (or bad input): no guarantee this cycle
-        for obj in inp.objects:
+        for obj in (inp.perception.objects if inp.perception is not None else ()):
             track = res.people_xy.get(obj.object_id)
             if track is None or np.isnan(track[k - 1]).any() or np.isnan(track[k]).any():
                 continue
@@ -563,3 +562,86 @@ def test_closed_loop_no_guard_collides_and_the_cbf_does_not(monkeypatch, scenari
         assert m["collisions"] == 0, (stages, m["collisions_by_kind"], m["intervention_cycles_by_reason"])
         assert m["success"] is True, (stages, m)
         assert any("cbf" in reason for reason in m["intervention_cycles_by_reason"]) or "reflex" in stages
+
+
+# ------------------------------------------------------------------ the rows of the last apply, the QP registry
+
+
+@pytest.mark.parametrize("model", ["unicycle", "holonomic"])
+@pytest.mark.parametrize("x", [0.9, 1.3, 2.0, 4.0])
+def test_the_command_let_through_satisfies_the_rows_of_the_last_apply(model, x):
+    g = guard(model)
+    assert g.last_problem is None
+    cmd = Twist2D(1.0, 0.2, 0.3 if model == "holonomic" else 0.0)
+    inp = make_input(with_points(far_walls(), person_points(x, 0.0)), command=cmd, measured=Twist2D(0.8, 0.1),
+                     objects=(agent(x - 0.3, 0.6, vx=-0.5),))
+    res = g.apply(inp)
+    problem = g.last_problem
+    assert problem is not None and problem.holonomic == (model == "holonomic")
+    assert problem.A.shape == (problem.b.shape[0], 2) and len(problem) == problem.b.shape[0]
+    assert len(problem.labels) == problem.h.shape[0] == res.evidence["n_obstacles"] + res.evidence["n_agents"]
+    if res.action == Action.STOP:
+        return
+    assert problem.stage == ("nominal" if res.action == Action.PASS else "qp")
+    assert problem.satisfied(res.command, VERIFY_TOL)
+    # the rows are the real constraint: the unfiltered nominal breaks them when the filter acted
+    if res.action == Action.LIMIT and problem.stage == "qp":
+        assert not problem.satisfied(cmd, 1e-9) or res.command.speed < cmd.speed
+
+
+def test_the_rows_are_recorded_for_a_pass_and_cleared_by_bad_input():
+    g = guard()
+    res = g.apply(make_input(far_walls(), command=Twist2D(0.3, 0.0)))
+    assert res.action == Action.PASS and g.last_problem is not None
+    assert g.last_problem.satisfied(res.command)
+    g.apply(make_input(far_walls(), command=Twist2D(math.nan, 0.0)))
+    assert g.last_problem is None
+
+
+def test_a_violating_command_fails_the_rows():
+    g = guard(acceleration_limits=False, response_lag=0.0)
+    inp = make_input(far_walls(), objects=(agent(1.6, 0.0),))
+    res = g.apply(inp)
+    problem = g.last_problem
+    assert res.action == Action.LIMIT and problem is not None and problem.stage == "qp"
+    assert problem.satisfied(res.command) and not problem.satisfied(Twist2D(1.0, 0.0))
+    assert problem.violation(Twist2D(1.0, 0.0)) > 1e-3
+    assert problem.row_label(0).startswith("agent")
+
+
+def test_the_qp_backend_registry_names_what_exists_and_what_is_missing(monkeypatch):
+    from g2nav_safe.errors import ConfigError, MissingDependency
+    from guards.cbf import backends
+
+    avail = backends.available_backends()
+    assert avail[:2] == ["daqp", "osqp"]
+    assert isinstance(backends.make_backend("daqp"), DaqpBackend)
+    with pytest.raises(backends.QpBackendNotFound) as e:
+        backends.make_backend("gurobi-ish")
+    assert isinstance(e.value, ConfigError) and e.value.field == "cbf.solver"
+    assert "daqp" in str(e.value) and "osqp" in str(e.value) and str(e.value).startswith("cbf.solver")
+    monkeypatch.setitem(__import__("sys").modules, "osqp", None)  # import osqp raises ImportError
+    with pytest.raises(MissingDependency) as m:
+        backends.make_backend("osqp")
+    assert m.value.module == "osqp" and m.value.extra == "osqp" and "g2nav-safe[osqp]" in str(m.value)
+    assert "osqp" not in backends.available_backends()
+
+
+def test_a_qpsolvers_backend_solves_the_same_qp():
+    pytest.importorskip("qpsolvers")
+    from guards.cbf import backends
+
+    names = [n for n in backends.available_backends() if n.startswith(backends.QPSOLVERS_PREFIX)]
+    assert names, "qpsolvers is installed, so at least one of its solvers should be"
+    inp = make_input(far_walls(), objects=(agent(1.6, 0.1),))
+    ideal = dataclasses.replace(CBF, acceleration_limits=False, response_lag=0.0)
+    ref = guard(acceleration_limits=False, response_lag=0.0).apply(inp)
+    assert ref.action == Action.LIMIT
+    for name in names:
+        g = CbfQpGuard(ideal, ROBOT, SETTINGS.costmap, SETTINGS.reflex_zone, DT, backend=name)
+        assert g.backend.name == name
+        res = g.apply(inp)
+        assert res.action == Action.LIMIT, (name, res.evidence)
+        assert res.command.v == pytest.approx(ref.command.v, abs=1e-4)
+        assert res.command.omega == pytest.approx(ref.command.omega, abs=1e-3)
+        assert g.last_problem is not None and g.last_problem.satisfied(res.command)
