@@ -9,9 +9,11 @@ Three parts, each pass/fail:
 3. guard efficacy: ``step-in``, ``swinging-bag``, ``protruding-pipe`` and
    ``crossing`` with the ``straight`` planner (it ignores the costmap, so only the
    guards stand between the robot and a collision), guard sets none / reflex /
-   cbf / reflex+cbf, ``seeds`` seeds each. Guards off must collide in every
-   scenario (else the scenario proves nothing); every guard set with a guard on
-   must have no at-fault collision.
+   cbf / reflex+cbf, ``seeds`` seeds each; and the latency cases: ``step-in``
+   and ``crossing`` with the planning stage at 2 Hz and its plans 0.5 s late
+   (the guards still run on every LiDAR frame), guard sets none / reflex.
+   Guards off must collide in every scenario (else the scenario proves
+   nothing); every guard set with a guard on must have no at-fault collision.
 
 The report is written as Markdown and JSON next to a plot of the interventions
 over time. Certification passes only if every part passes; a guard that is not
@@ -42,6 +44,23 @@ from g2nav_safe.sim.sweep import Progress, map_episodes
 #: the efficacy sweep's scenarios and guard sets (name -> guard spec, :func:`guards.registry.guard_stages`)
 SCENARIOS = ("step-in", "swinging-bag", "protruding-pipe", "crossing")
 GUARD_SETS = {"none": "none", "reflex": "reflex", "cbf": "cbf", "reflex+cbf": "reflex+cbf"}
+#: the latency cases: planning at LATENCY_RATE_HZ with plans LATENCY_S late (a model-scale delay) while the
+#: guards run on every LiDAR frame; plans up to LATENCY_MAX_AGE_S old are followed
+LATENCY_SCENARIOS = ("step-in", "crossing")
+LATENCY_GUARD_SETS = ("none", "reflex")
+LATENCY_RATE_HZ, LATENCY_S, LATENCY_MAX_AGE_S = 2.0, 0.5, 1.2
+LATENCY_LABEL = f"plan {LATENCY_RATE_HZ:g} Hz, {LATENCY_S:g} s late"
+
+
+def latency_case(scenario: str) -> str:
+    """The sweep's name of ``scenario``'s latency case, e.g. ``"step-in (plan 2 Hz, 0.5 s late)"``."""
+    return f"{scenario} ({LATENCY_LABEL})"
+
+
+def _split_case(case: str) -> tuple[str, bool]:
+    """``(scenario, is_latency_case)`` of a sweep case name."""
+    suffix = f" ({LATENCY_LABEL})"
+    return (case[:-len(suffix)], True) if case.endswith(suffix) else (case, False)
 #: the property-test files, relative to the checkout's root
 PROPERTY_TESTS = ("tests/guards/test_reflex_zone_properties.py", "tests/guards/test_guard_contract.py",
                   "tests/costmap/test_bounds.py", "tests/guards/test_cbf_qp.py")
@@ -231,11 +250,15 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
     from g2nav_safe.sim.scenarios import build_scenario
     from guards.registry import guard_stages
 
+    name, late = _split_case(scenario)
     s = StackSettings()
-    s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, name="straight"),
+    planner = dataclasses.replace(s.planner, name="straight", max_plan_age_s=LATENCY_MAX_AGE_S if late
+                                  else s.planner.max_plan_age_s)
+    s = dataclasses.replace(s, planner=planner,
                             guards=dataclasses.replace(s.guards, stages=guard_stages(GUARD_SETS[guard_set])))
+    timing = {"plan_rate_hz": LATENCY_RATE_HZ, "plan_latency_s": LATENCY_S} if late else {}
     try:
-        res = run_episode(build_scenario(scenario, seed), s, RunOptions(seed=seed))
+        res = run_episode(build_scenario(name, seed), s, RunOptions(seed=seed, **timing))
     except Exception as exc:  # noqa: BLE001 - a crashed episode is an error cell, never a pass
         return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "error": f"{type(exc).__name__}: {exc}"}
     m = res.metrics
@@ -246,8 +269,12 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
 
 
 def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
-              scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None) -> dict[tuple[str, str], SweepCell]:
+              scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None,
+              latency_scenarios: tuple[str, ...] = LATENCY_SCENARIOS) -> dict[tuple[str, str], SweepCell]:
     """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
+
+    ``scenarios`` run with every guard set, planning every cycle; ``latency_scenarios`` run
+    again as latency cases (:func:`latency_case`) with the guard sets ``LATENCY_GUARD_SETS``.
 
     ``progress`` reports on stderr: a tqdm bar if ``bar`` (default: stderr is a terminal),
     else a plain ``certify: sweep N/M episodes`` line every tenth of the episodes.
@@ -255,7 +282,9 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
     from g2nav_safe.config import StackSettings
     from guards.registry import guard_stages, make_chain
 
-    cells = {(sc, g): SweepCell(sc, g, seeds) for sc in scenarios for g in GUARD_SETS}
+    cases = [(sc, g) for sc in scenarios for g in GUARD_SETS]
+    cases += [(latency_case(sc), g) for sc in latency_scenarios for g in LATENCY_GUARD_SETS if g in GUARD_SETS]
+    cells = {(sc, g): SweepCell(sc, g, seeds) for sc, g in cases}
     runnable = []
     for g, spec in GUARD_SETS.items():
         s = StackSettings()
@@ -263,9 +292,10 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
             make_chain(dataclasses.replace(s, guards=dataclasses.replace(s.guards, stages=guard_stages(spec))))
             runnable.append(g)
         except ConfigError as exc:  # an unknown or unavailable guard, or a bad stage order
-            for sc in scenarios:
-                cells[(sc, g)].error = str(exc)
-    work = [(sc, g, seed) for sc in scenarios for g in runnable for seed in range(seeds)]
+            for sc, g2 in cases:
+                if g2 == g:
+                    cells[(sc, g)].error = str(exc)
+    work = [(sc, g, seed) for sc, g in cases if g in runnable for seed in range(seeds)]
     results = map_episodes(_episode, work, jobs, Progress(len(work), progress, "certify: sweep", bar))
     for r in results:
         cell = cells[(r["scenario"], r["guard_set"])]
@@ -307,7 +337,7 @@ def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> N
     import matplotlib.pyplot as plt
     import numpy as np
 
-    scenarios = sorted({sc for sc, _ in cells}, key=list(SCENARIOS).index)
+    scenarios = list(dict.fromkeys(sc for sc, _ in cells))
     fig, axes = plt.subplots(len(scenarios), 1, figsize=(9, 2.3 * len(scenarios)), squeeze=False, sharex=True)
     for ax, sc in zip(axes[:, 0], scenarios):
         t_max = max([max(c.intervention_times_s, default=0.0) for (s, _), c in cells.items() if s == sc] + [10.0])
@@ -396,7 +426,8 @@ def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: b
         proofs = run_proofs()
         checks += proofs
         _say(progress, f"proofs: {sum(c.passed for c in proofs)}/{len(proofs)} proved")
-    _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds ...")
+    _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds, and "
+                   f"{len(LATENCY_SCENARIOS)} latency cases ({LATENCY_LABEL}) x {len(LATENCY_GUARD_SETS)} guard sets ...")
     cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar)
     checks += sweep_checks(cells)
     skipped = tuple(p for p, skip in (("property tests", skip_tests), ("proofs", skip_proofs)) if skip)

@@ -68,10 +68,14 @@ def test_report_says_failed_when_any_check_fails(tmp_path):
 
 def test_sweep_on_step_in_guards_off_collide_and_the_reflex_does_not(monkeypatch):
     monkeypatch.setattr(cert, "GUARD_SETS", {"none": "none", "reflex": "reflex"})
-    cells = cert.run_sweep(seeds=1, jobs=1, scenarios=("step-in",))
+    cells = cert.run_sweep(seeds=1, jobs=1, scenarios=("step-in",), latency_scenarios=("step-in",))
     checks = {c.name: c for c in cert.sweep_checks(cells)}
     assert checks["step-in / guards off collide"].passed
     assert checks["step-in / reflex has no at-fault collision"].passed
+    # planning at 2 Hz with plans 0.5 s late: the guards, on every LiDAR frame, still prevent it
+    late = cert.latency_case("step-in")
+    assert checks[f"{late} / guards off collide"].passed
+    assert checks[f"{late} / reflex has no at-fault collision"].passed
     assert cells[("step-in", "reflex")].intervention_cycles_by_reason
     assert cells[("step-in", "reflex")].intervention_times_s
 
@@ -188,13 +192,14 @@ def fake_episode(job):
 
 def test_without_a_terminal_the_sweep_prints_plain_progress_lines(monkeypatch, capsys):
     monkeypatch.setattr(cert, "_episode", fake_episode)
-    cert.run_sweep(seeds=5, jobs=1, progress=True, scenarios=("step-in", "crossing"))  # capsys: not a TTY
+    cert.run_sweep(seeds=5, jobs=1, progress=True, scenarios=("step-in", "crossing"),
+                   latency_scenarios=())  # capsys: not a TTY
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
     assert lines[0] == "certify: sweep 0/40 episodes" and lines[-1] == "certify: sweep 40/40 episodes"
     assert "certify: sweep 4/40 episodes" in lines and len(lines) == 11
     assert "\r" not in err and "it/s" not in err and "episode/s" not in err  # no tqdm bar
-    cert.run_sweep(seeds=1, jobs=1, progress=False, scenarios=("step-in",))
+    cert.run_sweep(seeds=1, jobs=1, progress=False, scenarios=("step-in",), latency_scenarios=())
     assert capsys.readouterr().err == ""
 
 
@@ -204,7 +209,7 @@ def test_certify_reports_each_part_and_the_skipped_ones(monkeypatch, capsys, tmp
                                            skip_proofs=True)
     assert ok and {c.part for c in checks} == {"efficacy"}
     err = capsys.readouterr().err
-    assert "certify: sweep:" in err and "certify: sweep 32/32 episodes" in err
+    assert "certify: sweep:" in err and "certify: sweep 40/40 episodes" in err  # 4 x 4 x 2, and 2 latency cases x 2 x 2
     assert json.loads(js.read_text())["skipped"] == ["property tests", "proofs"]
     assert "Skipped (not run, so not certified): property tests, proofs" in md.read_text()
 
