@@ -268,9 +268,16 @@ class ObstaclePoints:
         if objects.shape[0] and sel.size:
             pts = self.xy[sel] if xy is None else xy
             reach = objects[:, 4] + margin_m
-            dx = pts[:, 0:1] - objects[:, 0]
-            dy = pts[:, 1:2] - objects[:, 1]
-            reg |= ((dx * dx + dy * dy) <= reach * reach).any(axis=1)
+            # only objects whose reach (padded for rounding) meets the points' bounding box can hold one
+            pad = reach * (1.0 + 1e-9) + 1e-9
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            meets = ((objects[:, 0] + pad >= lo[0]) & (objects[:, 0] - pad <= hi[0])
+                     & (objects[:, 1] + pad >= lo[1]) & (objects[:, 1] - pad <= hi[1]))
+            if meets.any():
+                obj, reach = objects[meets], reach[meets]
+                dx = pts[:, 0:1] - obj[:, 0]
+                dy = pts[:, 1:2] - obj[:, 1]
+                reg |= ((dx * dx + dy * dy) <= reach * reach).any(axis=1)
         return reg
 
     # -- grid cells ----------------------------------------------------------------------------------
