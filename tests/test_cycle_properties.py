@@ -111,3 +111,20 @@ def test_the_speed_sent_never_exceeds_the_speed_the_reflex_zone_was_sized_for(sc
         assert out.command.speed <= float(reflex.evidence["v_used"]) + 1e-9, (out.command, reflex.evidence)
         # and what was sent is what the chain let through
         assert out.command == out.guard.command
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sc=scenes())
+def test_with_a_cbf_stage_every_sent_command_satisfies_that_cycles_barrier_rows(sc):
+    stack = ControlStack(_settings(["input", "reflex", "cbf"]))
+    cbf = stack.guards.stages[-1]
+    assert cbf.name == "cbf"  # always the last stage: what it lets through is sent
+    for out in _run(stack, sc):
+        reflex = next(r for r in out.guard.results if r.guard == "reflex")
+        if out.guard.action == Action.STOP:
+            assert out.command == ZERO_TWIST
+            continue
+        assert out.command.speed <= float(reflex.evidence["v_used"]) + 1e-9
+        problem = cbf.last_problem
+        assert problem is not None
+        assert problem.satisfied(out.command), (out.command, problem.violation(out.command))
