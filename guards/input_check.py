@@ -211,13 +211,34 @@ def check_registered_mask(mask: Any, n_points: int) -> InputProblem | None:
     return None
 
 
+#: the last tuple of objects tabled and its result: the input, reflex and CBF stages of one
+#: cycle (and the follow steps that share one perception result) table the same tuple
+_LAST_TABLE: list[Any] = [None, None]
+
+
 def objects_table(objects: Any) -> tuple[InputProblem | None, NDArray[np.float64] | None]:
     """Validate the tracked objects and stack them as ``(M, 6)`` rows
     ``x, y, vx, vy, radius_m, score`` (score 0 when not analysed yet).
 
+    The result for the last tuple seen is kept (a tuple of frozen objects is
+    the same data for as long as it lives; the cache holds a reference, so the
+    tuple's identity cannot be reused); lists are tabled every time. The
+    returned table is read-only.
+
     Returns:
         ``(problem, table)``; ``table`` is ``None`` when there is a problem.
     """
+    if isinstance(objects, tuple) and _LAST_TABLE[0] is objects:
+        return _LAST_TABLE[1]
+    result = _objects_table(objects)
+    if result[1] is not None:
+        result[1].setflags(write=False)
+    if isinstance(objects, tuple):
+        _LAST_TABLE[0], _LAST_TABLE[1] = objects, result
+    return result
+
+
+def _objects_table(objects: Any) -> tuple[InputProblem | None, NDArray[np.float64] | None]:
     if not isinstance(objects, (tuple, list)):
         return InputProblem(Reason.MALFORMED_INPUT, "objects", "not a tuple of TrackedObject",
                             {"type": type(objects).__name__}), None
