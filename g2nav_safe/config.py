@@ -302,7 +302,13 @@ class PurePursuitSettings(_Validated):
 
 @dataclass(frozen=True)
 class CbfSettings(_Validated):
-    """CBF-QP safety filter (``guards/cbf_qp.py``): discrete-time barriers on obstacles and tracked agents."""
+    """CBF-QP safety filter (``guards/cbf/``): discrete-time barriers on obstacles and tracked agents.
+
+    ``solver`` is checked for structure only (a non-empty string); the QP backend registry
+    (:func:`guards.cbf.backends.make_backend`) decides which names exist, and refuses an
+    unknown one when the ``cbf`` stage is built (``QpBackendNotFound``, a ConfigError on
+    ``cbf.solver`` listing the available names).
+    """
 
     _section: typing.ClassVar[str] = "cbf"
     gamma: float = _num(0.2, 0.0, 1.0, lo_open=True,
@@ -324,12 +330,16 @@ class CbfSettings(_Validated):
         0.5, 0.0, 0.9, doc="largest lag of the base within a period: its average velocity is "
                            "lag*measured + (1 - lag)*reached; the rows hold for every lag in [0, this]")
     acceleration_limits: bool = True  # the base reaches only measured +- robot accel/decel * dt in a period
-    solver: str = _choice("daqp", ("daqp", "osqp"),
-                          doc="daqp (dense active set, exact) or osqp (eps 1e-9, polished, fixed sparsity)")
+    solver: str = field(default="daqp", metadata={
+        "doc": "a QP backend of guards.cbf.backends: daqp (dense active set, exact), osqp (eps 1e-9, "
+               "polished, fixed sparsity) or qpsolvers:<solver>; the registry checks the name"})
 
     def _check(self) -> None:
         if not isinstance(self.acceleration_limits, bool):
             raise ConfigError("cbf.acceleration_limits", self.acceleration_limits, "true or false")
+        if not isinstance(self.solver, str) or not self.solver.strip():
+            raise ConfigError("cbf.solver", self.solver,
+                              "a QP backend name (a non-empty string: daqp, osqp or qpsolvers:<solver>)")
 
 
 def _check_names(section: str, names: Any, what: str) -> None:

@@ -33,7 +33,7 @@ class Result:
             check); ``None`` if proved or undecided.
         assumptions: the assumptions, in plain maths.
         detail: why it failed when there is no counterexample (``"unknown (timeout)"``,
-            ``"guards.cbf_qp not available"``); empty otherwise.
+            ``"guards.cbf.barrier not available"``); empty otherwise.
         checks: the names of the checks that make up the property.
         seconds: wall time of the property.
     """

@@ -159,7 +159,9 @@ def test_settings_validate_with_field_names():
     with pytest.raises(ConfigError, match="cbf.response_lag"):
         from_mapping(StackSettings, {"cbf": {"response_lag": 1.0}})
     with pytest.raises(ConfigError, match="cbf.solver"):
-        CbfSettings(solver="cvxopt")
+        CbfSettings(solver="")
+    with pytest.raises(ConfigError, match="cbf.solver"):
+        from_mapping(StackSettings, {"cbf": {"solver": 3}})
     with pytest.raises(ConfigError, match="cbf.acceleration_limits"):
         from_mapping(StackSettings, {"cbf": {"acceleration_limits": "yes"}})
 
@@ -625,6 +627,28 @@ def test_the_qp_backend_registry_names_what_exists_and_what_is_missing(monkeypat
         backends.make_backend("osqp")
     assert m.value.module == "osqp" and m.value.extra == "osqp" and "g2nav-safe[osqp]" in str(m.value)
     assert "osqp" not in backends.available_backends()
+
+
+def test_cbf_solver_takes_any_registry_name_and_the_registry_refuses_an_unknown_one():
+    """config checks structure only; the QP backend registry decides when the stage is built."""
+    from guards.cbf import backends
+
+    pytest.importorskip("qpsolvers")
+    if "qpsolvers:osqp" not in backends.available_backends():
+        pytest.skip("qpsolvers has no osqp solver here")
+    stages = {"guards": {"stages": ["input", "reflex", "cbf"]}}
+    ok = from_mapping(StackSettings, {**stages, "cbf": {"solver": "qpsolvers:osqp"}})
+    chain = make_chain(ok)
+    assert chain.stages[-1].backend.name == "qpsolvers:osqp"
+    bad = from_mapping(StackSettings, {**stages, "cbf": {"solver": "nope"}})  # structure is fine
+    with pytest.raises(backends.QpBackendNotFound) as e:
+        make_chain(bad)
+    assert isinstance(e.value, ConfigError) and e.value.field == "cbf.solver" and e.value.value == "nope"
+    msg = str(e.value)
+    assert msg.startswith("cbf.solver: got 'nope'")
+    for name in backends.available_backends():
+        assert name in msg
+    assert "qpsolvers:osqp" in e.value.available
 
 
 def test_a_qpsolvers_backend_solves_the_same_qp():
