@@ -115,12 +115,51 @@ def cbf_filter_case(settings: StackSettings) -> tuple[Any, Any, Twist2D, Twist2D
     return guard, obstacles, Twist2D(1.0, 0.3), Twist2D(0.3, 0.2)
 
 
+def stack_cases(points_xyz: np.ndarray, objects: tuple[TrackedObject, ...], runs: int
+                ) -> list[tuple[str, Callable[[], Any], float | None, float | None, int]]:
+    """The control stack's own figures: the follow stage, the planning stage, the synchronous cycle.
+
+    Each follow call gets a new :class:`~g2nav_safe.perception.types.PerceptionResult` of the
+    same 20k points (a new LiDAR frame), so the shared obstacle-point preprocessing is
+    rebuilt every call, as on the robot. Default settings (160 x 160 grid) unless named.
+    """
+    from g2nav_safe.perception.types import PerceptionResult
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+    from g2nav_safe.types import Frame
+
+    goal = Pose2D(6.0, 0.5, 0.0, Frame.ODOM)
+    origin = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
+    measured = Twist2D(0.8, 0.0)
+    clock = {"t": 1.0}
+
+    def cycle_input() -> CycleInput:
+        clock["t"] += 0.1
+        t = clock["t"]
+        return CycleInput(t, origin, measured, t, goal, PerceptionResult.of_points(points_xyz, t, objects))
+
+    out: list[tuple[str, Callable[[], Any], float | None, float | None, int]] = []
+    for stages, target in ((("input", "reflex"), 0.5e-3), (("input", "reflex", "cbf"), 1e-3)):
+        s = from_mapping(StackSettings, {"guards": {"stages": list(stages)},
+                                         "planner": {"max_plan_age_s": 10.0}})
+        follower = ControlStack(s)
+        follower.plan(cycle_input())  # one plan, then follow it frame after frame
+        out.append((f"follow stage (pursuit + guards {', '.join(stages)}), 20k pts, 30 objects",
+                    lambda f=follower: f.follow(cycle_input()), target, None, runs))
+    big = from_mapping(StackSettings, {"costmap": {"size_m": 20.0, "resolution_m": 0.1}})
+    planning = ControlStack(big)
+    out.append(("planning stage (costmap 200x200 + casadi warm), 20k pts, 30 agents",
+                lambda: planning.plan(cycle_input()), 5e-3, None, max(10, runs // 4)))
+    sync = ControlStack(StackSettings())
+    out.append(("full synchronous cycle (plan + follow), 20k pts, 30 agents",
+                lambda: sync.step(cycle_input()), 5e-3, None, max(10, runs // 4)))
+    return out
+
+
 def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
     """Measure every target; ``quick`` cuts repeats (for a smoke check)."""
     from tqdm import tqdm
 
     from g2nav_safe.costmap import CostmapBuilder
-    from g2nav_safe.pipeline import ControlStack, CycleInput
     from guards.base import GuardInput
     from guards.cbf import CbfQpGuard
     from guards.reflex_zone import ReflexZoneGuard, reflex_zone_mask
@@ -138,7 +177,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     cm = builder.build(goal, pts3, objects)
     start = Pose2D(0.0, 0.0, 0.0)
     goal_pose = Pose2D(6.0, 0.5, 0.0)
-    guard = ReflexZoneGuard(big.reflex_zone, big.robot, big.costmap)
+    guard = ReflexZoneGuard(big.reflex_zone, big.robot, big.costmap, big.input_check)
     ginp = GuardInput(time_s=1.0, cycle=1, points_xyz=pts3, points_stamp_s=1.0, measured=Twist2D(1.0, 0.3),
                       odom_stamp_s=1.0, command=Twist2D(1.0, 0.3), objects=objects)
 
@@ -151,7 +190,8 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
          lambda: builder.build(goal, pts3, objects), 5e-3, None, max(10, runs // 4)),
     ]
     cbf, cbf_obstacles, cbf_cmd, cbf_measured = cbf_filter_case(big)
-    cbf_guard = CbfQpGuard(big.cbf, big.robot, big.costmap, big.reflex_zone, 1.0 / big.control_rate_hz)
+    cbf_guard = CbfQpGuard(big.cbf, big.robot, big.costmap, big.reflex_zone, 1.0 / big.control_rate_hz,
+                           input_check=big.input_check)
     cbf_cycle = {"k": 0}
 
     def cbf_apply():
@@ -175,17 +215,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
         cases.append((label, call, target, None,
                       max(10, runs // 4)))
 
-    stack = ControlStack(StackSettings())
-    stack_state = {"t": 0.0}
-
-    def cycle():
-        stack_state["t"] += 0.1
-        t = stack_state["t"]
-        return stack.step(CycleInput(time_s=t, pose=Pose2D(0.0, 0.0, 0.0), measured=Twist2D(0.8, 0.0),
-                                     odom_stamp_s=t, goal=Pose2D(6.0, 0.5, 0.0), points_xyz=pts3,
-                                     points_stamp_s=t, objects=objects))
-    cases.append(("full cycle (costmap+plan+guards+pursuit), 20k pts, 30 agents", cycle, 15e-3, None,
-                  max(10, runs // 4)))
+    cases += stack_cases(pts3, objects, runs)
 
     # simulator parts, on the corridor the episode figure uses
     from g2nav_safe.sim.crowd import Crowd
@@ -260,7 +290,7 @@ def run_episode_bench(quick: bool = False, progress: bool = False) -> EpisodeFig
     res = run_episode(sc, StackSettings(), RunOptions(seed=0, progress=progress,
                                                        max_time_s=15.0 if quick else None))
     return EpisodeFigure(f"corridor 60 m, 50 people, seed 0{' (first 15 s)' if quick else ''}",
-                         float(res.log.t_s[-1]), res.wall_time_s, 10.0, dict(res.timings_s), res.metrics)
+                         float(res.log.t_s[-1]), res.wall_time_s, 20.0, dict(res.timings_s), res.metrics)
 
 
 # ------------------------------------------------- simulator parts timed on their own
