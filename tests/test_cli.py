@@ -327,7 +327,7 @@ def test_bench_quick_writes_every_figure_rounded(tmp_path, capsys):
     data = strict_json(js)
     names = [f["name"] for f in data["figures"]]
     assert any("reflex zone mask" in n for n in names)
-    assert any("full cycle" in n for n in names)
+    assert any("full synchronous cycle" in n for n in names) and any("follow stage" in n for n in names)
     assert all(f["median_s"] > 0 for f in data["figures"])
     assert not any("NO PLAN" in n for n in names), "planner benchmarks must time successful plans"
     assert "realtime_factor" in data["episode"]

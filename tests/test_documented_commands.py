@@ -137,7 +137,7 @@ def test_audit_summary_and_verify(episode):
 
 def test_bench(tmp_path):
     res = g2nav("bench", "--quick", "--no-episode", "--runs", "2", "--json", "b.json", cwd=tmp_path)
-    assert "full cycle" in res.stdout
+    assert "full synchronous cycle" in res.stdout and "follow stage" in res.stdout
     assert json.loads((tmp_path / "b.json").read_text())["figures"]
 
 
