@@ -170,11 +170,11 @@ def test_a_simulator_that_fails_at_once_still_gives_a_result(monkeypatch):
 
 
 def test_a_failing_control_stack_stays_fail_closed_and_ends_as_error(monkeypatch):
-    from g2nav_safe.pipeline import ControlStack
+    from g2nav_safe.stack.follow import FollowStage
 
-    def broken(self, inp, timings):
+    def broken(self, *args, **kwargs):
         raise ZeroDivisionError("bad cycle")
-    monkeypatch.setattr(ControlStack, "_step", broken)
+    monkeypatch.setattr(FollowStage, "step", broken)
     res = run_episode(open_floor(), straight(), RunOptions(seed=0, max_time_s=1.0))
     m = res.metrics
     assert m["termination"] == "error" and "ZeroDivisionError: bad cycle" in m["termination_detail"]
