@@ -27,9 +27,15 @@ def validate_names(settings: StackSettings) -> None:
         guards.registry.StageOrderError: ``cbf`` is not the last of ``guards.stages``.
         planners.UnknownPlanner: an unknown ``planner.name`` or ``planner.fallback[i]``
             (a ConfigError naming the field and listing the available planners).
+        guards.cbf.backends.QpBackendNotFound: with a ``cbf`` stage, an unknown
+            ``cbf.solver`` (listing the available QP backends).
     """
     from guards.registry import check_stages
     from planners import check_planner_names
 
     check_stages(settings.guards.stages, "guards.stages")
     check_planner_names(settings.planner)
+    if "cbf" in settings.guards.stages:
+        from guards.cbf.backends import make_backend
+
+        make_backend(settings.cbf.solver)  # an unknown name names cbf.solver and lists the available

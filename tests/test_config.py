@@ -51,6 +51,14 @@ def test_config_checks_structure_only_and_the_registries_refuse_unknown_names():
         validate_names(from_mapping(StackSettings, {"planner": {"fallback": ["gradient", "rrt"]}}))
 
 
+def test_an_unknown_qp_backend_is_refused_when_the_settings_are_checked_with_a_cbf_stage():
+    bad = {"guards": {"stages": ["input", "reflex", "cbf"]}, "cbf": {"solver": "nope"}}
+    with pytest.raises(ConfigError) as exc:
+        validate_names(from_mapping(StackSettings, bad))
+    assert exc.value.field == "cbf.solver" and "daqp" in str(exc.value)
+    validate_names(from_mapping(StackSettings, {"cbf": {"solver": "nope"}}))  # no cbf stage: not used
+
+
 def test_an_unknown_guard_stage_is_refused_by_the_registry_naming_the_field_and_the_names():
     s = from_mapping(StackSettings, {"guards": {"stages": ["input", "lidar"]}})
     with pytest.raises(GuardNotFound) as exc:

@@ -52,9 +52,10 @@ redundant ones), ``n_active`` and ``active`` (rows with slack <= 1e-7 at the
 solution), ``qp_status``, ``solver``, ``solve_time_s``, ``max_violation``,
 ``nominal_violation``, ``turn_error_mps`` and the point counts.
 
-Where the pipeline uses it: see ``docs/guards.md`` ("CBF-QP filter"); the
-stack applies the filter to the command Pure Pursuit outputs, as the last step,
-so the command that leaves the stack is the verified one.
+Where the stack uses it: see ``docs/guards.md`` ("CBF-QP filter"); it is the
+last stage of the guard chain (the registry refuses another order), judging the
+candidate command (or a BRAKE's ramp), so the command that leaves the stack is
+the one it verified.
 """
 
 from __future__ import annotations
