@@ -26,7 +26,6 @@ left out (``--skip-tests``, ``--skip-proofs``) is named in the report as skipped
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import math
 import subprocess
@@ -38,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from g2nav_safe.errors import ConfigError, G2NavError
+from g2nav_safe.errors import ConfigError, G2NavError, importable
 from g2nav_safe.sim.sweep import Progress, map_episodes
 
 #: the efficacy sweep's scenarios and guard sets (name -> guard spec, :func:`guards.registry.guard_stages`)
@@ -139,14 +138,6 @@ def find_tests_root(explicit: Path | str | None = None, cwd: Path | None = None)
     return None
 
 
-def _importable(module: str) -> bool:
-    try:
-        importlib.import_module(module)
-    except ImportError:
-        return False
-    return True
-
-
 def preflight(skip_tests: bool = False, skip_proofs: bool = False, tests: Path | str | None = None) -> Path | None:
     """Check that every part asked for can run, before anything runs.
 
@@ -164,7 +155,7 @@ def preflight(skip_tests: bool = False, skip_proofs: bool = False, tests: Path |
     hints: list[str] = []
     root = None
     if not skip_tests:
-        mods = [m for m in ("pytest", "hypothesis") if not _importable(m)]
+        mods = [m for m in ("pytest", "hypothesis") if not importable(m)]
         if mods:
             missing.append(" and ".join(f"the Python module {m!r}" for m in mods) + " (the property tests)")
         root = find_tests_root(tests)
@@ -177,7 +168,7 @@ def preflight(skip_tests: bool = False, skip_proofs: bool = False, tests: Path |
                                f"({Path.cwd()}) or beside the package ({_beside_package()})")
             hints.append("run certify from the source checkout or pass --tests DIR")
     if not skip_proofs:
-        if not _importable("proofs"):  # it imports without z3 (the properties load z3 on first use)
+        if not importable("proofs"):  # it imports without z3 (the properties load z3 on first use)
             missing.append("the 'proofs' package (for the proofs)")
         else:
             from proofs import z3_available

@@ -71,6 +71,17 @@ class PlannerNotFound(G2NavError, KeyError):
         return str(self.args[0])
 
 
+def importable(module: str) -> bool:
+    """Whether ``module`` imports on this installation (an optional dependency's test)."""
+    import importlib
+
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
 class MissingDependency(G2NavError, ImportError):
     """An optional dependency needed by the requested feature is not installed."""
 

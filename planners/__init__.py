@@ -18,7 +18,7 @@ import importlib
 from typing import NamedTuple
 
 from g2nav_safe.config import PlannerSettings, RobotSettings, StackSettings
-from g2nav_safe.errors import ConfigError, MissingDependency, PlannerNotFound
+from g2nav_safe.errors import ConfigError, MissingDependency, PlannerNotFound, importable
 from planners.base import Planner, PlanResult
 
 
@@ -36,14 +36,6 @@ _REGISTRY: dict[str, _Backend] = {
 }
 
 
-def _importable(module: str) -> bool:
-    try:
-        importlib.import_module(module)
-    except ImportError:
-        return False
-    return True
-
-
 def known_planners() -> list[str]:
     """Every registered planner name, installed or not."""
     return list(_REGISTRY)
@@ -51,7 +43,7 @@ def known_planners() -> list[str]:
 
 def available_planners() -> list[str]:
     """Names of planners whose dependencies import on this installation."""
-    return [n for n, b in _REGISTRY.items() if _importable(b.requires)]
+    return [n for n, b in _REGISTRY.items() if importable(b.requires)]
 
 
 class UnknownPlanner(PlannerNotFound, ConfigError):
@@ -124,7 +116,7 @@ def make_planner(name: str, settings: StackSettings | tuple[PlannerSettings, Rob
     backend = _REGISTRY.get(name)
     if backend is None:
         raise UnknownPlanner(name, _field_of(name, psettings))
-    if not _importable(backend.requires):
+    if not importable(backend.requires):
         raise MissingDependency(f"planner {name!r}", backend.requires, backend.extra)
     module = importlib.import_module(backend.module)
     planner: Planner = getattr(module, backend.cls)(psettings, robot)

@@ -13,7 +13,7 @@ import importlib
 from typing import Any, NamedTuple
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.errors import ConfigError, MissingDependency
+from g2nav_safe.errors import ConfigError, MissingDependency, importable
 from g2nav_safe.perception.base import Perception
 
 __all__ = ["PerceptionNotFound", "available_perception", "make_perception"]
@@ -62,17 +62,9 @@ class PerceptionNotFound(ConfigError, KeyError):
         return str(self.args[0])
 
 
-def _importable(module: str) -> bool:
-    try:
-        importlib.import_module(module)
-    except ImportError:
-        return False
-    return True
-
-
 def available_perception() -> list[str]:
     """Names of the perception implementations whose dependencies import on this installation."""
-    return [n for n, b in _REGISTRY.items() if _importable(b.requires)]
+    return [n for n, b in _REGISTRY.items() if importable(b.requires)]
 
 
 def make_perception(name: str, settings: StackSettings | None = None, *, field: str = "perception",
@@ -94,7 +86,7 @@ def make_perception(name: str, settings: StackSettings | None = None, *, field: 
         avail = available_perception()
         missing = {n: b.extra for n, b in _REGISTRY.items() if n not in avail}
         raise PerceptionNotFound(name, avail, missing, field)
-    if not _importable(backend.requires):
+    if not importable(backend.requires):
         raise MissingDependency(f"perception {name!r}", backend.requires, backend.extra)
     module = importlib.import_module(backend.module)
     perception: Perception = getattr(module, backend.cls)(settings, **options)

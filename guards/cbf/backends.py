@@ -37,7 +37,6 @@ a known backend whose package is not installed raises
 
 from __future__ import annotations
 
-import importlib
 import logging
 from collections.abc import Callable
 from typing import Any, NamedTuple, Protocol
@@ -45,7 +44,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.errors import ConfigError, MissingDependency
+from g2nav_safe.errors import ConfigError, MissingDependency, importable
 
 logger = logging.getLogger(__name__)
 
@@ -244,16 +243,8 @@ _REGISTRY: dict[str, _Entry] = {
 }
 
 
-def _importable(module: str) -> bool:
-    try:
-        importlib.import_module(module)
-    except ImportError:
-        return False
-    return True
-
-
 def _qpsolvers_available() -> list[str]:
-    if not _importable("qpsolvers"):
+    if not importable("qpsolvers"):
         return []
     import qpsolvers
 
@@ -262,7 +253,7 @@ def _qpsolvers_available() -> list[str]:
 
 def available_backends() -> list[str]:
     """Names :func:`make_backend` can build on this installation (direct ones first)."""
-    direct = [n for n, e in _REGISTRY.items() if _importable(e.requires)]
+    direct = [n for n, e in _REGISTRY.items() if importable(e.requires)]
     return direct + [QPSOLVERS_PREFIX + s for s in _qpsolvers_available()]
 
 
@@ -276,17 +267,17 @@ def make_backend(name: str) -> QpBackend:
     """
     entry = _REGISTRY.get(name)
     if entry is not None:
-        if not _importable(entry.requires):
+        if not importable(entry.requires):
             raise MissingDependency(f"the CBF-QP backend {name!r}", entry.requires, entry.extra)
         return entry.factory()
     if isinstance(name, str) and name.startswith(QPSOLVERS_PREFIX):
-        if not _importable("qpsolvers"):
+        if not importable("qpsolvers"):
             raise MissingDependency(f"the CBF-QP backend {name!r}", "qpsolvers", "qpsolvers")
         solver = name[len(QPSOLVERS_PREFIX):]
         if solver in _qpsolvers_available():
             return QpsolversBackend(solver)
     avail = available_backends()
     missing = {n: e.extra for n, e in _REGISTRY.items() if n not in avail}
-    if not _importable("qpsolvers"):
+    if not importable("qpsolvers"):
         missing[QPSOLVERS_PREFIX + "<solver>"] = "qpsolvers"
     raise QpBackendNotFound(str(name), avail, missing)
