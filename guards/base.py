@@ -16,7 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.types import CostInjection, TrackedObject, Trajectory, Twist2D
+from g2nav_safe.types import ZERO_TWIST, CostInjection, TrackedObject, Trajectory, Twist2D
 
 __all__ = ["Action", "CostInjection", "Guard", "GuardInput", "GuardResult", "Reason"]
 
@@ -99,7 +99,7 @@ class GuardInput:
     objects: tuple[TrackedObject, ...] = ()
     registered_mask: NDArray[np.bool_] | None = None
     speed_limit_mps: float = float("inf")
-    last_sent: Twist2D = Twist2D(0.0, 0.0, 0.0)
+    last_sent: Twist2D = ZERO_TWIST
     dt_s: float = 0.1
     perception_stamp_s: float | None = None
     plan_stamp_s: float | None = None
