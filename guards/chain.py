@@ -196,7 +196,6 @@ class GuardChain:
         results: list[GuardResult] = []
         records: list[dict[str, Any]] = []
         stopped = False
-        braking: Twist2D | None = None
         for i, stage in enumerate(self.stages):
             stage_inp = dataclasses.replace(inp, speed_limit_mps=limit, command=command,
                                             trajectory=trajectory)
@@ -215,9 +214,7 @@ class GuardChain:
                 limit = 0.0
                 command = ZERO_TWIST
             elif res.action == Action.BRAKE:
-                if braking is None:
-                    braking = self._brake(inp, stage_inp.command)
-                command = braking if braking.speed <= stage_inp.command.speed else stage_inp.command
+                command = self._brake(inp, stage_inp.command)
                 limit = min(limit, command.speed)
             else:
                 limit = min(limit, float(res.speed_limit_mps))
