@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.geometry import to_odom_frame
 from g2nav_safe.perception.types import PerceptionResult
-from g2nav_safe.stack.planning import Plan, move_trajectory
+from g2nav_safe.stack.planning import Plan, goal_in_robot_frame, move_trajectory
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Pose2D, Trajectory, Twist2D
 from guards.base import GuardInput
 from guards.chain import ChainResult, GuardChain
@@ -110,9 +110,8 @@ class FollowStage:
              obstacles: object = None) -> FollowResult:
         """One guarded follow step on the newest ``plan`` (``None``: none yet)."""
         s = self.settings
-        goal_ok = pose.is_finite() and goal.is_finite()
-        goal_dist = float(np.hypot(*to_robot_frame(pose, goal.xy))) if goal_ok else math.inf
-        reached = goal_ok and goal_dist <= s.pure_pursuit.goal_tolerance_m
+        view = goal_in_robot_frame(pose, goal, s.pure_pursuit.goal_tolerance_m)
+        goal_dist, reached = view.distance_m, view.reached
 
         traj: Trajectory | None = None
         cost_ahead = 0.0

@@ -31,7 +31,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -55,7 +55,7 @@ from planners.progress import ProgressRatchet
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Plan", "PlanningStage", "move_trajectory"]
+__all__ = ["GoalView", "Plan", "PlanningStage", "goal_in_robot_frame", "move_trajectory"]
 
 #: the robot frame's origin, where every plan starts
 _START = Pose2D(0.0, 0.0, 0.0)
@@ -88,6 +88,27 @@ class Plan:
     goal_reached: bool
     reason: str
     timings_s: dict[str, float] = field(default_factory=dict)
+
+
+class GoalView(NamedTuple):
+    """The goal as seen from a robot pose (see :func:`goal_in_robot_frame`)."""
+
+    xy: FloatArray        # (2,) robot frame [m]; NaN when the pose or the goal is not finite
+    distance_m: float     # inf when not finite
+    reached: bool         # within the goal tolerance
+
+    @property
+    def known(self) -> bool:
+        return math.isfinite(self.distance_m)
+
+
+def goal_in_robot_frame(pose: Pose2D, goal: Pose2D, tolerance_m: float) -> GoalView:
+    """The odom ``goal`` in the robot frame of ``pose``, its distance, and whether it is reached."""
+    if not (pose.is_finite() and goal.is_finite()):
+        return GoalView(np.array([math.nan, math.nan]), math.inf, False)
+    xy = to_robot_frame(pose, goal.xy)
+    dist = float(np.hypot(*xy))
+    return GoalView(xy, dist, dist <= tolerance_m)
 
 
 def move_trajectory(traj: Trajectory, from_pose: Pose2D, to_pose: Pose2D) -> Trajectory:
@@ -228,15 +249,15 @@ class PlanningStage:
         """Plan from the data of ``time_s``; never raises for bad input (the reason is in the plan)."""
         s = self.settings
         timings: dict[str, float] = {}
-        goal_ok = pose.is_finite() and goal.is_finite()
-        goal_xy = to_robot_frame(pose, goal.xy) if goal_ok else np.array([math.nan, math.nan])
-        if goal_ok and float(np.hypot(*goal_xy)) <= s.pure_pursuit.goal_tolerance_m:
+        view = goal_in_robot_frame(pose, goal, s.pure_pursuit.goal_tolerance_m)
+        goal_xy = view.xy
+        if view.reached:
             return Plan(time_s, pose, None, None, None, None, None, True, "goal reached", timings)
 
         t = time.perf_counter()
         costmap: CostmapGrid | None = None
         cm_error = None
-        if not goal_ok:
+        if not view.known:
             cm_error = "non-finite pose or goal"
         else:
             cloud = perception.cloud if perception is not None else None
