@@ -152,11 +152,10 @@ def _plan_timing(args: argparse.Namespace, settings: Any) -> tuple[Any, dict[str
     """
     import dataclasses
 
+    from g2nav_safe.sim.runner import check_plan_timing
+
     rate, latency, age = args.plan_rate_hz, args.plan_latency_s, args.plan_max_age_s
-    if rate is not None and not (math.isfinite(rate) and 0.0 < rate <= 1000.0):
-        raise ConfigError("--plan-rate-hz", rate, "a rate in (0, 1000] Hz")
-    if not (math.isfinite(latency) and 0.0 <= latency <= 60.0):
-        raise ConfigError("--plan-latency-s", latency, "a delay in [0, 60] s")
+    check_plan_timing(rate, latency, "--plan-rate-hz", "--plan-latency-s")
     if age is not None:
         try:
             planner = dataclasses.replace(settings.planner, max_plan_age_s=age)

@@ -128,6 +128,24 @@ def test_run_refuses_an_unknown_guards_value_naming_the_option(capsys, no_simula
     assert "--guards" in err
 
 
+@pytest.mark.parametrize("args, option", [(["--plan-rate-hz", "0"], "--plan-rate-hz"),
+                                          (["--plan-rate-hz", "nan"], "--plan-rate-hz"),
+                                          (["--plan-latency-s", "-1"], "--plan-latency-s"),
+                                          (["--plan-max-age-s", "0"], "--plan-max-age-s")])
+def test_run_refuses_a_bad_planning_rate_latency_or_age_naming_the_option(capsys, no_simulation, args, option):
+    rc = main(["run", "--scenario", "step-in", "--quiet", *args])
+    assert rc == 2
+    assert capsys.readouterr().err.startswith(f"error: {option}")
+
+
+def test_run_warns_when_every_plan_would_be_too_old_to_follow(capsys):
+    rc = main(["run", "--scenario", "step-in", "--planner", "straight", "--quiet", "--plan-rate-hz", "2",
+               "--plan-latency-s", "0.5"])
+    out, err = capsys.readouterr()
+    assert rc == 0 and "planner.max_plan_age_s (0.5 s)" in err and "--plan-max-age-s" in err
+    assert "plan_age:stale_plan" in out  # and the follow stage did brake for it
+
+
 @pytest.mark.parametrize("spec, stages", [
     ("none", ("input",)),
     ("reflex", ("input", "reflex")),

@@ -55,7 +55,8 @@ from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2
 log = logging.getLogger(__name__)
 
 __all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "END_WINDOW_S", "CrowdLike", "CycleStatus", "EpisodeResult",
-           "RunOptions", "SensorFrame", "SimTruth", "Simulation", "TrackNoise", "decide_termination",
+           "PlanSchedule", "RunOptions", "SensorFrame", "SimTruth", "Simulation", "TrackNoise", "check_plan_timing",
+           "decide_termination",
            "run_episode"]
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
@@ -142,11 +143,23 @@ class RunOptions:
     plan_latency_s: float = 0.0
 
     def __post_init__(self) -> None:
-        rate, lat = self.plan_rate_hz, self.plan_latency_s
-        if rate is not None and (not isinstance(rate, (int, float)) or not 0.0 < rate <= 1000.0):
-            raise ConfigError("plan_rate_hz", rate, "a rate in (0, 1000] Hz, or None to plan every cycle")
-        if not isinstance(lat, (int, float)) or not 0.0 <= lat <= 60.0:
-            raise ConfigError("plan_latency_s", lat, "a delay in [0, 60] s")
+        check_plan_timing(self.plan_rate_hz, self.plan_latency_s)
+
+
+def check_plan_timing(rate_hz: Any, latency_s: Any, rate_field: str = "plan_rate_hz",
+                      latency_field: str = "plan_latency_s") -> None:
+    """Refuse a planning rate outside (0, 1000] Hz (``None``: every cycle) or a latency outside [0, 60] s.
+
+    Raises:
+        ConfigError: naming ``rate_field`` or ``latency_field``.
+    """
+    def real(x: Any) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    if rate_hz is not None and not (real(rate_hz) and 0.0 < rate_hz <= 1000.0):
+        raise ConfigError(rate_field, rate_hz, "a rate in (0, 1000] Hz, or none to plan every cycle")
+    if not (real(latency_s) and 0.0 <= latency_s <= 60.0):
+        raise ConfigError(latency_field, latency_s, "a delay in [0, 60] s")
 
 
 class PlanSchedule:

@@ -238,3 +238,56 @@ def test_the_runs_intervention_cycles_equal_the_audit_summarys(tmp_path):
     assert m["intervention_cycles"] == sum(m["intervention_cycles_by_guard"].values())
     # the records are more: returns to PASS, planner records, and one record per guard that did not PASS
     assert summary.records > summary.intervention_cycles
+
+
+@pytest.mark.parametrize("rate, latency, field", [(0.0, 0.0, "plan_rate_hz"), (-2.0, 0.0, "plan_rate_hz"),
+                                                  (math.nan, 0.0, "plan_rate_hz"), (2000.0, 0.0, "plan_rate_hz"),
+                                                  (2.0, -0.1, "plan_latency_s"), (2.0, math.inf, "plan_latency_s"),
+                                                  (2.0, 61.0, "plan_latency_s")])
+def test_run_options_refuse_a_planning_rate_or_latency_out_of_range(rate, latency, field):
+    from g2nav_safe.errors import ConfigError
+
+    with pytest.raises(ConfigError) as exc:
+        RunOptions(plan_rate_hz=rate, plan_latency_s=latency)
+    assert exc.value.field == field
+
+
+class _Recorder:
+    """Stands in for the stack: records when the schedule plans and follows."""
+
+    def __init__(self):
+        self.calls = []
+
+    def plan(self, inp, latency_s=0.0):
+        self.calls.append(("plan", round(inp.time_s, 6), latency_s))
+
+    def follow(self, inp):
+        self.calls.append(("follow", round(inp.time_s, 6)))
+
+    def step(self, inp):
+        self.calls.append(("step", round(inp.time_s, 6)))
+
+
+def test_the_plan_schedule_plans_at_its_rate_with_its_latency_and_follows_every_cycle():
+    from types import SimpleNamespace
+
+    from g2nav_safe.sim.runner import PlanSchedule
+
+    stack = _Recorder()
+    sched = PlanSchedule(2.0, 0.5)
+    for k in range(12):
+        sched.step(stack, SimpleNamespace(time_s=0.1 * k))
+    plans = [c for c in stack.calls if c[0] == "plan"]
+    assert plans == [("plan", 0.0, 0.5), ("plan", 0.5, 0.5), ("plan", 1.0, 0.5)]
+    assert [c[1] for c in stack.calls if c[0] == "follow"] == [round(0.1 * k, 6) for k in range(12)]
+    sync = _Recorder()
+    PlanSchedule(None, 0.0).step(sync, SimpleNamespace(time_s=0.3))
+    assert sync.calls == [("step", 0.3)]
+
+
+def test_planning_late_the_follow_stage_waits_for_the_first_plan_then_follows_it():
+    s = dataclasses.replace(straight(), planner=dataclasses.replace(straight().planner, max_plan_age_s=1.2))
+    res = run_episode(open_floor(), s, RunOptions(seed=0, max_time_s=3.0, plan_rate_hz=2.0, plan_latency_s=0.5))
+    v = res.log.robot_speed_mps
+    assert v[:4].max() == 0.0  # no plan has arrived before t = 0.5 s
+    assert v.max() > 0.5       # then it drives on the late plans
