@@ -1,7 +1,7 @@
 """Draw docs/cycle.png: the planning stage at its own rate and latency against the follow stage.
 
-The timeline is computed with the stack's own scheduling types (``PlanSchedule``'s rule
-and ``Latest``), not drawn by hand: which plan each follow step uses and how old it is.
+The timeline is computed by the simulator's own ``PlanSchedule`` and the stack's
+``Latest`` mailbox, not drawn by hand: which plan each follow step uses and how old it is.
 
     python tools/cycle_figure.py [--rate-hz 2] [--latency-s 0.5] [--out docs/cycle.png]
 """
@@ -9,29 +9,38 @@ and ``Latest``), not drawn by hand: which plan each follow step uses and how old
 from __future__ import annotations
 
 import argparse
+from types import SimpleNamespace
 
 import numpy as np
 
+from g2nav_safe.sim.runner import PlanSchedule
 from g2nav_safe.stack.stamped import Latest, Stamped
+
+
+class _Timeline:
+    """Stands in for the control stack under :class:`PlanSchedule`: records plans and what each follow uses."""
+
+    def __init__(self) -> None:
+        self.plans: Latest[int] = Latest()
+        self.starts: list[tuple[float, float]] = []
+        self.follows: list[tuple[float, float | None]] = []
+
+    def plan(self, inp: SimpleNamespace, latency_s: float = 0.0) -> None:
+        self.plans.offer(Stamped(len(self.starts), inp.time_s, inp.time_s + latency_s))
+        self.starts.append((inp.time_s, inp.time_s + latency_s))
+
+    def follow(self, inp: SimpleNamespace) -> None:
+        newest = self.plans.newest(inp.time_s)
+        self.follows.append((inp.time_s, None if newest is None else newest.age_s(inp.time_s)))
 
 
 def timeline(rate_hz: float, latency_s: float, dt_s: float, until_s: float
              ) -> tuple[list[tuple[float, float]], list[tuple[float, float | None]]]:
     """(plan start, arrival) per plan, and (follow time, age of the plan used or None) per follow step."""
-    plans: Latest[int] = Latest()
-    starts: list[tuple[float, float]] = []
-    follows: list[tuple[float, float | None]] = []
-    period = 1.0 / rate_hz
-    next_s = 0.0
+    stack, schedule = _Timeline(), PlanSchedule(rate_hz, latency_s)
     for k in range(round(until_s / dt_s) + 1):
-        t = k * dt_s
-        if t >= next_s - 1e-9:
-            plans.offer(Stamped(len(starts), t, t + latency_s))
-            starts.append((t, t + latency_s))
-            next_s += period
-        newest = plans.newest(t)
-        follows.append((t, None if newest is None else newest.age_s(t)))
-    return starts, follows
+        schedule.step(stack, SimpleNamespace(time_s=k * dt_s))  # type: ignore[arg-type]
+    return stack.starts, stack.follows
 
 
 def draw(rate_hz: float, latency_s: float, max_age_s: float, out: str) -> None:
