@@ -6,7 +6,7 @@ the offending data as attributes, so callers can react without parsing text.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 
 class G2NavError(Exception):
@@ -61,14 +61,45 @@ class PlannerNotFound(G2NavError, KeyError):
         self.available = available
         self.unavailable = unavailable
         msg = f"unknown planner {name!r}; available: {', '.join(available) or 'none'}"
-        if unavailable:
-            msg += "; not installed: " + ", ".join(
-                f"{k} (pip install 'g2nav-safe[{v}]')" for k, v in unavailable.items()
-            )
-        super().__init__(msg)
+        super().__init__(msg + not_installed_note(unavailable))
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
+
+
+def not_installed_note(missing: dict[str, str]) -> str:
+    """``"; not installed: name (pip install 'g2nav-safe[extra]'), ..."`` for known names whose
+    dependency is missing (``""`` when none is): the tail of every registry's unknown-name message."""
+    if not missing:
+        return ""
+    return "; not installed: " + ", ".join(f"{k} (pip install 'g2nav-safe[{v}]')" for k, v in missing.items())
+
+
+class LazyClass(NamedTuple):
+    """A registry entry: a class imported only when it is built, and the dependency it needs.
+
+    Attributes:
+        module: the module that defines it.
+        cls: its name there.
+        extra: the pip extra that installs its dependency.
+        requires: the third-party module whose absence makes it unavailable.
+    """
+
+    module: str
+    cls: str
+    extra: str
+    requires: str
+
+    def installed(self) -> bool:
+        return importable(self.requires)
+
+    def load(self, feature: str) -> Any:
+        """The class; raises :class:`MissingDependency` (naming ``feature`` and the extra) if not installed."""
+        if not self.installed():
+            raise MissingDependency(feature, self.requires, self.extra)
+        import importlib
+
+        return getattr(importlib.import_module(self.module), self.cls)
 
 
 def importable(module: str) -> bool:

@@ -14,25 +14,14 @@ the field (``planner.name``, ``planner.fallback[1]``) and listing the available 
 
 from __future__ import annotations
 
-import importlib
-from typing import NamedTuple
-
 from g2nav_safe.config import PlannerSettings, RobotSettings, StackSettings
-from g2nav_safe.errors import ConfigError, MissingDependency, PlannerNotFound, importable
+from g2nav_safe.errors import ConfigError, LazyClass, PlannerNotFound, not_installed_note
 from planners.base import Planner, PlanResult
 
-
-class _Backend(NamedTuple):
-    module: str
-    cls: str
-    extra: str
-    requires: str  # the third-party module whose absence makes it unavailable
-
-
-_REGISTRY: dict[str, _Backend] = {
-    "casadi": _Backend("planners.casadi_nlp", "CasadiPlanner", "casadi", "casadi"),
-    "gradient": _Backend("planners.gradient", "GradientPlanner", "core", "numpy"),
-    "straight": _Backend("planners.straight", "StraightPlanner", "core", "numpy"),
+_REGISTRY: dict[str, LazyClass] = {
+    "casadi": LazyClass("planners.casadi_nlp", "CasadiPlanner", "casadi", "casadi"),
+    "gradient": LazyClass("planners.gradient", "GradientPlanner", "core", "numpy"),
+    "straight": LazyClass("planners.straight", "StraightPlanner", "core", "numpy"),
 }
 
 
@@ -43,7 +32,7 @@ def known_planners() -> list[str]:
 
 def available_planners() -> list[str]:
     """Names of planners whose dependencies import on this installation."""
-    return [n for n, b in _REGISTRY.items() if importable(b.requires)]
+    return [n for n, b in _REGISTRY.items() if b.installed()]
 
 
 class UnknownPlanner(PlannerNotFound, ConfigError):
@@ -66,9 +55,7 @@ class UnknownPlanner(PlannerNotFound, ConfigError):
         self.field, self.value = field, name
         self.expected = "one of the planners " + ", ".join(known_planners())
         msg = f"{field}: unknown planner {name!r}; available: {', '.join(avail) or 'none'}"
-        if missing:
-            msg += "; not installed: " + ", ".join(f"{k} (pip install 'g2nav-safe[{v}]')" for k, v in missing.items())
-        Exception.__init__(self, msg)  # not the bases' __init__: each would build its own message
+        Exception.__init__(self, msg + not_installed_note(missing))  # not the bases' __init__: each would build its own message
 
 
 def check_planner_name(name: str, field: str = "planner.name") -> None:
@@ -116,10 +103,7 @@ def make_planner(name: str, settings: StackSettings | tuple[PlannerSettings, Rob
     backend = _REGISTRY.get(name)
     if backend is None:
         raise UnknownPlanner(name, _field_of(name, psettings))
-    if not importable(backend.requires):
-        raise MissingDependency(f"planner {name!r}", backend.requires, backend.extra)
-    module = importlib.import_module(backend.module)
-    planner: Planner = getattr(module, backend.cls)(psettings, robot)
+    planner: Planner = backend.load(f"planner {name!r}")(psettings, robot)
     return planner
 
 

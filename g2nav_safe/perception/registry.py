@@ -9,25 +9,17 @@ naming the pip extra.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any, NamedTuple
+from typing import Any
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.errors import ConfigError, MissingDependency, importable
+from g2nav_safe.errors import ConfigError, LazyClass, not_installed_note
 from g2nav_safe.perception.base import Perception
 
 __all__ = ["PerceptionNotFound", "available_perception", "make_perception"]
 
 
-class _Backend(NamedTuple):
-    module: str
-    cls: str
-    extra: str
-    requires: str  # the third-party module whose absence makes it unavailable
-
-
-_REGISTRY: dict[str, _Backend] = {
-    "ground-truth": _Backend("g2nav_safe.perception.ground_truth", "GroundTruthPerception", "core", "numpy"),
+_REGISTRY: dict[str, LazyClass] = {
+    "ground-truth": LazyClass("g2nav_safe.perception.ground_truth", "GroundTruthPerception", "core", "numpy"),
 }
 
 
@@ -53,10 +45,7 @@ class PerceptionNotFound(ConfigError, KeyError):
         self.value = name
         self.expected = "one of " + (", ".join(available) or "none")
         msg = f"{field}: unknown perception {name!r}; available: {', '.join(available) or 'none'}"
-        if self.unavailable:
-            msg += "; not installed: " + ", ".join(
-                f"{k} (pip install 'g2nav-safe[{v}]')" for k, v in self.unavailable.items())
-        Exception.__init__(self, msg)
+        Exception.__init__(self, msg + not_installed_note(self.unavailable))
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
@@ -64,7 +53,7 @@ class PerceptionNotFound(ConfigError, KeyError):
 
 def available_perception() -> list[str]:
     """Names of the perception implementations whose dependencies import on this installation."""
-    return [n for n, b in _REGISTRY.items() if importable(b.requires)]
+    return [n for n, b in _REGISTRY.items() if b.installed()]
 
 
 def make_perception(name: str, settings: StackSettings | None = None, *, field: str = "perception",
@@ -86,8 +75,5 @@ def make_perception(name: str, settings: StackSettings | None = None, *, field: 
         avail = available_perception()
         missing = {n: b.extra for n, b in _REGISTRY.items() if n not in avail}
         raise PerceptionNotFound(name, avail, missing, field)
-    if not importable(backend.requires):
-        raise MissingDependency(f"perception {name!r}", backend.requires, backend.extra)
-    module = importlib.import_module(backend.module)
-    perception: Perception = getattr(module, backend.cls)(settings, **options)
+    perception: Perception = backend.load(f"perception {name!r}")(settings, **options)
     return perception

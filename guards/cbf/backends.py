@@ -44,7 +44,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.errors import ConfigError, MissingDependency, importable
+from g2nav_safe.errors import ConfigError, MissingDependency, importable, not_installed_note
 
 logger = logging.getLogger(__name__)
 
@@ -88,10 +88,7 @@ class QpBackendNotFound(ConfigError, KeyError):
         self.name = name
         self.available = available
         self.unavailable = unavailable
-        expected = "one of " + (", ".join(available) or "none")
-        if unavailable:
-            expected += "; not installed: " + ", ".join(
-                f"{k} (pip install 'g2nav-safe[{v}]')" for k, v in unavailable.items())
+        expected = "one of " + (", ".join(available) or "none") + not_installed_note(unavailable)
         super().__init__("cbf.solver", name, expected)
 
     def __str__(self) -> str:  # KeyError would quote the message
