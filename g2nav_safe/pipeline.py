@@ -39,8 +39,8 @@ from g2nav_safe.stack.stamped import Latest, Stamped
 from g2nav_safe.types import ZERO_TWIST, CostmapGrid, Pose2D, Twist2D
 from guards.audit import pipeline_record
 from guards.base import Action, Reason
-from guards.chain import ChainResult
-from planners.base import PlanResult
+from guards.chain import ChainResult, GuardChain
+from planners.base import Planner, PlanResult
 
 logger = logging.getLogger(__name__)
 
@@ -120,21 +120,15 @@ class ControlStack:
         self.dt_s = self.following.dt_s
         self._shared: tuple[Any, ObstaclePoints | None] = (None, None)
 
-    # convenient views of the stages' parts
+    # views of the stages' parts
     @property
-    def guards(self) -> Any:
+    def guards(self) -> GuardChain:
+        """The follow stage's guard chain (the plan-age check, then ``guards.stages``)."""
         return self.following.guards
 
     @property
-    def follower(self) -> Any:
-        return self.following.follower
-
-    @property
-    def costmap_builder(self) -> Any:
-        return self.planning.costmap_builder
-
-    @property
-    def planners(self) -> list[Any]:
+    def planners(self) -> list[Planner]:
+        """The planning stage's planners, in fallback order."""
         return self.planning.planners
 
     @property
