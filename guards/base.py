@@ -86,6 +86,8 @@ class GuardInput:
         plan_stamp_s: stamp of the plan the command follows (``None``: no plan; not checked).
         obstacles: the cycle's shared obstacle-point preprocessing of ``points_xyz``
             (``None``: each guard derives what it needs from ``points_xyz``).
+        memory: the stack's obstacle memory seen from this cycle's pose (``None``: no
+            memory; see :mod:`g2nav_safe.memory`).
     """
 
     time_s: float
@@ -104,6 +106,7 @@ class GuardInput:
     perception_stamp_s: float | None = None
     plan_stamp_s: float | None = None
     obstacles: Any = None
+    memory: Any = None
 
 
 @dataclass(frozen=True)

@@ -304,12 +304,29 @@ SCENARIOS: dict[str, tuple[str, _Builder]] = {
 }
 
 
-def scenario_names() -> list[str]:
-    return list(SCENARIOS)
+def stress_scenarios() -> dict[str, tuple[str, _Builder]]:
+    """The stress scenarios (low obstacles, holes, liveness, unreachable goals): name -> (description, builder).
+
+    They are built by name like the ten in :data:`SCENARIOS` but are not in the README's
+    scenario table; they live in :mod:`g2nav_safe.sim.stress`.
+    """
+    from g2nav_safe.sim.stress import STRESS_SCENARIOS
+
+    return STRESS_SCENARIOS
 
 
-def describe_scenarios() -> list[tuple[str, str]]:
-    return [(name, desc) for name, (desc, _) in SCENARIOS.items()]
+def _all_scenarios() -> dict[str, tuple[str, _Builder]]:
+    return {**SCENARIOS, **stress_scenarios()}
+
+
+def scenario_names(stress: bool = False) -> list[str]:
+    """The ten scenarios' names (with ``stress``: the stress scenarios' after them)."""
+    return list(_all_scenarios() if stress else SCENARIOS)
+
+
+def describe_scenarios(stress: bool = False) -> list[tuple[str, str]]:
+    """``(name, description)`` of the ten scenarios (with ``stress``: and of the stress scenarios)."""
+    return [(name, desc) for name, (desc, _) in (_all_scenarios() if stress else SCENARIOS).items()]
 
 
 def build_scenario(name: str, seed: int = 0, **params: Any) -> Scenario:
@@ -318,10 +335,11 @@ def build_scenario(name: str, seed: int = 0, **params: Any) -> Scenario:
     Raises:
         G2NavError: an unknown name (the message lists the available ones) or parameter.
     """
+    every = _all_scenarios()
     try:
-        desc, builder = SCENARIOS[name]
+        desc, builder = every[name]
     except KeyError:
-        raise G2NavError(f"unknown scenario {name!r}; available: {', '.join(SCENARIOS)}") from None
+        raise G2NavError(f"unknown scenario {name!r}; available: {', '.join(every)}") from None
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), _name_key(name)]))
     try:
         sc = builder(rng, **params)
@@ -518,9 +536,10 @@ def _pauses(value: Any, name: str) -> tuple[tuple[int, float], ...]:
 def _builder_params(name: str) -> list[str]:
     import inspect
 
-    if name not in SCENARIOS:
-        raise G2NavError(f"unknown scenario {name!r}; available: {', '.join(SCENARIOS)}")
-    sig = inspect.signature(SCENARIOS[name][1])
+    every = _all_scenarios()
+    if name not in every:
+        raise G2NavError(f"unknown scenario {name!r}; available: {', '.join(every)}")
+    sig = inspect.signature(every[name][1])
     return [p for p in sig.parameters if p != "rng"]
 
 

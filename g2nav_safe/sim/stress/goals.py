@@ -1,0 +1,8 @@
+"""Stress scenarios: goals (see the package docstring)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: name -> (one-line description, builder)
+SCENARIOS: dict[str, tuple[str, Any]] = {}
