@@ -373,6 +373,28 @@ class GuardSettings(_Validated):
 
 
 @dataclass(frozen=True)
+class SensorSettings(_Validated):
+    """The LiDAR as the stack assumes it (robot frame): where it sits and what it can see.
+
+    The obstacle memory and the blind zone (:mod:`g2nav_safe.memory`) are computed from
+    these; they must describe the real sensor (the simulator's :class:`~g2nav_safe.sim.lidar.LidarSpec`
+    defaults are the same Livox Mid-360 model). The ground is assumed flat at ``z = 0``.
+    """
+
+    _section: typing.ClassVar[str] = "sensor"
+    mount_height_m: float = _num(0.45, 0.0, 10.0, lo_open=True, doc="LiDAR origin above the ground")
+    mount_x_m: float = _num(0.0, -5.0, 5.0, doc="LiDAR origin ahead of the robot origin")
+    lowest_elevation_deg: float = _num(-7.0, -89.0, 89.0, doc="the lowest beam's elevation (negative: down)")
+    highest_elevation_deg: float = _num(52.0, -89.0, 89.0, doc="the highest beam's elevation")
+    range_max_m: float = _num(40.0, 0.1, 1000.0, doc="longest measurable range")
+
+    def _check(self) -> None:
+        if self.highest_elevation_deg <= self.lowest_elevation_deg:
+            raise ConfigError("sensor.highest_elevation_deg", self.highest_elevation_deg,
+                              f"a number greater than sensor.lowest_elevation_deg ({self.lowest_elevation_deg})")
+
+
+@dataclass(frozen=True)
 class StackSettings(_Validated):
     """Everything one control stack needs."""
 
@@ -386,6 +408,7 @@ class StackSettings(_Validated):
     pure_pursuit: PurePursuitSettings = field(default_factory=PurePursuitSettings)
     guards: GuardSettings = field(default_factory=GuardSettings)
     cbf: CbfSettings = field(default_factory=CbfSettings)
+    sensor: SensorSettings = field(default_factory=SensorSettings)
 
     def _check(self) -> None:
         # The box zone must contain the centre path of any |omega| < eps turn:
