@@ -296,6 +296,11 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
     for name, desc in describe_scenarios():
         print(f"{name:16s} {desc}")
+    stress = describe_scenarios(stress=True)[len(describe_scenarios()):]
+    if stress:
+        print("\nstress scenarios (not in the README table; g2nav-safe run --scenario NAME):")
+        for name, desc in stress:
+            print(f"{name:18s} {desc}")
     data = find_replay_data()
     if data.scenes:
         print(f"\nreplayed real crowds (g2nav-safe run --replay NAME), from {data.root}: "
