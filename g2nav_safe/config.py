@@ -59,6 +59,9 @@ class _Validated:
                 is_int = meta.get("int", False)
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ConfigError(name, value, "an integer" if is_int else "a number")
+                if isinstance(value, int) and abs(value) > 10 ** 18:  # float() would overflow
+                    raise ConfigError(name, f"an integer of {len(str(abs(value)))} digits",
+                                      _describe(lo, hi, lo_open, hi_open))
                 if is_int and not float(value).is_integer():
                     raise ConfigError(name, value, f"an integer in [{lo}, {hi}]")
                 if not math.isfinite(float(value)):
@@ -467,7 +470,9 @@ def load_settings(path: str | Path | None = None, *, check_names: bool = True) -
     registries (:func:`g2nav_safe.registries.validate_names`), so a file naming an unknown
     stage or planner is refused here, naming the field and listing the available names.
     """
-    settings = StackSettings() if path is None else from_mapping(StackSettings, read_yaml_file(path, "config") or {})
+    data = None if path is None else read_yaml_file(path, "config")
+    settings = StackSettings() if data is None else from_mapping(StackSettings, data, "config" if not
+                                                                  isinstance(data, Mapping) else "")
     if check_names:
         from g2nav_safe.registries import validate_names  # the registries import this module
 
@@ -476,18 +481,12 @@ def load_settings(path: str | Path | None = None, *, check_names: bool = True) -
 
 
 def read_yaml_file(path: str | Path, field: str) -> Any:
-    """The parsed contents of a YAML file; ConfigError(``field``) if unreadable or not YAML."""
-    import yaml
+    """The parsed contents of a YAML file; ConfigError(``field``) if unreadable, not UTF-8 text, too
+    large, or not YAML the strict loader accepts (no aliases, no duplicate keys, bounded nesting and
+    integers: :mod:`g2nav_safe.yaml_input`); a YAML error names the line and column."""
+    from g2nav_safe.yaml_input import read_yaml_file as read_strict
 
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(field, str(p), f"a readable YAML file ({exc.strerror})") from exc
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(field, str(p), f"valid YAML ({exc})") from exc
+    return read_strict(path, field)
 
 
 def to_mapping(settings: Any) -> dict[str, Any]:

@@ -198,6 +198,8 @@ def _make_crowd(sc: Scenario, rng: np.random.Generator) -> CrowdLike:
         from g2nav_safe.sim.replay import ReplayCrowd, busiest_time, list_replay_scenes, load_trajectories
 
         scenes = list_replay_scenes(sc.replay.data_root)
+        if sc.replay.scene not in scenes:
+            raise ConfigError("replay.scene", sc.replay.scene, "one of the replay scenes " + ", ".join(sorted(scenes)))
         traj = load_trajectories(scenes[sc.replay.scene])
         t0 = sc.replay.t0_s if sc.replay.t0_s is not None else busiest_time(traj)
         crowds.append(ReplayCrowd(traj, t0_s=t0, offset_xy=sc.replay.offset_xy, rotation_rad=sc.replay.rotation_rad,

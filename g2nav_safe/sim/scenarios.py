@@ -388,25 +388,68 @@ def replay_scenario(scene: str, seed: int = 0, duration_s: float = 40.0, max_age
 
 # --------------------------------------------------------------------------- YAML
 
+#: limits of a scenario file (:func:`scenario_from_mapping`): world coordinates [m], agents,
+#: walls/posts/regions (each), vertices or waypoints of one region or agent
+MAX_COORD_M = 1.0e4
+MAX_AGENTS = 400
+MAX_SHAPES = 5000
+MAX_POINTS_PER_SHAPE = 1000
+
+
 def _xy(value: Any, name: str) -> tuple[float, float]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)) or len(value) != 2 \
+            or any(isinstance(v, bool) for v in value):
+        raise ConfigError(name, value, "a pair [x, y] of numbers [m]")
     try:
         x, y = (float(v) for v in value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(name, value, "a pair [x, y] of numbers [m]") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ConfigError(name, value, "a pair [x, y] of finite numbers [m]")
+    if not (abs(x) <= MAX_COORD_M and abs(y) <= MAX_COORD_M):  # also refuses NaN
+        raise ConfigError(name, value, f"a pair [x, y] of finite numbers with |x|, |y| <= {MAX_COORD_M:g} m")
     return x, y
 
 
-def _num(m: Mapping[str, Any], key: str, name: str, default: float | None = None, lo: float = -math.inf,
-         hi: float = math.inf) -> float:
+def _list(m: Mapping[str, Any], key: str, name: str, what: str, limit: int) -> list[Any]:
+    """``m[key]`` as a list of at most ``limit`` items (missing or null: empty)."""
+    value = m.get(key)
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name}.{key}", value, f"a list of {what}")
+    if len(value) > limit:
+        raise ConfigError(f"{name}.{key}", f"{len(value)} items", f"a list of at most {limit} {what}")
+    return list(value)
+
+
+def _bool(m: Mapping[str, Any], key: str, name: str, default: bool) -> bool:
+    """``m[key]`` as a YAML boolean (true/false, not the string 'false')."""
+    value = m.get(key, default)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name}.{key}", value, "true or false (a YAML boolean, unquoted)")
+    return value
+
+
+def _int(m: Mapping[str, Any], key: str, name: str, lo: int, hi: int) -> int | None:
+    """``m[key]`` as an integer in ``[lo, hi]`` (missing or null: ``None``)."""
+    value = m.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ConfigError(f"{name}.{key}", value, f"an integer in [{lo}, {hi}]")
+    return int(value)
+
+
+def _num(m: Mapping[str, Any], key: str, name: str, default: float | None = None, lo: float = -MAX_COORD_M,
+         hi: float = MAX_COORD_M) -> float:
     if key not in m:
         if default is None:
             raise ConfigError(f"{name}.{key}", None, "a number (required)")
         return default
+    if isinstance(m[key], bool):  # a string such as '1e3' (YAML 1.1 reads 1e3 as one) is read as a number
+        raise ConfigError(f"{name}.{key}", m[key], "a number")
     try:
         v = float(m[key])
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name}.{key}", m[key], "a number") from None
     if not (lo <= v <= hi):
         raise ConfigError(f"{name}.{key}", v, f"a number in [{lo}, {hi}]")
@@ -432,6 +475,13 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
     desired_speed_mps, radius_m, reactive_to_robot, group, scripted, start_time_s,
     loop, bag}), ``replay`` ({scene, t0_s, offset_xy, rotation_rad, max_agents}),
     or ``base`` (a named scenario) with ``params`` for its builder.
+
+    Limits (each refused with a ConfigError naming the field): coordinates and heights
+    within +-:data:`MAX_COORD_M`; at most :data:`MAX_AGENTS` agents (and replayed agents),
+    :data:`MAX_SHAPES` walls, posts or regions each, :data:`MAX_POINTS_PER_SHAPE` vertices
+    or waypoints per region or agent; ``time_limit_s`` in [1, 3600]; booleans are YAML
+    booleans (``'false'`` in quotes is a string, refused), group ids integers, and a replay
+    scene one that exists.
     """
     top = {"name", "description", "start", "goal", "time_limit_s", "walls", "posts", "regions",
            "default_ground", "agents", "replay", "base", "params", "camera_wrong_depth_prob"}
@@ -452,35 +502,37 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
             changes["name"] = str(m["name"])
         return _with(sc, **changes)
     walls = []
-    for i, w in enumerate(m.get("walls", []) or []):
+    for i, w in enumerate(_list(m, "walls", source, "walls {a, b, ...}", MAX_SHAPES)):
         f = f"{source}.walls[{i}]"
         w = _keys(w, {"a", "b", "z_min_m", "z_max_m", "label"}, f)
         walls.append(Segment(_xy(w.get("a"), f + ".a"), _xy(w.get("b"), f + ".b"),
                              _num(w, "z_min_m", f, 0.0), _num(w, "z_max_m", f, 2.5), str(w.get("label", "wall"))))
     posts = []
-    for i, p in enumerate(m.get("posts", []) or []):
+    for i, p in enumerate(_list(m, "posts", source, "posts {centre, radius_m, ...}", MAX_SHAPES)):
         f = f"{source}.posts[{i}]"
         p = _keys(p, {"centre", "radius_m", "z_min_m", "z_max_m", "label"}, f)
         posts.append(Post(_xy(p.get("centre"), f + ".centre"), _num(p, "radius_m", f, lo=0.01, hi=50.0),
                           _num(p, "z_min_m", f, 0.0), _num(p, "z_max_m", f, 2.0), str(p.get("label", "post"))))
     regions = []
-    for i, r in enumerate(m.get("regions", []) or []):
+    for i, r in enumerate(_list(m, "regions", source, "regions {kind, vertices}", MAX_SHAPES)):
         f = f"{source}.regions[{i}]"
         r = _keys(r, {"kind", "vertices"}, f)
-        verts = r.get("vertices")
-        if not isinstance(verts, (list, tuple)) or len(verts) < 3:
-            raise ConfigError(f + ".vertices", verts, "a list of at least 3 [x, y] vertices")
+        verts = _list(r, "vertices", f, "[x, y] vertices", MAX_POINTS_PER_SHAPE)
+        if len(verts) < 3:
+            raise ConfigError(f + ".vertices", r.get("vertices"), "a list of at least 3 [x, y] vertices")
         regions.append(Region(tuple(_xy(v, f"{f}.vertices[{j}]") for j, v in enumerate(verts)), str(r.get("kind"))))
     agents = []
-    for i, a in enumerate(m.get("agents", []) or []):
+    for i, a in enumerate(_list(m, "agents", source, "agents {start, waypoints, ...}", MAX_AGENTS)):
         f = f"{source}.agents[{i}]"
         a = _keys(a, {"start", "waypoints", "desired_speed_mps", "radius_m", "reactive_to_robot", "group",
                       "scripted", "start_time_s", "loop", "bag", "pauses"}, f)
-        wps = a.get("waypoints")
-        if not isinstance(wps, (list, tuple)) or not wps:
-            raise ConfigError(f + ".waypoints", wps, "a non-empty list of [x, y] waypoints")
+        wps = _list(a, "waypoints", f, "[x, y] waypoints", MAX_POINTS_PER_SHAPE)
+        if not wps:
+            raise ConfigError(f + ".waypoints", a.get("waypoints"), "a non-empty list of [x, y] waypoints")
         bag = None
-        if a.get("bag"):
+        if a.get("bag") is not None and a.get("bag") is not False:
+            if a["bag"] is not True and not isinstance(a["bag"], Mapping):
+                raise ConfigError(f + ".bag", a["bag"], "true or a mapping {side, swing_hz, swing_amplitude_m}")
             b = _keys(a["bag"] if isinstance(a["bag"], Mapping) else {}, {"side", "swing_hz", "swing_amplitude_m"},
                       f + ".bag")
             side = str(b.get("side", "right"))
@@ -493,23 +545,24 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
             waypoints=tuple(_xy(w, f"{f}.waypoints[{j}]") for j, w in enumerate(wps)),
             desired_speed_mps=_num(a, "desired_speed_mps", f, 1.3, 0.0, 6.0),
             radius_m=_num(a, "radius_m", f, 0.25, 0.05, 1.0),
-            reactive_to_robot=bool(a.get("reactive_to_robot", True)),
-            group=None if a.get("group") is None else int(a["group"]),
-            scripted=bool(a.get("scripted", False)),
+            reactive_to_robot=_bool(a, "reactive_to_robot", f, True),
+            group=_int(a, "group", f, 0, 10 ** 9),
+            scripted=_bool(a, "scripted", f, False),
             start_time_s=_num(a, "start_time_s", f, 0.0, 0.0, 3600.0),
-            loop=bool(a.get("loop", False)), bag=bag, pauses=_pauses(a.get("pauses"), f + ".pauses")))
+            loop=_bool(a, "loop", f, False), bag=bag, pauses=_pauses(a.get("pauses"), f + ".pauses")))
     replay = None
-    if m.get("replay"):
+    if m.get("replay") is not None:
         f = f"{source}.replay"
         r = _keys(m["replay"], {"scene", "t0_s", "offset_xy", "rotation_rad", "max_agents"}, f)
-        replay = ReplaySpec(str(r.get("scene")), None if r.get("t0_s") is None else _num(r, "t0_s", f),
+        replay = ReplaySpec(_replay_scene(r.get("scene"), f + ".scene"),
+                            None if r.get("t0_s") is None else _num(r, "t0_s", f, lo=0.0, hi=1e6),
                             _xy(r.get("offset_xy", (0.0, 0.0)), f + ".offset_xy"), _num(r, "rotation_rad", f, 0.0),
-                            None if r.get("max_agents") is None else int(r["max_agents"]))
+                            _int(r, "max_agents", f, 1, MAX_AGENTS))
     st = m.get("start", [0.0, 0.0, 0.0])
     if not isinstance(st, (list, tuple)) or len(st) not in (2, 3):
         raise ConfigError(f"{source}.start", st, "[x, y] or [x, y, theta]")
     sx, sy = _xy(st[:2], f"{source}.start")
-    th = float(st[2]) if len(st) == 3 else 0.0
+    th = _num({"theta": st[2]}, "theta", f"{source}.start", lo=-10.0, hi=10.0) if len(st) == 3 else 0.0
     if "goal" not in m:
         raise ConfigError(f"{source}.goal", None, "a goal [x, y] (required)")
     world = World(tuple(walls), tuple(posts), tuple(regions), default_ground=str(m.get("default_ground", "floor")))
@@ -517,6 +570,16 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
                     tuple(agents), _pose(sx, sy, th), _xy(m["goal"], f"{source}.goal"),
                     _num(m, "time_limit_s", source, 60.0, 1.0, 3600.0), replay=replay,
                     camera_wrong_depth_prob=_num(m, "camera_wrong_depth_prob", source, 0.0, 0.0, 1.0))
+
+
+def _replay_scene(scene: Any, name: str) -> str:
+    """A replay scene name that exists (checked when the file is read, not when the run starts)."""
+    from g2nav_safe.sim.replay import list_replay_scenes
+
+    scenes = list_replay_scenes()
+    if not isinstance(scene, str) or scene not in scenes:
+        raise ConfigError(name, scene, "one of the replay scenes " + ", ".join(sorted(scenes)))
+    return scene
 
 
 def _pauses(value: Any, name: str) -> tuple[tuple[int, float], ...]:
