@@ -193,6 +193,10 @@ class ReflexZoneSettings(_Validated):
     width_m: float = _num(0.8, 0.0, 5.0, lo_open=True)
     omega_eps: float = _num(0.05, 0.0, 1.0, lo_open=True)
     near_field_margin_m: float = _num(0.15, 0.0, 2.0)
+    swept_clearance_m: float = _num(
+        0.05, 0.0, 2.0,
+        doc="an unregistered near-field point holds a motion only within this of the footprint the motion "
+            "sweeps over the horizon (>= near_field_margin_m: every near-field point holds, as before)")
     self_filter_radius_m: float = _num(0.0, 0.0, 2.0, doc="points nearer than this are the robot's own body")
     known_object_margin_m: float = _num(0.2, 0.0, 2.0)
     min_points: int = _int(3, 1, 10000)
@@ -398,6 +402,58 @@ class SensorSettings(_Validated):
 
 
 @dataclass(frozen=True)
+class MemorySettings(_Validated):
+    """The obstacle memory (:mod:`g2nav_safe.memory`): what the stack remembers of what it saw.
+
+    Obstacle points (unregistered, in the costmap's height band) and drops (returns below
+    the ground) are kept in the odom frame in voxels of ``resolution_m`` x ``resolution_m``
+    x ``height_step_m`` within a rolling window of ``window_m`` around the robot, and are
+    cleared only by a ray that passes through them (``clear_*``) or by age (``max_age_s``).
+    """
+
+    _section: typing.ClassVar[str] = "memory"
+    enabled: bool = True
+    window_m: float = _num(20.0, 2.0, 200.0, doc="side of the rolling window around the robot")
+    resolution_m: float = _num(0.1, 0.02, 1.0, doc="horizontal cell size")
+    height_step_m: float = _num(0.1, 0.02, 2.0, doc="vertical voxel size")
+    max_age_s: float = _num(120.0, 0.1, 1e6, doc="an obstacle voxel not seen for this long is forgotten")
+    free_max_age_s: float = _num(120.0, 0.1, 1e6,
+                                 doc="a cell not seen free for this long is unknown again")
+    drop_threshold_m: float = _num(0.08, 0.01, 5.0, doc="returns with z < -drop_threshold_m are drops (holes, kerbs)")
+    ground_tolerance_m: float = _num(0.04, 0.0, 1.0, doc="returns with |z| <= this are ground (seen free)")
+    clear_azimuth_bin_deg: float = _num(0.5, 0.05, 5.0, doc="azimuth bin of the clearing range image")
+    clear_elevation_bin_deg: float = _num(0.25, 0.05, 5.0, doc="elevation bin of the clearing range image")
+    clear_margin_m: float = _num(0.1, 0.0, 2.0, doc="a clearing ray must return at least this far beyond the voxel")
+    merge_radius_m: float = _num(8.0, 0.0, 100.0,
+                                 doc="remembered voxels within this radius join the cycle's obstacle points")
+
+    def _check(self) -> None:
+        if self.window_m / self.resolution_m > 2000:
+            raise ConfigError("memory.window_m", self.window_m,
+                              f"at most 2000 cells across at resolution {self.resolution_m} m")
+
+
+@dataclass(frozen=True)
+class BlindZoneSettings(_Validated):
+    """The blind-zone guard (``guards/blind_zone.py``): never drive into space the LiDAR cannot see
+    and has not seen free.
+
+    The unobservable disc is computed from the ``sensor`` section for obstacles of height
+    ``costmap.min_height_m`` (lower ones are not obstacles to the stack); see
+    :mod:`g2nav_safe.memory.blind_zone`.
+    """
+
+    _section: typing.ClassVar[str] = "blind_zone"
+    margin_m: float = _num(0.2, 0.0, 5.0, doc="checked beyond the stopping distance along the path")
+    width_margin_m: float = _num(0.05, 0.0, 2.0, doc="checked beyond the footprint on either side of the path")
+    start_free_margin_m: float = _num(
+        0.1, 0.0, 5.0, doc="the start assumption's disc (taken free at the first cycle) reaches this far beyond "
+                           "the blind radius")
+    max_inject_points: int = _int(32, 0, 10000, doc="unobserved cells in the path passed to the next costmap as "
+                                  "cost (0: none)")
+
+
+@dataclass(frozen=True)
 class StackSettings(_Validated):
     """Everything one control stack needs."""
 
@@ -412,6 +468,8 @@ class StackSettings(_Validated):
     guards: GuardSettings = field(default_factory=GuardSettings)
     cbf: CbfSettings = field(default_factory=CbfSettings)
     sensor: SensorSettings = field(default_factory=SensorSettings)
+    blind_zone: BlindZoneSettings = field(default_factory=BlindZoneSettings)
+    memory: MemorySettings = field(default_factory=MemorySettings)
 
     def _check(self) -> None:
         # The box zone must contain the centre path of any |omega| < eps turn:
