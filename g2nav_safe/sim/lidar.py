@@ -14,6 +14,15 @@ hits the shape at the smallest such ``t``. That is a side hit (``z(t_in)`` in th
 for a cylinder, a hit on its top or bottom face. The ground is hit at
 ``t = h / tan(-e)`` for ``e < 0``. The first of all these is the return.
 
+Drops (:class:`~g2nav_safe.sim.world.Drop`): where a ray reaches ``z = 0`` inside a
+drop's outline, the ground is missing there and the ray goes on down: it returns from the
+drop's floor (``z = -depth_m``, at ``t = (h + depth) / tan(-e)``) or, if its horizontal
+path leaves the outline first, from the drop's vertical wall where it leaves it. The
+walls are exact for a vertical-walled drop; a ray never meets a drop's wall from outside
+(above the ground the wall is not there, below it the ground hides it). A bottomless drop
+(``depth_m = inf``) returns only from its far wall, within range. Floor and wall returns
+carry the ground's hit code.
+
 Speed: the footprint intersections depend on the azimuth only. :meth:`Lidar.scan` first
 finds, from each footprint's arc of directions, the azimuths that can meet it, intersects
 only those (azimuth, footprint) pairs, and keeps the ``_CANDIDATES`` nearest entries of
@@ -144,7 +153,8 @@ class LidarFrame:
         points_xyz: ``(N, 3)`` float64 returns [m]: x forward, y left, z up from the
             ground under the robot (the sensor height is included).
         hit: ``(N,)`` int64: ``>= 0`` index into the :class:`DynamicShapes` scanned,
-            :data:`HIT_STATIC` (-1) a wall segment or post, :data:`HIT_GROUND` (-2) the ground.
+            :data:`HIT_STATIC` (-1) a wall segment or post, :data:`HIT_GROUND` (-2) the ground
+            (``z = 0``, or the floor or a wall of a drop, below it).
         ranges_2d: 2d mode: ``(B,)`` measured range per beam [m], ``inf`` where there is
             no return (nothing in range, or a dropout); ``None`` in 3d mode.
         angle_min_rad: azimuth of the first beam (2d) or of the first azimuth column (3d),
@@ -311,8 +321,47 @@ def _ground_t(height_m: float, tan_e: FloatArray) -> FloatArray:
     return np.where(down, height_m / -np.where(down, tan_e, -1.0), np.inf)
 
 
+def _through_drops(world: World, origin_xy: FloatArray, ux: FloatArray, uy: FloatArray, tan_e: FloatArray,
+                   t_ground: FloatArray, height_m: float) -> FloatArray:
+    """Horizontal distance [m] at which rays meet the ground, the drops of ``world`` included.
+
+    Rays ``(R,)`` (unit horizontal directions ``ux, uy``, elevation tangents ``tan_e``) from
+    ``origin_xy`` at ``height_m`` reach ``z = 0`` at ``t_ground`` (``inf``: never). Where that
+    point lies in a drop (the deepest one there), the ray goes on down and returns from
+    the drop's floor at ``(h + depth) / -tan e`` or, if it leaves the drop's outline
+    first, from the drop's vertical wall where it leaves it (the first crossing of the
+    outline beyond ``t_ground``); a bottomless drop returns only from its walls.
+    """
+    out = t_ground.copy()
+    if not world.drops:
+        return out
+    fin = np.flatnonzero(np.isfinite(t_ground))
+    if fin.size == 0:
+        return out
+    tg = t_ground[fin]
+    pts = np.column_stack([origin_xy[0] + tg * ux[fin], origin_xy[1] + tg * uy[fin]])
+    which = world.drop_index(pts)
+    into = which >= 0
+    rays, which = fin[into], which[into]
+    for k in np.unique(which):
+        sel = rays[which == k]
+        verts = world.drop_verts[int(k)]
+        w = verts - origin_xy
+        e = np.roll(verts, -1, axis=0) - verts
+        num_t = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]
+        t_edge = _ray_segment_t(w[None, :, 0], w[None, :, 1], e[None, :, 0], e[None, :, 1], num_t[None, :],
+                                ux[sel, None], uy[sel, None])
+        t0 = t_ground[sel]
+        t_exit = np.where(t_edge > t0[:, None], t_edge, np.inf).min(axis=1)
+        depth = float(world.drop_depth[int(k)])
+        t_floor = (height_m + depth) / -tan_e[sel] if math.isfinite(depth) else np.full(sel.shape[0], np.inf)
+        out[sel] = np.minimum(t_floor, t_exit)
+    return out
+
+
 def _cast_exact(fp: _Footprints, ux: FloatArray, uy: FloatArray, tan_e: FloatArray, height_m: float,
-                t_min: FloatArray, ground: bool) -> tuple[FloatArray, IntArray]:
+                t_min: FloatArray, ground: bool, world: World | None = None,
+                origin_xy: FloatArray | None = None) -> tuple[FloatArray, IntArray]:
     """First hit of each ray against every footprint: horizontal distance [m] and hit code."""
     n = ux.shape[0]
     best = np.full(n, np.inf)
@@ -327,6 +376,8 @@ def _cast_exact(fp: _Footprints, ux: FloatArray, uy: FloatArray, tan_e: FloatArr
         code = np.where(np.isfinite(best), fp.code[k], HIT_NONE)
     if ground:
         tg = _ground_t(height_m, tan_e)
+        if world is not None and origin_xy is not None:
+            tg = _through_drops(world, origin_xy, ux, uy, tan_e, tg, height_m)
         below = (tg < best) & (tg >= t_min)
         best = np.where(below, tg, best)
         code = np.where(below, HIT_GROUND, code)
@@ -389,11 +440,13 @@ def cast_rays(world: World, shapes: DynamicShapes | None, origin_xyz: Any, direc
     slanted = horiz > 1e-9
     cos_e = np.where(slanted, horiz, 1.0)
     t, code = _cast_exact(fp, np.where(slanted, d[:, 0] / cos_e, 1.0), np.where(slanted, d[:, 1] / cos_e, 0.0),
-                          np.where(slanted, d[:, 2] / cos_e, 0.0), float(o[2]), rmin * cos_e, ground)
+                          np.where(slanted, d[:, 2] / cos_e, 0.0), float(o[2]), rmin * cos_e, ground,
+                          world if static else None, o[:2])
     rng_m = t / cos_e
-    # a vertical ray meets only the ground, straight below the origin
-    down = ground & (d[:, 2] < 0.0) & (o[2] >= rmin)
-    rng_m = np.where(slanted, rng_m, np.where(down, o[2], np.inf))
+    # a vertical ray meets only the ground (or a drop's floor), straight below the origin
+    below_m = o[2] + (float(world.drop_depth_at(o[:2])) if static and world.drops else 0.0)
+    down = ground & (d[:, 2] < 0.0) & (below_m >= rmin)
+    rng_m = np.where(slanted, rng_m, np.where(down, below_m, np.inf))
     code = np.where(slanted, code, np.where(down, HIT_GROUND, HIT_NONE))
     far = ~(rng_m <= rmax)
     return np.where(far, np.inf, rng_m), np.where(far, HIT_NONE, code)
@@ -586,6 +639,19 @@ class Lidar:
         el = lo + ((hi - lo) / s.n_elevations) * (np.arange(s.n_elevations, dtype=np.float64) + dv)
         return az, el
 
+    def _ground_with_drops(self, world: World, origin: FloatArray, ux: FloatArray, uy: FloatArray,
+                           tan_e: FloatArray, tg: FloatArray) -> FloatArray:
+        """``(E, A)`` horizontal distance to the ground of every ray, drops included (see :func:`_through_drops`)."""
+        n_az = ux.shape[0]
+        out = np.repeat(tg[:, None], n_az, axis=1)
+        down = np.flatnonzero(np.isfinite(tg))
+        if down.size:
+            grid = np.repeat(tg[down, None], n_az, axis=1).ravel()
+            t = _through_drops(world, origin, np.tile(ux, down.size), np.tile(uy, down.size),
+                               np.repeat(tan_e[down], n_az), grid, self.spec.mount_height_m)
+            out[down] = t.reshape(down.size, n_az)
+        return out
+
     def scan(self, world: World, pose: Pose2D, shapes: DynamicShapes) -> LidarFrame:
         """One frame from ``pose`` (odom) of ``world`` and ``shapes`` (odom).
 
@@ -609,18 +675,20 @@ class Lidar:
         cos_e = np.cos(el)
         reach = s.range_max_m * float(cos_e.max())  # horizontal reach of the flattest ray
         fp = _Footprints(world, sxy, sr, sz, origin, reach)
-        tg = _ground_t(h, tan_e)
+        az_world = az + pose.theta
+        tg = _ground_t(h, tan_e)[:, None]                          # (E, 1), or (E, A) with drops
+        if world.drops:
+            tg = self._ground_with_drops(world, origin, np.cos(az_world), np.sin(az_world), tan_e, tg[:, 0])
         if fp.size:
-            az_world = az + pose.theta
             cand = _select_candidates(fp, np.cos(az_world), np.sin(az_world), float(az_world[0]),
                                       2.0 * math.pi / n_az, reach, _CANDIDATES)
             t_hit, code = _dense_hits(cand, tan_e, h)              # (E, A)
-            ground = tg[:, None] < t_hit
-            np.minimum(t_hit, tg[:, None], out=t_hit)
+            ground = tg < t_hit
+            np.minimum(t_hit, tg, out=t_hit)
             code += ground * (HIT_GROUND - code)
             self.last_recast_rays = _finish_rays(cand, fp, t_hit, code, tan_e, h)
         else:
-            t_hit = np.repeat(tg[:, None], n_az, axis=1)
+            t_hit = np.broadcast_to(tg, (tan_e.shape[0], n_az)).copy()
             code = np.full(t_hit.shape, HIT_GROUND, dtype=np.int64)
             self.last_recast_rays = 0
         flat = np.flatnonzero(t_hit.ravel() < np.inf)

@@ -8,6 +8,10 @@ height band ``[z_min_m, z_max_m]`` above the flat ground ``z = 0``.
 * :class:`Post` -- a vertical cylinder (a post, a pillar, a bollard).
 * :class:`Region` -- a labelled ground polygon (floor, path, grass, car park, road);
   whether the robot may use it is :data:`REGION_TRAVERSABLE` of its kind.
+* :class:`Drop` -- a ground polygon lower than ``z = 0`` by ``depth_m`` (a hole, a kerb
+  drop onto a road, a stairwell: ``depth_m`` may be ``inf``), with vertical walls along
+  its outline. The robot's footprint over a drop deeper than :data:`MAX_STEP_M` is a fall
+  (:meth:`World.drop_clearance`); the LiDAR sees its floor and walls.
 
 Regions are painted in order: where two overlap, the later one wins. Ground outside every
 region is ``default_ground``. Point-in-polygon tests use the even-odd rule on the given
@@ -39,6 +43,10 @@ logger = logging.getLogger(__name__)
 #: ground kinds and whether the robot may drive on them
 REGION_TRAVERSABLE: dict[str, bool] = {"floor": True, "path": True, "grass": False, "car-park": False,
                                        "road": False}
+
+#: the highest step (up onto a shape, or down into a drop) the robot drives over [m]: a
+#: shape no higher than this is not a contact, a drop no deeper is not a fall
+MAX_STEP_M = 0.08
 
 #: points per chunk in the (points x shapes) distance computations, to bound memory
 _CHUNK_POINTS = 8192
@@ -100,6 +108,17 @@ def check_pose(pose: Any, field: str = "pose") -> Pose2D:
             or not pose.is_finite():
         raise InputError(field, "a Pose2D with finite x, y [m] and theta [rad]", f"got {pose!r}")
     return pose
+
+
+def _outline(field: str, vertices: Any) -> tuple[tuple[float, float], ...]:
+    """``vertices`` as at least 3 finite ``(x, y)`` corners; raises InputError(field...) otherwise."""
+    try:
+        verts = tuple(_finite_xy(f"{field}[{i}]", v) for i, v in enumerate(vertices))
+    except TypeError as exc:
+        raise InputError(field, "a sequence of (x, y) points [m]", f"got {vertices!r}") from exc
+    if len(verts) < 3:
+        raise InputError(field, "at least 3 vertices", f"got {len(verts)}")
+    return verts
 
 
 def _points(field: str, xy: Any) -> tuple[FloatArray, bool]:
@@ -200,13 +219,7 @@ class Region:
     kind: str
 
     def __post_init__(self) -> None:
-        try:
-            verts = tuple(_finite_xy(f"region.vertices[{i}]", v) for i, v in enumerate(self.vertices))
-        except TypeError as exc:
-            raise InputError("region.vertices", "a sequence of (x, y) points [m]",
-                             f"got {self.vertices!r}") from exc
-        if len(verts) < 3:
-            raise InputError("region.vertices", "at least 3 vertices", f"got {len(verts)}")
+        verts = _outline("region.vertices", self.vertices)
         if self.kind not in REGION_TRAVERSABLE:
             raise InputError("region.kind", f"one of {sorted(REGION_TRAVERSABLE)}", f"got {self.kind!r}")
         object.__setattr__(self, "vertices", verts)
@@ -215,6 +228,43 @@ class Region:
     def traversable(self) -> bool:
         """Whether the robot may drive on this kind of ground."""
         return REGION_TRAVERSABLE[self.kind]
+
+
+@dataclass(frozen=True)
+class Drop:
+    """A ground polygon (odom frame) whose floor lies ``depth_m`` below ``z = 0``, even-odd filled.
+
+    A kerb drop onto a road is a wide shallow drop, a hole a small deep one, a stairwell
+    or a cliff one of ``depth_m = inf`` (no floor). Its walls are vertical, along the
+    outline. Drops should not overlap each other; where they do, the deepest one at a
+    point decides there.
+
+    Attributes:
+        vertices: at least 3 ``(x, y)`` corners [m], in order (either orientation).
+        depth_m: depth of the floor below ``z = 0`` [m], > 0, or ``inf``.
+        label: free text for pictures and logs.
+    """
+
+    vertices: tuple[tuple[float, float], ...]
+    depth_m: float
+    label: str = "hole"
+
+    def __post_init__(self) -> None:
+        verts = _outline("drop.vertices", self.vertices)
+        if isinstance(self.depth_m, bool):
+            raise InputError("drop.depth_m", "a number > 0 [m] or inf", f"got {self.depth_m!r}")
+        try:
+            depth = float(self.depth_m)
+        except (TypeError, ValueError) as exc:
+            raise InputError("drop.depth_m", "a number > 0 [m] or inf", f"got {self.depth_m!r}") from exc
+        if not depth > 0.0:  # NaN fails too
+            raise InputError("drop.depth_m", "a number > 0 [m] or inf", f"got {self.depth_m!r}")
+        arr = np.array(verts)
+        if float(np.ptp(arr[:, 0])) == 0.0 or float(np.ptp(arr[:, 1])) == 0.0:
+            raise InputError("drop.vertices", "corners spanning a non-zero area", f"got {verts}")
+        object.__setattr__(self, "vertices", verts)
+        object.__setattr__(self, "depth_m", depth)
+        object.__setattr__(self, "label", str(self.label))
 
 
 def _even_odd(points: FloatArray, verts: FloatArray) -> NDArray[np.bool_]:
@@ -270,9 +320,13 @@ class World:
         regions: ground polygons, painted in order (later over earlier).
         default_ground: kind of the ground outside every region (a key of
             :data:`REGION_TRAVERSABLE`).
+        drops: holes and drops in the ground (they do not change the ground's kind:
+            :meth:`traversable_at` and :meth:`traversable_mask` are about the kind only).
 
     Attributes:
-        segments, posts, regions: the shapes as given (tuples).
+        segments, posts, regions, drops: the shapes as given (tuples).
+        drop_depth: ``(D,)`` depth of each drop [m] (``inf`` allowed).
+        drop_verts: per drop its ``(V, 2)`` outline [m].
         seg_a, seg_b: ``(S, 2)`` segment ends [m].
         seg_z: ``(S, 2)`` segment height bands [m].
         post_xy: ``(P, 2)`` post centres [m].
@@ -286,12 +340,14 @@ class World:
     """
 
     def __init__(self, segments: Iterable[Segment] = (), posts: Iterable[Post] = (),
-                 regions: Iterable[Region] = (), default_ground: str = "floor") -> None:
+                 regions: Iterable[Region] = (), default_ground: str = "floor",
+                 drops: Iterable[Drop] = ()) -> None:
         self.segments: tuple[Segment, ...] = tuple(segments)
         self.posts: tuple[Post, ...] = tuple(posts)
         self.regions: tuple[Region, ...] = tuple(regions)
+        self.drops: tuple[Drop, ...] = tuple(drops)
         for name, items, cls in (("segments", self.segments, Segment), ("posts", self.posts, Post),
-                                 ("regions", self.regions, Region)):
+                                 ("regions", self.regions, Region), ("drops", self.drops, Drop)):
             for i, item in enumerate(items):
                 if not isinstance(item, cls):
                     raise InputError(f"world.{name}[{i}]", f"a {cls.__name__}", f"got {type(item).__name__}")
@@ -316,8 +372,13 @@ class World:
         self._region_bbox: tuple[tuple[float, float, float, float], ...] = tuple(
             (float(v[:, 0].min()), float(v[:, 1].min()), float(v[:, 0].max()), float(v[:, 1].max()))
             for v in self._region_verts)
-        logger.debug("world: %d segments, %d posts, %d regions, default ground %s",
-                     len(s), len(p), len(self.regions), default_ground)
+        self.drop_depth: FloatArray = frozen(np.array([d.depth_m for d in self.drops], dtype=float).reshape(-1))
+        self.drop_verts: tuple[FloatArray, ...] = tuple(np.array(d.vertices, dtype=float) for d in self.drops)
+        self._drop_bbox: tuple[tuple[float, float, float, float], ...] = tuple(
+            (float(v[:, 0].min()), float(v[:, 1].min()), float(v[:, 0].max()), float(v[:, 1].max()))
+            for v in self.drop_verts)
+        logger.debug("world: %d segments, %d posts, %d regions, %d drops, default ground %s",
+                     len(s), len(p), len(self.regions), len(self.drops), default_ground)
 
     # ------------------------------------------------------------------ builders
 
@@ -524,10 +585,85 @@ class World:
             np.copyto(mask, region.traversable, where=inside)
         return TraversableMask(mask=mask, resolution_m=res, origin_xy=origin, frame=Frame.ROBOT)
 
+    # ------------------------------------------------------------------ drops
+
+    def drop_index(self, pts: FloatArray) -> NDArray[np.int64]:
+        """Index of the deepest drop containing each of the ``(N, 2)`` points, ``-1`` where none.
+
+        Internal fast path (no validation): the LiDAR calls it on its ground points.
+        """
+        idx = np.full(pts.shape[0], -1, dtype=np.int64)
+        depth = np.zeros(pts.shape[0])
+        for k, (verts, (x0, y0, x1, y1)) in enumerate(zip(self.drop_verts, self._drop_bbox)):
+            cand = np.flatnonzero((pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1))
+            if cand.size:
+                inside = cand[_even_odd(pts[cand], verts)]
+                deeper = inside[self.drop_depth[k] > depth[inside]]
+                idx[deeper] = k
+                depth[deeper] = self.drop_depth[k]
+        return idx
+
+    def drop_depth_at(self, xy: Any) -> FloatArray:
+        """Depth of the ground below ``z = 0`` at each point [m]: 0 outside every drop.
+
+        Args:
+            xy: ``(N, 2)`` or ``(2,)`` points [m].
+
+        Returns:
+            ``(N,)`` depths (a scalar for a single point); ``inf`` in a bottomless drop.
+        """
+        pts, single = _points("xy", xy)
+        idx = self.drop_index(pts)
+        depth = np.where(idx >= 0, self.drop_depth[np.maximum(idx, 0)] if self.drops else 0.0, 0.0)
+        return depth[0] if single else depth
+
+    def drop_clearance(self, xy: Any, radius_m: float = 0.0, min_depth_m: float = MAX_STEP_M) -> FloatArray:
+        """Gap between discs of ``radius_m`` at ``xy`` and the drops deeper than ``min_depth_m``.
+
+        Args:
+            xy: ``(N, 2)`` or ``(2,)`` disc centres [m].
+            radius_m: disc radius [m], >= 0.
+            min_depth_m: drops no deeper than this are ignored (a step the robot drives
+                down) [m], >= 0.
+
+        Returns:
+            ``(N,)`` signed gaps [m] (a scalar for a single point): the distance from the
+            disc to the nearest such drop's outline, negative where the disc overlaps the
+            drop (minus the disc radius and the centre's distance inside it), ``inf``
+            where no drop qualifies.
+
+        Raises:
+            InputError: for bad points, radius or depth.
+        """
+        pts, single = _points("xy", xy)
+        r = _finite("radius_m", radius_m)
+        if r < 0.0:
+            raise InputError("radius_m", "a finite number >= 0 [m]", f"got {r}")
+        floor = _finite("min_depth_m", min_depth_m)
+        if floor < 0.0:
+            raise InputError("min_depth_m", "a finite number >= 0 [m]", f"got {floor}")
+        best = np.full(pts.shape[0], np.inf)
+        for k, verts in enumerate(self.drop_verts):
+            if not self.drop_depth[k] > floor:
+                continue
+            a = verts
+            e = np.roll(verts, -1, axis=0) - verts
+            ee = np.einsum("ij,ij->i", e, e)
+            ok = ee > 0.0
+            a, e, ee = a[ok], e[ok], ee[ok]
+            for start in range(0, pts.shape[0], _CHUNK_POINTS):
+                p = pts[start:start + _CHUNK_POINTS]
+                w = p[:, None, :] - a[None, :, :]
+                s = np.clip(np.einsum("nsk,sk->ns", w, e) / ee, 0.0, 1.0)
+                d = np.hypot(w[..., 0] - s * e[None, :, 0], w[..., 1] - s * e[None, :, 1]).min(axis=1)
+                signed = np.where(_even_odd(p, verts), -d, d) - r
+                np.minimum(best[start:start + p.shape[0]], signed, out=best[start:start + p.shape[0]])
+        return best[0] if single else best
+
     # ------------------------------------------------------------------ extent
 
     def bounds(self) -> tuple[float, float, float, float]:
-        """``(xmin, ymin, xmax, ymax)`` [m] over segments, posts (with radii) and regions.
+        """``(xmin, ymin, xmax, ymax)`` [m] over segments, posts (with radii), regions and drops.
 
         An empty world gives ``(0.0, 0.0, 0.0, 0.0)``.
         """
@@ -540,7 +676,7 @@ class World:
         if self.post_xy.shape[0]:
             lows.append((self.post_xy - self.post_r[:, None]).min(axis=0))
             highs.append((self.post_xy + self.post_r[:, None]).max(axis=0))
-        for v in self._region_verts:
+        for v in self._region_verts + self.drop_verts:
             lows.append(v.min(axis=0))
             highs.append(v.max(axis=0))
         if not lows:

@@ -20,7 +20,7 @@ from g2nav_safe.sim.lidar import (
     cast_rays,
 )
 from g2nav_safe.sim.shapes import DynamicShapes
-from g2nav_safe.sim.world import Post, Segment, World
+from g2nav_safe.sim.world import Drop, Post, Segment, World
 from g2nav_safe.types import Frame, Pose2D
 
 #: exact geometry: no noise, no dropouts, a fixed pattern, no blind zone
@@ -156,6 +156,20 @@ def test_a_low_box_is_seen_on_its_top_face_by_rays_going_down():
     assert not (g & (np.hypot(f.points_xyz[:, 0] - 4.5, f.points_xyz[:, 1]) < 1.0 - 1e-6)).any()
 
 
+def assert_scan_is_the_exact_cast(f, spec, seed, world, pose, shapes):
+    """``f`` (a scan with a fresh generator of ``seed``) holds :func:`cast_rays`' hits of its pattern."""
+    az, el = Lidar(spec, np.random.default_rng(seed))._pattern()   # the same pattern again
+    a_grid, e_grid = np.meshgrid(az, el)
+    d_robot = np.stack([np.cos(e_grid) * np.cos(a_grid), np.cos(e_grid) * np.sin(a_grid), np.sin(e_grid)],
+                       -1).reshape(-1, 3)
+    d_odom = np.column_stack([to_odom_frame(Pose2D(0, 0, pose.theta), d_robot[:, :2]), d_robot[:, 2]])
+    origin = np.array([pose.x, pose.y, spec.mount_height_m])
+    rng_m, hit = cast_rays(world, shapes, origin, d_odom, spec.range_max_m)
+    ok = hit != HIT_NONE
+    np.testing.assert_array_equal(f.hit, hit[ok])
+    np.testing.assert_allclose(f.points_xyz, origin * [0, 0, 1] + rng_m[ok, None] * d_robot[ok], atol=1e-9)
+
+
 def test_fast_scan_equals_the_exact_cast_of_every_ray():
     world, people = bench_scene(n_shapes=50, seed=2)
     rng = np.random.default_rng(7)
@@ -172,17 +186,85 @@ def test_fast_scan_equals_the_exact_cast_of_every_ray():
         lidar = Lidar(spec, np.random.default_rng(trial))
         f = lidar.scan(world, pose, shapes)
         recast += lidar.last_recast_rays
-        az, el = Lidar(spec, np.random.default_rng(trial))._pattern()   # the same pattern again
-        a_grid, e_grid = np.meshgrid(az, el)
-        d_robot = np.stack([np.cos(e_grid) * np.cos(a_grid), np.cos(e_grid) * np.sin(a_grid), np.sin(e_grid)],
-                           -1).reshape(-1, 3)
-        d_odom = np.column_stack([to_odom_frame(Pose2D(0, 0, pose.theta), d_robot[:, :2]), d_robot[:, 2]])
-        origin = np.array([pose.x, pose.y, spec.mount_height_m])
-        rng_m, hit = cast_rays(world, shapes, origin, d_odom, spec.range_max_m)
-        ok = hit != HIT_NONE
-        np.testing.assert_array_equal(f.hit, hit[ok])
-        np.testing.assert_allclose(f.points_xyz, origin * [0, 0, 1] + rng_m[ok, None] * d_robot[ok], atol=1e-9)
+        assert_scan_is_the_exact_cast(f, spec, trial, world, pose, shapes)
     assert recast > 0  # the exact fall-back was exercised
+
+
+# ---------------------------------------------------------------- drops (holes, kerb drops)
+
+#: long enough that the Mid-360's lowest rays (ground at 4.1 m, 5.4 m) reach its floor
+HOLE = Drop(((3.5, -1.5), (9.0, -1.5), (9.0, 1.5), (3.5, 1.5)), depth_m=0.3)
+IN_HOLE = (3.5, -1.5, 9.0, 1.5)
+
+
+def inside(p, x0, y0, x1, y1, margin=1e-9):
+    return (p[:, 0] > x0 + margin) & (p[:, 0] < x1 - margin) & (p[:, 1] > y0 + margin) & (p[:, 1] < y1 - margin)
+
+
+def test_a_hole_has_no_ground_at_z_0_but_its_floor_and_far_wall():
+    f = scan(World(drops=[HOLE]), DynamicShapes.empty())
+    p = f.points_xyz
+    assert (f.hit == HIT_GROUND).all()
+    level = np.abs(p[:, 2]) < 1e-9
+    assert not (level & inside(p, *IN_HOLE)).any()           # the ground is missing there
+    below = p[:, 2] < -1e-9
+    floor = below & (np.abs(p[:, 2] + 0.3) < 1e-9)
+    assert floor.sum() > 10 and inside(p[floor], *IN_HOLE, margin=-1e-9).all()
+    wall = below & ~floor                                                 # on the outline, between floor and 0
+    assert wall.sum() > 10
+    on_outline = (np.abs(p[wall, 0] - 9.0) < 1e-9) | (np.abs(np.abs(p[wall, 1]) - 1.5) < 1e-9)
+    assert on_outline.all() and (p[wall, 2] > -0.3 - 1e-9).all()
+    # without the hole the same rays return from z = 0 in it
+    flat = scan(World(), DynamicShapes.empty())
+    assert (inside(flat.points_xyz, *IN_HOLE)).sum() > 10
+
+
+def test_a_bottomless_drop_returns_only_from_its_far_wall():
+    pit = Drop(HOLE.vertices, depth_m=math.inf)
+    f = scan(World(drops=[pit]), DynamicShapes.empty())
+    p = f.points_xyz
+    assert not inside(p, *IN_HOLE, margin=1e-6).any()
+    below = p[:, 2] < -1e-9
+    assert below.sum() > 10
+    assert ((np.abs(p[below, 0] - 9.0) < 1e-9) | (np.abs(np.abs(p[below, 1]) - 1.5) < 1e-9)).all()
+
+
+def test_a_shallow_kerb_drop_moves_the_ground_returns_down_and_further():
+    road = Drop(((5.0, -30.0), (30.0, -30.0), (30.0, 30.0), (5.0, 30.0)), depth_m=0.15, label="road")
+    f = scan(World(drops=[road]), DynamicShapes.empty())
+    p = f.points_xyz
+    on_road = p[:, 0] > 5.0 + 1e-6
+    assert on_road.sum() > 100
+    # the road's floor, or the kerb face seen across from the near side (x = 5)
+    assert (np.abs(p[on_road, 2] + 0.15) < 1e-9).all()
+    near = p[~on_road]
+    assert ((np.abs(near[:, 2]) < 1e-9) | ((np.abs(near[:, 0] - 5.0) < 1e-9) & (near[:, 2] < 0.0))).all()
+    # the road's floor lies further than the flat ground would: each elevation's returns move out
+    flat = scan(World(), DynamicShapes.empty())
+    assert np.hypot(*p[on_road, :2].T).max() > np.hypot(*flat.points_xyz[flat.points_xyz[:, 0] > 5.0, :2].T).max()
+
+
+def test_fast_scan_equals_the_exact_cast_with_drops_and_shapes():
+    world = World([Segment((8.0, -5.0), (8.0, 5.0)), Segment((0.0, -3.0), (7.0, -3.0), z_max_m=0.15)],
+                  [Post((2.0, 2.5), 0.2, z_max_m=0.15)],
+                  drops=[HOLE, Drop(((-6.0, -4.0), (-2.0, -4.0), (-4.0, 4.0)), depth_m=math.inf),
+                         Drop(((0.5, 1.0), (6.0, 1.0), (6.0, 4.0), (0.5, 4.0)), depth_m=0.15)])
+    shapes = cylinders([[2.0, -0.5], [-3.0, 1.0], [3.5, 0.2]], radius=[0.3, 0.3, 0.1], z=(0.0, 1.7))
+    for trial in range(4):
+        spec = dataclasses.replace(CLEAN, non_repetitive=True)
+        pose = Pose2D(0.3 * trial, 0.1 * trial, 0.4 * trial, Frame.ODOM)
+        f = Lidar(spec, np.random.default_rng(trial)).scan(world, pose, shapes)
+        assert_scan_is_the_exact_cast(f, spec, trial, world, pose, shapes)
+        assert (f.points_xyz[:, 2] < -1e-6).any()
+
+
+def test_a_vertical_ray_over_a_hole_returns_from_its_floor():
+    world = World(drops=[HOLE])
+    rng_m, hit = cast_rays(world, None, [5.0, 0.0, 0.45], [[0, 0, -1], [0, 0, -1]], 40.0)
+    np.testing.assert_allclose(rng_m, 0.75)
+    assert (hit == HIT_GROUND).all()
+    rng_m, hit = cast_rays(World(drops=[Drop(HOLE.vertices, math.inf)]), None, [5.0, 0.0, 0.45], [[0, 0, -1]], 40.0)
+    assert rng_m[0] == math.inf and hit[0] == HIT_NONE
 
 
 # ---------------------------------------------------------------- ranges and noise

@@ -9,7 +9,7 @@ import pytest
 
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_odom_frame
-from g2nav_safe.sim.world import REGION_TRAVERSABLE, Post, Region, Segment, World
+from g2nav_safe.sim.world import MAX_STEP_M, REGION_TRAVERSABLE, Drop, Post, Region, Segment, World
 from g2nav_safe.types import Frame, Pose2D
 
 
@@ -36,6 +36,16 @@ def rect(x0: float, y0: float, x1: float, y1: float, kind: str) -> Region:
     (lambda: World(segments=[Post((0.0, 0.0), 0.2)]), "world.segments[0]"),
     (lambda: World.polygon([(0.0, 0.0), (1.0, 0.0)]), "polygon.vertices"),
     (lambda: World.box(0.0, 0.0, 0.0, 1.0), "box"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0)), 0.3), "drop.vertices"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (2.0, 0.0)), 0.3), "drop.vertices"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, math.inf)), 0.3), "drop.vertices[2]"),
+    (lambda: Drop(5, 0.3), "drop.vertices"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), 0.0), "drop.depth_m"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), -0.2), "drop.depth_m"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), math.nan), "drop.depth_m"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), "deep"), "drop.depth_m"),
+    (lambda: Drop(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), True), "drop.depth_m"),
+    (lambda: World(drops=[Region(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)), "floor")]), "world.drops[0]"),
 ])
 def test_bad_inputs_raise_input_error_naming_the_field(make, field):
     with pytest.raises(InputError) as err:
@@ -243,4 +253,49 @@ def test_mask_of_a_far_away_region_is_the_default():
 def test_bounds_cover_segments_posts_and_regions():
     w = World([Segment((0.0, 0.0), (4.0, 1.0))], [Post((6.0, -2.0), 0.5)], [rect(-3, -1, -2, 7, "grass")])
     assert w.bounds() == pytest.approx((-3.0, -2.5, 6.5, 7.0))
+    w = World([Segment((0.0, 0.0), (4.0, 1.0))], drops=[Drop(((5.0, 5.0), (9.0, 5.0), (9.0, 8.0)), 0.3)])
+    assert w.bounds() == pytest.approx((0.0, 0.0, 9.0, 8.0))
     assert World().bounds() == (0.0, 0.0, 0.0, 0.0)
+
+
+# ---------------------------------------------------------------- drops
+
+
+def square_drop(x0, y0, x1, y1, depth, label="hole"):
+    return Drop(((x0, y0), (x1, y0), (x1, y1), (x0, y1)), depth, label)
+
+
+def test_drop_is_normalised_and_may_be_bottomless():
+    d = Drop([np.array([0, 0]), [2, 0], (2, 1)], 1)
+    assert d.vertices == ((0.0, 0.0), (2.0, 0.0), (2.0, 1.0)) and d.depth_m == 1.0 and d.label == "hole"
+    assert Drop(d.vertices, math.inf).depth_m == math.inf
+    w = World(drops=[d])
+    assert w.drops == (d,) and w.drop_depth.shape == (1,)
+    with pytest.raises(ValueError):
+        w.drop_depth[0] = 2.0
+
+
+def test_drop_depth_at_points_the_deepest_drop_wins_and_kind_is_unchanged():
+    w = World(regions=[rect(-10, -10, 10, 10, "path")],
+              drops=[square_drop(0, 0, 4, 2, 0.15, "kerb"), square_drop(1, 0.5, 2, 1.5, 0.6), square_drop(6, 0, 7, 1,
+                                                                                                     math.inf)])
+    d = w.drop_depth_at([[0.5, 1.0], [1.5, 1.0], [6.5, 0.5], [5.0, 5.0]])
+    np.testing.assert_array_equal(d, [0.15, 0.6, math.inf, 0.0])
+    assert w.drop_depth_at([1.5, 1.0]) == 0.6
+    assert w.traversable_at([1.5, 1.0]) and w.region_at([1.5, 1.0]) == "path"
+    with pytest.raises(InputError, match="xy"):
+        w.drop_depth_at([[math.nan, 0.0]])
+
+
+def test_drop_clearance_by_hand_and_shallow_drops_do_not_count():
+    w = World(drops=[square_drop(0, 0, 4, 2, 0.5), square_drop(10, 0, 14, 2, MAX_STEP_M)])
+    c = w.drop_clearance([[-1.0, 1.0], [1.0, 1.0], [2.0, 1.0], [12.0, 1.0], [7.0, 1.0]], radius_m=0.3)
+    # outside 1 m from the edge; inside 1 m (the nearest edge) from it; over the 0.08 m step (not a
+    # fall) 8 m from the hole; 3 m from it
+    np.testing.assert_allclose(c, [0.7, -1.3, -1.3, 7.7, 2.7])
+    assert w.drop_clearance([12.0, 1.0], 0.3, min_depth_m=0.05) == pytest.approx(-1.3)
+    assert World().drop_clearance([0.0, 0.0], 0.3) == math.inf
+    with pytest.raises(InputError, match="radius_m"):
+        w.drop_clearance([0.0, 0.0], radius_m=-1.0)
+    with pytest.raises(InputError, match="min_depth_m"):
+        w.drop_clearance([0.0, 0.0], min_depth_m=math.nan)
