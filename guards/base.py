@@ -58,6 +58,8 @@ class Reason(str, enum.Enum):
     CBF_UNVERIFIED = "cbf_unverified"    # the solution violates its own constraints
     STALE_PLAN = "stale_plan"            # the newest plan is older than planner.max_plan_age_s
     STALE_PERCEPTION = "stale_perception"  # the perception result is older than its allowed age
+    UNOBSERVED_IN_PATH = "unobserved_cells_in_path"  # blind zone: cells never seen free within the stopping path
+    NO_MEMORY = "no_obstacle_memory"     # the blind-zone stage runs without the obstacle memory it reads
 
 
 @dataclass(frozen=True)

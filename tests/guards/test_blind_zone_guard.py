@@ -1,0 +1,204 @@
+"""The blind-zone guard (guards/blind_zone.py) against a stand-in obstacle memory."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from g2nav_safe.config import StackSettings
+from g2nav_safe.errors import ConfigError
+from g2nav_safe.memory.blind_zone import FREE, OBSTACLE, UNKNOWN, CellMemory
+from g2nav_safe.types import Pose2D, Twist2D
+from guards.base import Action, Reason
+from guards.blind_zone import BlindZoneGuard, start_free_disc, stopping_travel_m
+from guards.registry import make_chain, make_guard
+from tests.guards.inputs import make_input
+
+S = StackSettings()
+
+
+class GridMemory:
+    """Cells of ``resolution_m`` in an "odom" grid rotated by ``theta`` and shifted by ``offset`` from the
+    robot frame; ``state(ij)`` gives a cell's code. Records every cell asked about."""
+
+    def __init__(self, state=lambda ij: FREE, resolution_m: float = 0.1, theta: float = 0.0,
+                 offset=(0.0, 0.0)) -> None:
+        self.resolution_m = resolution_m
+        self.state, self.theta, self.offset = state, theta, np.asarray(offset, dtype=float)
+        self.asked: set[tuple[int, int]] = set()
+
+    def cells(self, xy_robot):
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        x, y = xy_robot[:, 0], xy_robot[:, 1]
+        ox, oy = c * x - s * y + self.offset[0], s * x + c * y + self.offset[1]
+        return np.column_stack([np.floor(ox / self.resolution_m), np.floor(oy / self.resolution_m)]).astype(int)
+
+    def cell_state(self, xy_robot):
+        ij = self.cells(np.asarray(xy_robot, dtype=float))
+        self.asked.update(map(tuple, ij.tolist()))
+        return np.array([self.state(tuple(c)) for c in ij.tolist()], dtype=np.int8)
+
+    def mark_free_disc(self, center_xy_odom, radius_m):  # pragma: no cover - the guard never writes
+        raise AssertionError("the guard must not write to the memory")
+
+
+def unknown_near(x: float, y: float, radius_m: float = 0.06, resolution_m: float = 0.1):
+    """A memory whose cells within ``radius_m`` of the robot-frame point ``(x, y)`` are unknown."""
+    def state(ij):
+        cx, cy = (ij[0] + 0.5) * resolution_m, (ij[1] + 0.5) * resolution_m
+        return UNKNOWN if math.hypot(cx - x, cy - y) <= radius_m + resolution_m else FREE
+    return GridMemory(state, resolution_m)
+
+
+def guard(**changes) -> BlindZoneGuard:
+    s = dataclasses.replace(S, **changes) if changes else S
+    return BlindZoneGuard(s.blind_zone, s.robot, s.reflex_zone, s.costmap, s.sensor, s.input_check,
+                          1.0 / s.control_rate_hz)
+
+
+FORWARD = Twist2D(1.0, 0.0)
+
+
+def run(memory, command=FORWARD, **kw):
+    return guard().apply(make_input(command=command, memory=memory, **kw))
+
+
+def test_the_fake_memory_is_what_the_guard_expects():
+    assert isinstance(GridMemory(), CellMemory)
+
+
+def test_seen_free_path_passes_with_the_checked_region_in_the_evidence():
+    res = run(GridMemory())
+    assert res.action == Action.PASS and res.reason == Reason.CLEAR
+    assert res.evidence["cells_checked"] > 50 and res.evidence["cells_unobserved"] == 0
+    assert res.evidence["check_length_m"] == pytest.approx(stopping_travel_m(1.0, 0.1, 2.5) + 0.2)
+    assert res.evidence["blind_radius_m"] == pytest.approx(3.258, abs=1e-3)
+
+
+def test_an_unobserved_cell_half_a_metre_ahead_brakes_with_count_distance_and_cost():
+    res = run(unknown_near(0.6, 0.0))
+    assert res.action == Action.BRAKE and res.reason == Reason.UNOBSERVED_IN_PATH
+    assert res.command == Twist2D(0.0, 0.0) and res.speed_limit_mps == 0.0
+    assert res.evidence["cells_unobserved"] >= 1
+    assert 0.4 < res.evidence["nearest_unobserved_m"] < 0.65
+    assert res.evidence["unobserved_in_blind_disc"] == res.evidence["cells_unobserved"]
+    assert res.injection is not None and len(res.injection.points_xy) >= 1
+    assert np.all(res.injection.costs == S.costmap.reflex_cost_max)
+
+
+def test_a_remembered_obstacle_is_left_to_the_reflex_zone_but_counted():
+    res = run(GridMemory(lambda ij: OBSTACLE if ij == (6, 0) else FREE))
+    assert res.action == Action.PASS and res.evidence["cells_remembered"] >= 1
+
+
+@pytest.mark.parametrize(("speed", "x", "brakes"), [(1.0, 0.9, True), (0.3, 0.9, False), (1.0, 1.3, False),
+                                                     (0.3, 0.6, True)])
+def test_how_far_ahead_it_looks_grows_with_the_stopping_distance(speed, x, brakes):
+    res = run(unknown_near(x, 0.0, radius_m=0.0), command=Twist2D(speed, 0.0))
+    assert (res.action == Action.BRAKE) == brakes, res.evidence
+
+
+@pytest.mark.parametrize("where", [(0.0, 1.0), (0.5, -0.9), (-0.8, 0.0)])
+def test_unobserved_cells_beside_or_behind_the_path_do_not_brake(where):
+    assert run(unknown_near(*where)).action == Action.PASS
+
+
+def test_a_turn_looks_along_its_own_arc():
+    # unobserved from 0.6 m to the left on: the left arc's end (0.48, 0.12) comes within 0.52 m of it,
+    # the right arc never gets further left than its band about the start (0.52 m)
+    def left_side():
+        return GridMemory(lambda ij: UNKNOWN if ij[1] >= 6 else FREE)
+    assert run(left_side(), command=Twist2D(1.0, 1.0)).action == Action.BRAKE
+    assert run(left_side(), command=Twist2D(1.0, -1.0)).action == Action.PASS
+
+
+def test_reverse_looks_behind():
+    s = dataclasses.replace(S, robot=dataclasses.replace(S.robot, max_reverse_mps=0.5))
+    g = BlindZoneGuard(s.blind_zone, s.robot, s.reflex_zone, s.costmap, s.sensor, s.input_check, 0.1)
+    back = make_input(command=Twist2D(-0.5, 0.0), memory=unknown_near(-0.55, 0.0))
+    assert g.apply(back).action == Action.BRAKE
+    assert g.apply(make_input(command=Twist2D(-0.5, 0.0), memory=unknown_near(0.95, 0.0))).action == Action.PASS
+
+
+def test_standing_or_turning_in_place_sweeps_only_the_footprint_and_passes():
+    everything_unknown = GridMemory(lambda ij: UNKNOWN)
+    for cmd in (Twist2D(0.0, 0.0), Twist2D(0.0, 1.0)):
+        res = run(everything_unknown, command=cmd, measured=Twist2D(0.0, 0.0), last_sent=Twist2D(0.0, 0.0))
+        assert res.action == Action.PASS and res.evidence["cells_checked"] == 0
+
+
+def test_cells_under_the_footprint_are_the_robots_own():
+    res = run(unknown_near(0.0, 0.0, radius_m=0.1))
+    assert res.action == Action.PASS
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_every_memory_cell_the_stopping_footprint_meets_is_asked_about(seed):
+    """Dense samples of the discs of radius footprint + width margin about the stopping path (no growing),
+    mapped to cells of a grid at a random angle and offset: each of those cells must be among the cells
+    the guard asked about."""
+    rng = np.random.default_rng(seed)
+    res_m = float(rng.choice([0.05, 0.1, 0.2]))
+    mem = GridMemory(resolution_m=res_m, theta=float(rng.uniform(0, 2 * math.pi)),
+                     offset=rng.uniform(-1.0, 1.0, 2))
+    v, w = float(rng.uniform(0.2, 1.0)), float(rng.choice([0.0, rng.uniform(-1.5, 1.5)]))
+    run(mem, command=Twist2D(v, w))
+    length = stopping_travel_m(v, 0.1, S.robot.max_decel_mps2) + S.blind_zone.margin_m
+    rho = S.robot.footprint_radius_m + S.blind_zone.width_margin_m
+    s = np.linspace(0.0, length, 200)
+    if abs(w) < S.reflex_zone.omega_eps:
+        cx, cy = s, np.zeros_like(s)
+    else:
+        r = v / w
+        cx, cy = r * np.sin(s / r), r * (1.0 - np.cos(s / r))
+    a = rng.uniform(0, 2 * math.pi, (200, 40))
+    d = rho * np.sqrt(rng.uniform(0, 1, (200, 40)))
+    pts = np.column_stack([(cx[:, None] + d * np.cos(a)).ravel(), (cy[:, None] + d * np.sin(a)).ravel()])
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > rho]  # the disc about the start is where the robot is now
+    needed = set(map(tuple, mem.cells(pts).tolist()))
+    assert needed and needed <= mem.asked, len(needed - mem.asked)
+
+
+def test_no_memory_stops_fail_closed():
+    res = run(None)
+    assert res.action == Action.STOP and res.reason == Reason.NO_MEMORY
+    assert res.evidence["field"] == "memory"
+
+
+class Broken(GridMemory):
+    def cell_state(self, xy_robot):
+        raise RuntimeError("grid lost")
+
+
+@pytest.mark.parametrize(("memory", "reason", "field"), [
+    (object(), Reason.MALFORMED_INPUT, "memory"),
+    (GridMemory(resolution_m=float("nan")), Reason.MALFORMED_INPUT, "memory.resolution_m"),
+    (GridMemory(lambda ij: 7), Reason.MALFORMED_INPUT, "memory.cell_state"),
+    (Broken(), Reason.GUARD_ERROR, "guard"),
+])
+def test_a_broken_memory_stops_with_its_reason(memory, reason, field):
+    res = run(memory)
+    assert res.action == Action.STOP and res.reason == reason and res.evidence["field"] == field
+
+
+def test_bad_motion_input_stops_before_the_memory_is_read():
+    res = run(GridMemory(), command=Twist2D(float("nan"), 0.0))
+    assert res.action == Action.STOP and res.reason == Reason.NONFINITE_COMMAND
+
+
+def test_the_stage_is_registered_and_refused_without_the_memory():
+    assert make_guard("blind_zone", S).name == "blind_zone"
+    no_memory = dataclasses.replace(S, memory=dataclasses.replace(S.memory, enabled=False),
+                                    guards=dataclasses.replace(S.guards, stages=("input", "reflex", "blind_zone")))
+    with pytest.raises(ConfigError, match=r"^memory\.enabled: .*blind_zone"):
+        make_chain(no_memory)
+
+
+def test_the_start_assumption_disc_is_the_blind_disc_about_the_sensor():
+    sensor = dataclasses.replace(S.sensor, mount_x_m=0.2)
+    centre, radius = start_free_disc(Pose2D(1.0, 2.0, math.pi / 2), sensor, 0.05, 0.1)
+    assert centre == pytest.approx([1.0, 2.2])
+    assert radius == pytest.approx(0.40 / math.tan(math.radians(7.0)) + 0.1)
