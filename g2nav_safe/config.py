@@ -174,6 +174,12 @@ class InputCheckSettings(_Validated):
     drop_nonfinite_points: bool = False  # drop (and count) non-finite LiDAR rows instead of STOPping
     min_frame_points: int = _int(1, 0, 1000000, doc="a LiDAR frame with fewer points is missing data (STOP "
                                  "NO_POINTS): a 3D LiDAR always sees the ground; 0 for a planar scanner in the open")
+    max_frame_points: int = _int(
+        300000, 1, 10000000,
+        doc="a LiDAR frame with more points STOPs with input_too_large before any stage uses it (a Mid-360 "
+            "gives about 20k per 0.1 s frame; 2M points took about 1 s per cycle)")
+    max_objects: int = _int(1000, 0, 1000000,
+                            doc="more tracked objects than this STOP with input_too_large")
 
     def _check(self) -> None:
         if not isinstance(self.drop_nonfinite_points, bool):
@@ -199,6 +205,9 @@ class ReflexZoneSettings(_Validated):
             "sweeps over the horizon (>= near_field_margin_m: every near-field point holds, as before)")
     self_filter_radius_m: float = _num(0.0, 0.0, 2.0, doc="points nearer than this are the robot's own body")
     known_object_margin_m: float = _num(0.2, 0.0, 2.0)
+    mask_trust_margin_m: float = _num(
+        0.5, 0.0, 5.0, doc="a point flagged in the registered mask counts as explained only within this gap of a "
+                           "tracked object's disc (a mask flagging a wall where no object is must not hide it)")
     min_points: int = _int(3, 1, 10000)
     release_delay_s: float = _num(0.3, 0.0, 10.0)
     max_inject_points: int = _int(64, 1, 100000)
@@ -270,6 +279,10 @@ class PlannerSettings(_Validated):
     max_plan_age_s: float = _num(
         0.5, 0.0, 10.0, lo_open=True,
         doc="a plan older than this makes the follow stage BRAKE with stale_plan")
+    unreachable_after_s: float = _num(
+        2.0, 0.0, 600.0,
+        doc="the goal is declared unreachable (goal_unreachable) once the static structure has made it so "
+            "(goal cell lethal or off the traversable ground, or no path to it) for this long; 0: never")
     gradient: GradientSettings = field(default_factory=GradientSettings)
     casadi: CasadiSettings = field(default_factory=CasadiSettings)
 
@@ -415,7 +428,7 @@ class MemorySettings(_Validated):
     enabled: bool = True
     window_m: float = _num(20.0, 2.0, 200.0, doc="side of the rolling window around the robot")
     resolution_m: float = _num(0.1, 0.02, 1.0, doc="horizontal cell size")
-    height_step_m: float = _num(0.1, 0.02, 2.0, doc="vertical voxel size")
+    height_step_m: float = _num(0.25, 0.02, 2.0, doc="vertical voxel size")
     max_age_s: float = _num(120.0, 0.1, 1e6, doc="an obstacle voxel not seen for this long is forgotten")
     free_max_age_s: float = _num(120.0, 0.1, 1e6,
                                  doc="a cell not seen free for this long is unknown again")

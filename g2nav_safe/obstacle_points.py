@@ -15,7 +15,13 @@ and holds:
 * the registered flags (:attr:`registered`, from ``registered_mask``) and the test against
   tracked objects (:meth:`registered_at`);
 * grid cells of the points, computed on first use for a given grid and kept
-  (:meth:`cells`, :meth:`grid_cells`).
+  (:meth:`cells`, :meth:`grid_cells`);
+* remembered rows (:meth:`with_remembered`): the obstacle memory's points
+  (:mod:`g2nav_safe.memory`) that this cloud does not hold, appended after the cloud's
+  rows: the last :attr:`n_remembered` rows of ``xy``, with ``rows == -1`` (no row of the
+  cloud), never registered by the mask (only an object's reach can explain them). The
+  costmap, the reflex zone and the CBF see them like the cloud's own points;
+  :attr:`remembered` tells them apart.
 
 Every user derives the same object itself when it is not given one, so a result never
 depends on whether the points were shared (the tests compare both ways).
@@ -71,6 +77,8 @@ class ObstaclePoints:
         n_nonfinite: rows dropped for a non-finite coordinate.
         n_outside_band: finite rows outside the height band.
         n_self: finite band rows within the self-filter radius (``B``).
+        n_remembered: rows of ``xy`` that come from the obstacle memory (the last ones;
+            ``rows`` is -1 there).
         min_height_m, max_height_m, self_filter_radius_m: the settings it was built with.
         source, registered_mask: the arrays it was built from (compared by identity in :meth:`matches`).
 
@@ -78,13 +86,13 @@ class ObstaclePoints:
     """
 
     __slots__ = ("_cells", "_registered", "body_xy", "max_height_m", "min_height_m", "n_nonfinite",
-                 "n_outside_band", "n_points", "n_self", "r2", "registered_mask", "rows",
+                 "n_outside_band", "n_points", "n_remembered", "n_self", "r2", "registered_mask", "rows",
                  "self_filter_radius_m", "source", "xy")
 
     def __init__(self, *, xy: NDArray[np.float64], r2: NDArray[np.float64], rows: NDArray[np.intp],
                  body_xy: NDArray[np.float64], n_points: int, n_nonfinite: int, n_outside_band: int,
                  min_height_m: float, max_height_m: float, self_filter_radius_m: float, source: Any,
-                 registered_mask: NDArray[np.bool_] | None) -> None:
+                 registered_mask: NDArray[np.bool_] | None, n_remembered: int = 0) -> None:
         for arr in (xy, r2, rows, body_xy):
             # the arrays it made are read-only; never the caller's own (xy may be the cloud itself)
             if arr.flags.writeable and arr.base is None and not (
@@ -98,6 +106,7 @@ class ObstaclePoints:
         self.n_nonfinite = int(n_nonfinite)
         self.n_outside_band = int(n_outside_band)
         self.n_self = int(body_xy.shape[0])
+        self.n_remembered = int(n_remembered)
         self.min_height_m = float(min_height_m)
         self.max_height_m = float(max_height_m)
         self.self_filter_radius_m = float(self_filter_radius_m)
@@ -110,7 +119,8 @@ class ObstaclePoints:
         return int(self.xy.shape[0])
 
     def __repr__(self) -> str:
-        return (f"ObstaclePoints({len(self)} of {self.n_points} points; band [{self.min_height_m:g}, "
+        extra = f" + {self.n_remembered} remembered" if self.n_remembered else ""
+        return (f"ObstaclePoints({len(self) - self.n_remembered} of {self.n_points} points{extra}; band [{self.min_height_m:g}, "
                 f"{self.max_height_m:g}] m, self filter {self.self_filter_radius_m:g} m)")
 
     # -- construction --------------------------------------------------------------------------------
@@ -234,15 +244,60 @@ class ObstaclePoints:
                 and self.min_height_m == float(min_height_m) and self.max_height_m == float(max_height_m)
                 and (self_filter_radius_m is None or self.self_filter_radius_m == float(self_filter_radius_m)))
 
+    def with_remembered(self, xy: NDArray[np.float64]) -> ObstaclePoints:
+        """These points plus the remembered points ``xy`` ``(R, 2)`` (robot frame) as the last rows.
+
+        The result matches (:meth:`matches`) the same cloud, mask and settings as this one, so
+        every user of the cycle's points takes it. Non-finite rows of ``xy`` are dropped.
+
+        Raises:
+            InputError: ``xy`` is not an ``(R, 2)`` array of numbers.
+        """
+        try:
+            extra = np.asarray(xy, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError("remembered_xy", "an (R, 2) array of numbers", str(exc)) from exc
+        if extra.ndim != 2 or extra.shape[1] != 2:
+            raise InputError("remembered_xy", "an (R, 2) array of numbers", f"shape {extra.shape}")
+        if not np.isfinite(extra).all():
+            extra = extra[np.isfinite(extra).all(axis=1)]
+        if not extra.shape[0]:
+            return self
+        with np.errstate(over="ignore"):
+            r2 = extra[:, 0] * extra[:, 0] + extra[:, 1] * extra[:, 1]
+        return ObstaclePoints(
+            xy=np.ascontiguousarray(np.concatenate((self.xy, extra))), r2=np.concatenate((self.r2, r2)),
+            rows=np.concatenate((self.rows, np.full(extra.shape[0], -1, dtype=np.intp))), body_xy=self.body_xy,
+            n_points=self.n_points, n_nonfinite=self.n_nonfinite, n_outside_band=self.n_outside_band,
+            min_height_m=self.min_height_m, max_height_m=self.max_height_m,
+            self_filter_radius_m=self.self_filter_radius_m, source=self.source,
+            registered_mask=self.registered_mask, n_remembered=self.n_remembered + int(extra.shape[0]))
+
+    @property
+    def remembered(self) -> NDArray[np.bool_]:
+        """``(M,)`` True for the rows that come from the obstacle memory (a new array)."""
+        out = np.zeros(self.rows.shape, dtype=bool)
+        if self.n_remembered:
+            out[len(self) - self.n_remembered:] = True
+        return out
+
+    def _mask_at(self, rows: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """The mask's flags of cloud ``rows`` (False for -1, a remembered row, and without a mask)."""
+        if self.registered_mask is None:
+            return np.zeros(rows.shape, dtype=bool)
+        if not self.n_remembered:
+            return self.registered_mask[rows]
+        out = np.zeros(rows.shape, dtype=bool)
+        cloud = rows >= 0
+        out[cloud] = self.registered_mask[rows[cloud]]
+        return out
+
     # -- registered points ---------------------------------------------------------------------------
     @property
     def registered(self) -> NDArray[np.bool_]:
         """``(M,)`` the mask's flags of ``xy`` (all False without a mask); computed on first use."""
         if self._registered is None:
-            if self.registered_mask is None:
-                reg = np.zeros(self.rows.shape, dtype=bool)
-            else:
-                reg = self.registered_mask[self.rows]
+            reg = self._mask_at(self.rows)
             reg.setflags(write=False)
             self._registered = reg
         return self._registered
@@ -261,10 +316,7 @@ class ObstaclePoints:
         Returns:
             ``(len(sel),)`` bool, a new array.
         """
-        if self.registered_mask is None:
-            reg = np.zeros(sel.shape, dtype=bool)
-        else:
-            reg = self.registered_mask[self.rows[sel]]
+        reg = self._mask_at(self.rows[sel])
         if objects.shape[0] and sel.size:
             pts = self.xy[sel] if xy is None else xy
             reach = objects[:, 4] + margin_m

@@ -25,19 +25,21 @@ The cycle (see ``docs/architecture.md``):
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.errors import AuditWriteError
+from g2nav_safe.errors import AuditWriteError, InputError
+from g2nav_safe.memory import MemoryView, ObstacleMemory
 from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.stack.follow import FollowResult, FollowStage
 from g2nav_safe.stack.planning import Plan, PlanningStage
 from g2nav_safe.stack.stamped import Latest, Stamped
 from g2nav_safe.types import ZERO_TWIST, CostmapGrid, Pose2D, Twist2D
-from guards.audit import pipeline_record
+from guards.audit import AuditQueue, pipeline_record
 from guards.base import Action, Reason
 from guards.chain import ChainResult, GuardChain
 from planners.base import Planner, PlanResult
@@ -48,7 +50,14 @@ __all__ = ["AuditSink", "ControlStack", "CycleInput", "CycleOutput"]
 
 
 class AuditSink(Protocol):
-    def write(self, record: dict[str, Any]) -> None: ...
+    """Where the stack's audit records go (:class:`guards.audit.AuditLog`, :class:`guards.audit.MemoryAuditSink`).
+
+    ``write`` raises :class:`~g2nav_safe.errors.AuditWriteError` when the record cannot be
+    stored. A sink with ``keeps_failed_records = True`` keeps such a record queued itself
+    (bounded); for any other sink the stack keeps it and retries it first next cycle.
+    """
+
+    def write(self, record: dict[str, Any]) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -112,13 +121,19 @@ class ControlStack:
                  planner: str | None = None) -> None:
         self.settings = settings or StackSettings()
         self.audit = audit
-        self._pending: list[dict[str, Any]] = []
+        self._pending = AuditQueue()  # records of this cycle (and, for a sink that keeps none, failed ones)
+        self._audit_failing = False
         self.cycle = 0
         self.planning = PlanningStage(self.settings, self._record, planner)
         self.following = FollowStage(self.settings)
         self.plans: Latest[Plan] = Latest()
         self.dt_s = self.following.dt_s
-        self._shared: tuple[Any, ObstaclePoints | None] = (None, None)
+        #: the obstacle memory (``memory.enabled``; ``None``: off), fed once per new cloud
+        self.memory: ObstacleMemory | None = (ObstacleMemory.from_settings(self.settings)
+                                              if self.settings.memory.enabled else None)
+        self._fed: Any = None  # the cloud the memory last took
+        self._cloud_points: tuple[Any, ObstaclePoints | None] = (None, None)
+        self._shared: tuple[Any, Pose2D | None, ObstaclePoints | None] = (None, None, None)
 
     # views of the stages' parts
     @property
@@ -137,25 +152,70 @@ class ControlStack:
         return self.following.last_sent
 
     def reset(self) -> None:
-        """Forget warm starts, holds, plans and the last sent command."""
+        """Forget warm starts, holds, plans, the last sent command and the obstacle memory."""
         self.planning.reset()
         self.following.reset()
         self.plans.clear()
+        if self.memory is not None:
+            self.memory.reset()
+        self._fed = None
+        self._shared = (None, None, None)
 
-    def _obstacles(self, perception: PerceptionResult | None) -> ObstaclePoints | None:
-        """The shared obstacle-point preprocessing of the perception result's cloud, built once per cloud.
+    def _obstacles(self, perception: PerceptionResult | None, pose: Pose2D) -> ObstaclePoints | None:
+        """The shared obstacle points of the perception result's cloud and the memory, once per cloud and pose.
 
-        The planning stage's costmap and the follow stage's guards of the same cloud share it
-        (``None`` for a missing or malformed cloud: each user derives and reports on its own).
+        The cloud's points are built once per cloud; the obstacle memory takes each new
+        cloud once (with ``pose``, the cycle's odometry pose, and the cloud's stamp), and
+        its remembered points near the robot (:meth:`ObstacleMemory.remembered_xy
+        <g2nav_safe.memory.ObstacleMemory.remembered_xy>`) are appended as remembered rows
+        (:meth:`ObstaclePoints.with_remembered`). The planning stage's costmap and the
+        follow stage's guards of the same cloud and pose share the result (``None`` for a
+        missing or malformed cloud: each user derives and reports on its own; the memory
+        then neither learns nor adds anything).
         """
         cloud = perception.cloud if perception is not None else None
         if cloud is None:
             return None
-        if self._shared[0] is not cloud:
+        if self._shared[0] is cloud and self._shared[1] == pose:
+            return self._shared[2]
+        if self._cloud_points[0] is not cloud:
             s = self.settings
-            self._shared = (cloud, ObstaclePoints.from_settings(cloud.points_xyz, cloud.registered,
-                                                                s.costmap, s.reflex_zone))
-        return self._shared[1]
+            self._cloud_points = (cloud, ObstaclePoints.from_settings(cloud.points_xyz, cloud.registered,
+                                                                      s.costmap, s.reflex_zone))
+        points = self._cloud_points[1]
+        if points is not None and self.memory is not None:
+            if self._fed is not cloud:
+                self._fed = cloud
+                try:
+                    if self.memory.time_s is None and pose.is_finite():
+                        self._assume_start_free(pose, cloud.stamp_s)
+                    self.memory.update(cloud.stamp_s, pose, cloud.points_xyz, cloud.registered)
+                except InputError as exc:  # a non-finite pose, a cloud older than the memory: not learnt
+                    logger.warning("obstacle memory skipped a cloud: %s", exc)
+            points = points.with_remembered(self.memory.remembered_xy(pose))
+        self._shared = (cloud, pose, points)
+        return points
+
+    def _assume_start_free(self, pose: Pose2D, stamp_s: float) -> None:
+        """The documented start assumption: the LiDAR's blind disc about the start pose is free.
+
+        At the first cloud (after construction or :meth:`reset`) the robot cannot have seen the
+        ground within the blind radius of obstacles ``costmap.min_height_m`` tall; the operator
+        vouches for it (README, "Sensor assumptions and the blind zone"), and the memory takes
+        that disc (grown by ``blind_zone.start_free_margin_m``) as seen free.
+        """
+        from guards.blind_zone import start_free_disc
+
+        s = self.settings
+        if self.memory is None:
+            return
+        centre, radius = start_free_disc(pose, s.sensor, s.costmap.min_height_m, s.blind_zone.start_free_margin_m)
+        if math.isfinite(radius):
+            self.memory.mark_free_disc(centre, radius, stamp_s)
+
+    def _memory_view(self, pose: Pose2D) -> MemoryView | None:
+        """The obstacle memory seen from ``pose`` (``GuardInput.memory``); ``None`` without memory."""
+        return self.memory.view(pose) if self.memory is not None else None
 
     def _record(self, time_s: float, guard: str, action: Action, reason: str, cmd_in: Twist2D,
                 cmd_out: Twist2D, evidence: dict[str, Any], state_change: bool = True) -> None:
@@ -163,17 +223,47 @@ class ControlStack:
                                              evidence, state_change))
 
     def _flush_audit(self) -> str | None:
+        """Hand this cycle's records to the sink; the write error (the robot stops on it) or ``None``.
+
+        A sink that keeps failed records (:class:`~guards.audit.AuditLog`) gets every record
+        and owns the bounded queue; for another sink the failed records stay in
+        ``_pending`` (an :class:`~guards.audit.AuditQueue`, bounded too) and are retried first.
+        The failure is logged once, when it starts, not every cycle.
+        """
         if self.audit is None:
             self._pending.clear()
             return None
-        while self._pending:
-            try:
-                self.audit.write(self._pending[0])
-            except AuditWriteError as exc:
-                logger.error("audit log not writable, stopping the robot: %s", exc)
-                return str(exc)
-            self._pending.pop(0)
-        return None
+        err: str | None = None
+        if getattr(self.audit, "keeps_failed_records", False):
+            for record in list(self._pending):
+                try:
+                    self.audit.write(record)
+                except AuditWriteError as exc:
+                    err = str(exc)  # the last message: the sink's true queue length
+            self._pending.clear()
+            if err is None and getattr(self.audit, "pending", None):  # a cycle with no record of its own:
+                try:  # still retry the sink's queue, and stay stopped while it fails
+                    self.audit.flush()  # type: ignore[attr-defined]
+                except AuditWriteError as exc:
+                    err = str(exc)
+        else:
+            while len(self._pending):
+                marker = self._pending.marker()
+                try:
+                    self.audit.write(marker if marker is not None else self._pending[0])
+                except AuditWriteError as exc:
+                    err = f"{exc} ({len(self._pending)} record(s) queued, {self._pending.dropped} dropped)"
+                    break
+                if marker is not None:
+                    self._pending.reported()
+                else:
+                    self._pending.popleft()
+        if err is not None and not self._audit_failing:
+            logger.error("audit log not writable, stopping the robot: %s", err)
+        elif err is None and self._audit_failing:
+            logger.warning("audit log writable again")
+        self._audit_failing = err is not None
+        return err
 
     # -- the planning stage ------------------------------------------------------------------------
     def plan(self, inp: CycleInput, latency_s: float = 0.0) -> Plan:
@@ -184,7 +274,7 @@ class ControlStack:
         """
         try:
             plan = self.planning.plan(inp.time_s, inp.pose, inp.goal, inp.perception,
-                                      self._obstacles(inp.perception))
+                                      self._obstacles(inp.perception, inp.pose))
         except Exception as exc:  # a bug in planning must not crash the loop
             logger.exception("planning stage failed")
             self._record(inp.time_s, "planner", Action.BRAKE, Reason.NO_PLAN.value, ZERO_TWIST, ZERO_TWIST,
@@ -207,7 +297,8 @@ class ControlStack:
         plan = newest.value if newest is not None else None
         try:
             res = self.following.step(inp.time_s, self.cycle, inp.pose, inp.measured, inp.odom_stamp_s,
-                                      inp.goal, inp.perception, plan, self._obstacles(inp.perception))
+                                      inp.goal, inp.perception, plan, self._obstacles(inp.perception, inp.pose),
+                                      memory=self._memory_view(inp.pose))
             self._pending.extend(res.chain.records)
             out = self._output(res, plan, inp.time_s)
         except Exception as exc:  # fail closed: zero command, reason logged

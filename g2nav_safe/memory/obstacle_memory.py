@@ -122,11 +122,16 @@ class ObstacleMemory:
         self._n = max(4, math.ceil(float(memory.window_m) / self.resolution_m))
         self._half = self._n // 2
         self._daz = math.radians(float(memory.clear_azimuth_bin_deg))
-        self._del = math.radians(float(memory.clear_elevation_bin_deg))
+        # elevation bins of equal tan(elevation) (one division, no arctan), clear_elevation_bin_deg
+        # wide at the horizon and narrower above and below it, over the field of view and 1 deg more
+        self._dtan = math.tan(math.radians(float(memory.clear_elevation_bin_deg)))
+        self._tan_lo = math.tan(math.radians(max(float(sensor.lowest_elevation_deg) - 1.0, -89.5)))
+        self._tan_hi = math.tan(math.radians(min(float(sensor.highest_elevation_deg) + 1.0, 89.5)))
         self._n_az = math.ceil(2.0 * math.pi / self._daz)
-        self._n_el = math.ceil(math.pi / self._del) + 1
-        self._img = np.full(self._n_az * self._n_el, np.inf)
-        self._wanted = np.zeros(self._n_az * self._n_el, dtype=bool)
+        self._n_el = math.ceil((self._tan_hi - self._tan_lo) / self._dtan) + 1
+        self._n_bins = self._n_az * self._n_el
+        self._img = np.full(self._n_bins + 1, np.inf, dtype=np.float32)  # + a slot for "no bin"
+        self._wanted = np.zeros(self._n_bins + 1, dtype=bool)
         self.reset()
 
     @classmethod
@@ -144,8 +149,10 @@ class ObstacleMemory:
         self._drop = np.zeros(0, dtype=bool)            # the voxel holds a drop
         self._columns: NDArray[np.int64] | None = None  # sorted column keys (cache)
         n = self._n
-        self._free_t = np.full((n, n), -np.inf)         # time each slot's cell was last seen free
-        self._owner = np.full((n, n, 2), np.iinfo(np.int64).min, dtype=np.int64)  # the cell a slot holds
+        # seen-free cells: a toroidal n x n grid of slots; slot (ix mod n, iy mod n) holds the cell
+        # (ix, iy) whose column key is in _owner (-1: none), seen free at _free_t
+        self._free_t = np.full(n * n, -np.inf)
+        self._owner = np.full(n * n, -1, dtype=np.int64)
         self.time_s: float | None = None
         self.pose: Pose2D | None = None
         self.last_update: MemoryUpdate | None = None
@@ -306,52 +313,66 @@ class ObstacleMemory:
             raise InputError("registered", f"None or a ({n},) bool array",
                              f"shape {getattr(registered, 'shape', None)}")
         s = self.settings
-        finite = np.isfinite(pts).all(axis=1)
-        if not finite.all():
+        if pts.shape[0] and not np.isfinite(pts).all():
+            finite = np.isfinite(pts).all(axis=1)
             pts = pts[finite]
             registered = registered[finite] if registered is not None else None
 
-        # 1. the rolling window and the age limit
-        keep = np.ones(len(self), dtype=bool)
-        n_age = n_win = 0
-        if len(self):
-            old = self._seen < t - float(s.max_age_s)
-            n_age = int(np.count_nonzero(old))
-            rx, ry = self._cell(np.array([pose.x]), np.array([pose.y]))
-            ix, iy = _decode_xy(self._keys)
-            out = (np.abs(ix - rx[0]) > self._half) | (np.abs(iy - ry[0]) > self._half)
-            out &= ~old
-            n_win = int(np.count_nonzero(out))
-            keep &= ~(old | out)
-        # 2. ray clearing of what is left
-        n_ray = 0
-        if keep.any() and pts.shape[0]:
-            cleared = self._ray_cleared(pose, pts, np.flatnonzero(keep))
-            n_ray = int(cleared.size)
-            keep[cleared] = False
-        if not keep.all():
-            self._keys, self._xyz = self._keys[keep], self._xyz[keep]
-            self._seen, self._drop = self._seen[keep], self._drop[keep]
-            self._columns = None
-
-        # 3. remember this frame's obstacle points and drops
+        # this frame's obstacle voxels: unregistered band points and drops, off the robot's body
         z = pts[:, 2]
-        r2 = pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1]
         band = (z >= self.min_height_m) & (z <= self.max_height_m)
         if registered is not None:
             band &= ~registered
         drop = z < -float(s.drop_threshold_m)
         take = band | drop
         if self.self_filter_radius_m > 0.0:
-            take &= r2 > self.self_filter_radius_m ** 2
-        n_added, n_seen = self._remember(pose, pts[take], drop[take], t)
+            take &= pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1] > self.self_filter_radius_m ** 2
+        fkeys, fxyz, fdrop = self._frame_voxels(pose, pts[take], drop[take])
+
+        # 1. the rolling window and the age limit
+        k = len(self)
+        keep = np.ones(k, dtype=bool)
+        n_age = n_win = n_ray = 0
+        seen = np.zeros(k, dtype=bool)
+        pos = np.searchsorted(self._keys, fkeys)
+        found = pos < k
+        found[found] = self._keys[pos[found]] == fkeys[found]
+        seen[pos[found]] = True
+        if k:
+            old = self._seen < t - float(s.max_age_s)
+            rx, ry = self._cell(np.array([pose.x]), np.array([pose.y]))
+            ix, iy = _decode_xy(self._keys)
+            out = (np.abs(ix - rx[0]) > self._half) | (np.abs(iy - ry[0]) > self._half)
+            old &= ~seen
+            out &= ~(old | seen)
+            n_age, n_win = int(np.count_nonzero(old)), int(np.count_nonzero(out))
+            keep &= ~(old | out)
+            # 2. ray clearing of the voxels this frame holds no point of
+            test = np.flatnonzero(keep & ~seen)
+            if test.size and pts.shape[0]:
+                cleared = self._ray_cleared(pose, pts, test)
+                n_ray = int(cleared.size)
+                keep[cleared] = False
+        # 3. the voxels seen again take this frame's point and time; the new ones are inserted
+        fpos = pos[found]
+        self._xyz[fpos] = fxyz[found]
+        self._seen[fpos] = t
+        self._drop[fpos] = fdrop[found]
+        if not keep.all():
+            self._keys, self._xyz = self._keys[keep], self._xyz[keep]
+            self._seen, self._drop = self._seen[keep], self._drop[keep]
+            self._columns = None
+        new = ~found
+        n_added = int(np.count_nonzero(new))
+        if n_added:
+            self._insert(fkeys[new], fxyz[new], fdrop[new], t)
 
         # 4. seen-free ground
         ground = np.abs(z) <= float(s.ground_tolerance_m)
         n_free = self._mark_ground(pose, pts[ground], t)
 
         self.time_s, self.pose = t, pose
-        self.last_update = MemoryUpdate(len(self), n_added, n_seen, n_ray, n_age, n_win, n_free)
+        self.last_update = MemoryUpdate(len(self), n_added, int(fkeys.size), n_ray, n_age, n_win, n_free)
         return self.last_update
 
     # -- internals -----------------------------------------------------------------------------------
@@ -373,39 +394,47 @@ class ObstacleMemory:
             self._columns = np.unique(self._keys >> _Z_BITS)
         return self._columns
 
-    def _free_time(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.float64]:
+    def _slots(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.int64]:
         n = self._n
-        si, sj = ix % n, iy % n
-        own = (self._owner[si, sj, 0] == ix) & (self._owner[si, sj, 1] == iy)
-        return np.where(own, self._free_t[si, sj], -np.inf)
+        result: NDArray[np.int64] = (ix % n) * n + (iy % n)
+        return result
+
+    def _free_time(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.float64]:
+        slot = self._slots(ix, iy)
+        return np.where(self._owner[slot] == _column_key(ix, iy), self._free_t[slot], -np.inf)
 
     def _mark_free(self, ix: NDArray[np.int64], iy: NDArray[np.int64], t: float) -> None:
-        n = self._n
-        si, sj = ix % n, iy % n
-        self._owner[si, sj, 0] = ix
-        self._owner[si, sj, 1] = iy
-        self._free_t[si, sj] = t
+        slot = self._slots(ix, iy)
+        self._owner[slot] = _column_key(ix, iy)
+        self._free_t[slot] = t
 
     def _sensor_frame(self, pose: Pose2D, xyz_odom: NDArray[np.float64]
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Range, azimuth and elevation of odom points from the sensor at ``pose``."""
+        """Squared range, azimuth and tan(elevation) of odom points from the sensor at ``pose``."""
         xy = self._to_robot(pose, xyz_odom[:, 0], xyz_odom[:, 1])
         return _polar(xy[:, 0] - float(self.sensor.mount_x_m), xy[:, 1],
                       xyz_odom[:, 2] - float(self.sensor.mount_height_m))
 
-    def _bins(self, az: NDArray[np.float64], el: NDArray[np.float64]) -> NDArray[np.int64]:
+    def _bins(self, az: NDArray[np.float32], tan_el: NDArray[np.float32]) -> NDArray[np.int64]:
+        """Range-image bin of each direction; ``n_bins`` (no bin) outside the field of view and 1 deg."""
         ia = np.floor((az + math.pi) / self._daz).astype(np.int64) % self._n_az
-        ie = np.clip(np.floor((el + 0.5 * math.pi) / self._del).astype(np.int64), 0, self._n_el - 1)
-        result: NDArray[np.int64] = ie * self._n_az + ia
+        with np.errstate(invalid="ignore"):
+            inside = (tan_el >= self._tan_lo) & (tan_el < self._tan_hi)
+            ie = np.floor((np.where(inside, tan_el, self._tan_lo) - self._tan_lo) / self._dtan).astype(np.int64)
+        result: NDArray[np.int64] = np.where(inside, ie * self._n_az + ia, self._n_bins)
         return result
 
     def _ray_cleared(self, pose: Pose2D, pts: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.intp]:
         """Indices (of ``idx``'s voxels) that a ray of this frame went through."""
-        d, az, el = self._sensor_frame(pose, self._xyz[idx])
-        vbin = self._bins(az, el)
-        r, paz, pel = _polar(pts[:, 0] - float(self.sensor.mount_x_m), pts[:, 1],
-                             pts[:, 2] - float(self.sensor.mount_height_m))
-        pbin = self._bins(paz, pel)
+        d2, az, tan_el = self._sensor_frame(pose, self._xyz[idx])
+        vbin = self._bins(az, tan_el)
+        visible = vbin < self._n_bins
+        if not visible.any():
+            return np.zeros(0, dtype=np.intp)
+        idx, d2, vbin = idx[visible], d2[visible], vbin[visible]
+        r2, paz, ptan = _polar(pts[:, 0] - float(self.sensor.mount_x_m), pts[:, 1],
+                               pts[:, 2] - float(self.sensor.mount_height_m))
+        pbin = self._bins(paz, ptan)
         wanted, img = self._wanted, self._img
         wanted[vbin] = True
         sel = wanted[pbin]
@@ -413,42 +442,50 @@ class ObstacleMemory:
         if not sel.any():
             return np.zeros(0, dtype=np.intp)
         hit_bins = pbin[sel]
-        np.minimum.at(img, hit_bins, r[sel])
-        shortest = img[vbin]
+        np.minimum.at(img, hit_bins, r2[sel])  # the shortest return of each bin (squared)
+        shortest2 = img[vbin]
         img[hit_bins] = np.inf
-        through = np.isfinite(shortest) & (shortest > d + float(self.settings.clear_margin_m))
+        beyond = (np.sqrt(d2) + float(self.settings.clear_margin_m)) ** 2
+        through = np.isfinite(shortest2) & (shortest2 > beyond)
         return idx[through]
 
-    def _remember(self, pose: Pose2D, pts: NDArray[np.float64], drop: NDArray[np.bool_], t: float) -> tuple[int, int]:
+    def _frame_voxels(self, pose: Pose2D, pts: NDArray[np.float64], drop: NDArray[np.bool_]
+                      ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Sorted unique voxel keys of robot-frame points within the rolling window, one odom point and drop flag each."""
         if not pts.shape[0]:
-            return 0, 0
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)
         c, s = math.cos(pose.theta), math.sin(pose.theta)
         xyz = np.empty_like(pts)
         xyz[:, 0] = pose.x + c * pts[:, 0] - s * pts[:, 1]
         xyz[:, 1] = pose.y + s * pts[:, 0] + c * pts[:, 1]
         xyz[:, 2] = pts[:, 2]
         ix, iy = self._cell(xyz[:, 0], xyz[:, 1])
+        rx, ry = self._cell(np.array([pose.x]), np.array([pose.y]))
+        inside = (np.abs(ix - rx[0]) <= self._half) & (np.abs(iy - ry[0]) <= self._half)  # the rolling window
+        if not inside.all():
+            xyz, drop, ix, iy = xyz[inside], drop[inside], ix[inside], iy[inside]
         iz = np.clip(np.floor((xyz[:, 2] - _Z_FLOOR_M) / self.height_step_m), 0, _Z_MAX).astype(np.int64)
         keys = (_column_key(ix, iy) << _Z_BITS) | iz
         ukeys, first = np.unique(keys, return_index=True)
-        uxyz, udrop = xyz[first], drop[first]
-        pos = np.searchsorted(self._keys, ukeys)
-        found = pos < self._keys.size
-        found[found] = self._keys[pos[found]] == ukeys[found]
-        fpos = pos[found]
-        self._xyz[fpos] = uxyz[found]
-        self._seen[fpos] = t
-        self._drop[fpos] = udrop[found]
-        new = ~found
-        n_new = int(np.count_nonzero(new))
-        if n_new:
-            at = pos[new]
-            self._keys = np.insert(self._keys, at, ukeys[new])
-            self._xyz = np.insert(self._xyz, at, uxyz[new], axis=0)
-            self._seen = np.insert(self._seen, at, t)
-            self._drop = np.insert(self._drop, at, udrop[new])
-            self._columns = None
-        return n_new, int(ukeys.size)
+        return ukeys, xyz[first], drop[first]
+
+    def _insert(self, keys: NDArray[np.int64], xyz: NDArray[np.float64], drop: NDArray[np.bool_], t: float) -> None:
+        """Merge new sorted ``keys`` (none held yet) into the sorted voxel arrays."""
+        n_old, n_new = self._keys.size, keys.size
+        dest = np.searchsorted(self._keys, keys) + np.arange(n_new)
+        is_new = np.zeros(n_old + n_new, dtype=bool)
+        is_new[dest] = True
+        is_old = ~is_new
+        out_k = np.empty(n_old + n_new, dtype=np.int64)
+        out_k[dest], out_k[is_old] = keys, self._keys
+        out_x = np.empty((n_old + n_new, 3))
+        out_x[dest], out_x[is_old] = xyz, self._xyz
+        out_t = np.empty(n_old + n_new)
+        out_t[dest], out_t[is_old] = t, self._seen
+        out_d = np.empty(n_old + n_new, dtype=bool)
+        out_d[dest], out_d[is_old] = drop, self._drop
+        self._keys, self._xyz, self._seen, self._drop = out_k, out_x, out_t, out_d
+        self._columns = None
 
     def _mark_ground(self, pose: Pose2D, ground: NDArray[np.float64], t: float) -> int:
         """Seen free: the ground returns' cells, and the cells their rays crossed below the band's bottom."""
@@ -577,5 +614,9 @@ def _decode_xy(keys: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.i
 
 def _polar(x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64]
            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    horiz = np.hypot(x, y)
-    return np.hypot(horiz, z), np.arctan2(y, x), np.arctan2(z, horiz)
+    """Squared range, azimuth and tan(elevation) of sensor-frame points (float32: the bins are far coarser)."""
+    x, y, z = x.astype(np.float32), y.astype(np.float32), z.astype(np.float32)
+    h2 = x * x + y * y
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tan_el = z / np.sqrt(h2)
+    return h2 + z * z, np.arctan2(y, x), tan_el

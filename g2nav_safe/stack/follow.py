@@ -107,8 +107,12 @@ class FollowStage:
 
     def step(self, time_s: float, cycle: int, pose: Pose2D, measured: Twist2D, odom_stamp_s: float | None,
              goal: Pose2D, perception: PerceptionResult | None, plan: Plan | None,
-             obstacles: object = None) -> FollowResult:
-        """One guarded follow step on the newest ``plan`` (``None``: none yet)."""
+             obstacles: object = None, memory: object = None) -> FollowResult:
+        """One guarded follow step on the newest ``plan`` (``None``: none yet).
+
+        ``obstacles``: the cycle's shared obstacle points (``GuardInput.obstacles``);
+        ``memory``: the obstacle memory seen from ``pose`` (``GuardInput.memory``).
+        """
         s = self.settings
         view = goal_in_robot_frame(pose, goal, s.pure_pursuit.goal_tolerance_m)
         goal_dist, reached = view.distance_m, view.reached
@@ -134,7 +138,7 @@ class FollowStage:
             last_sent=last, dt_s=self.dt_s,
             perception_stamp_s=perception.stamp_s if perception is not None else None,
             plan_stamp_s=plan.stamp_s if traj is not None and plan is not None else None,
-            obstacles=obstacles)
+            obstacles=obstacles, memory=memory)
         chain = self.guards.apply(ginp)
         sent = chain.command
         self.last_sent = sent
