@@ -38,6 +38,7 @@ class Reason(str, enum.Enum):
     NEAR_FIELD_INTRUSION = "near_field_intrusion"
     PREDICTED_CONTACT = "predicted_contact_with_tracked_object"
     HOLDING = "holding_after_trigger"
+    ROTATE_ONLY = "near_field_rotate_only"  # held, but a turn in place sweeps nothing: speed 0, the turn passes
     STALE_POINTS = "stale_points"
     STALE_ODOMETRY = "stale_odometry"
     NONFINITE_POINTS = "nonfinite_points"
@@ -46,8 +47,10 @@ class Reason(str, enum.Enum):
     NONFINITE_TRAJECTORY = "nonfinite_trajectory"
     NONFINITE_OBJECTS = "nonfinite_objects"
     MALFORMED_INPUT = "malformed_input"
+    INPUT_TOO_LARGE = "input_too_large"  # more points or objects than input_check allows in one cycle
     NO_POINTS = "no_point_cloud"
     NO_PLAN = "no_plan"
+    GOAL_UNREACHABLE = "goal_unreachable"  # static structure makes the goal unreachable, persistently
     PLANNER_FALLBACK = "planner_fallback"
     REGRESS_LIMITED = "regress_limited"  # the plan was cut: it went too far back from the best progress
     TIME_WENT_BACKWARDS = "time_went_backwards"

@@ -63,6 +63,7 @@ __all__ = [
     "prefilter",
     "prefilter_bounds",
     "reflex_zone_mask",
+    "swept_contains",
     "zone_bbox",
     "zone_contains",
     "zone_exact",
@@ -240,9 +241,48 @@ def near_field_contains(x: Any, y: Any, outer_m: Any, self_filter_radius_m: Any,
                                lambda: d2 > self_filter_radius_m * self_filter_radius_m, lambda: True))
 
 
-def counted_points(in_zone: Any, registered: Any, in_near_field: Any, ops: Any = NUMPY_OPS) -> Any:
-    """Points that count towards a trigger: unregistered zone points, and every near-field point."""
-    return ops.or_(ops.and_(in_zone, ops.not_(registered)), in_near_field)
+def swept_contains(x: Any, y: Any, v: Any, omega: Any, horizon_s: Any, footprint_radius_m: Any,
+                   clearance_m: Any, eps: Any, sweep: Sweep, ops: Any = NUMPY_OPS) -> Any:
+    """The footprint plus ``clearance_m`` swept by the motion ``(v, omega)`` over the horizon.
+
+    The disc of radius ``R = footprint + clearance`` about the centre path as the zone models
+    it (the rectangle's axis, or the arc), as three parts: the disc where the robot is now, the
+    disc where the path ends after ``horizon_s`` (``(v*T, 0)``, or ``(r sin(phi), +-r (1 - cos(phi)))``
+    on the arc) and the reflex zone of the same motion with width ``2 R`` (:func:`zone_contains`):
+    the points within ``R`` of the path whose nearest path point lies between its ends. A turn
+    in place (``v <= 0``: the zone is empty, both discs are the one at the centre) sweeps the
+    disc alone: a circular footprint turning about its centre covers no new ground.
+    Coordinates in the travel frame (reverse mirrored, as for the zone).
+    """
+    rad = footprint_radius_m + clearance_m
+    still = ops.or_(v <= 0.0, horizon_s <= 0.0)
+    is_box = zone_is_box(omega, eps, ops)
+
+    def turn_radius() -> Any:
+        return abs(v / omega)
+
+    end_x = ops.branch(still, lambda: 0.0 * v,
+                       lambda: ops.branch(is_box, lambda: v * horizon_s, lambda: turn_radius() * sweep.sin_phi))
+    end_y = ops.branch(still, lambda: 0.0 * v,
+                       lambda: ops.branch(is_box, lambda: 0.0 * v,
+                                          lambda: ops.branch(omega > 0.0,
+                                                             lambda: turn_radius() * (1.0 - sweep.cos_phi),
+                                                             lambda: turn_radius() * (sweep.cos_phi - 1.0))))
+    here = x * x + y * y <= rad * rad
+    dx, dy = x - end_x, y - end_y
+    there = dx * dx + dy * dy <= rad * rad
+    return ops.or_(here, there, zone_contains(x, y, v, omega, horizon_s, 2.0 * rad, eps, sweep, ops))
+
+
+def counted_points(in_zone: Any, registered: Any, in_near_field: Any, in_swept: Any = True,
+                   ops: Any = NUMPY_OPS) -> Any:
+    """Points that count towards a trigger: unregistered zone points, and near-field points that
+    are registered to a tracked object or lie in the motion's swept footprint (:func:`swept_contains`).
+
+    ``in_swept=True`` (the default): every near-field point counts.
+    """
+    near = ops.and_(in_near_field, ops.or_(registered, in_swept))
+    return ops.or_(ops.and_(in_zone, ops.not_(registered)), near)
 
 
 def _is_box(omega: float, eps: float) -> bool:
@@ -519,6 +559,11 @@ def _travel_frame(command: Twist2D, measured: Twist2D, last_sent: Twist2D | None
     return _TravelFrame(speed, False, heading, math.cos(heading), math.sin(heading), 1.0)
 
 
+def _turn_in_place(command: Twist2D) -> bool:
+    """The command turns without translating (``v = vy = 0``, ``omega != 0``)."""
+    return command.v == 0.0 and command.vy == 0.0 and command.omega != 0.0 and command.is_finite()
+
+
 def _planned_speed(traj: Any, horizon_s: float, max_speed_mps: float) -> float:
     """Fastest planned speed within the horizon, at most ``max_speed_mps`` (0 if there is no usable plan)."""
     if traj is None:
@@ -537,11 +582,13 @@ def _planned_speed(traj: Any, horizon_s: float, max_speed_mps: float) -> float:
 
 class _Scan(NamedTuple):
     n_zone: int
-    n_near: int
+    n_near: int                      # near-field points that hold the motion
     n_registered: int
     points_xy: NDArray[np.float64]   # offending points, robot frame
     ttc_s: NDArray[np.float64]
     dist_m: NDArray[np.float64]
+    n_near_unswept: int = 0          # unregistered near-field points the motion does not sweep
+    n_remembered: int = 0            # offending points that come from the obstacle memory
 
 
 _EMPTY2 = np.zeros((0, 2))
@@ -696,7 +743,18 @@ class ReflexZoneGuard:
             "reverse": int(frame.mirror),
             "travel_heading_rad": frame.heading_rad,
             "v_release_check": v_release,
+            "points_in_near_field_unswept": scan.n_near_unswept,
+            "n_remembered": op.n_remembered,
+            "points_remembered_hit": scan.n_remembered,
         }
+        turn = _turn_in_place(inp.command)
+        if n_hit >= s.min_points and turn and zone_frame is not frame:
+            # held: the release check's planned motion is blocked, but a turn in place is judged as itself
+            own = self._scan(op, table, frame, omega_cmd, omega_meas)
+            evidence["rotate_check_points"] = int(own.points_xy.shape[0])
+            if own.points_xy.shape[0] < s.min_points:
+                self._clear_since_s = None  # the hold is not released by turning: its check was not clear
+                return self._rotate_only(inp, evidence)
         if n_hit >= s.min_points:
             reason = (Reason.NEAR_FIELD_INTRUSION if scan.n_near >= s.min_points
                       else Reason.UNREGISTERED_POINTS_IN_ZONE)
@@ -731,6 +789,8 @@ class ReflexZoneGuard:
             if clear_for < s.release_delay_s:
                 evidence["clear_for_s"] = clear_for
                 evidence["hold_remaining_s"] = s.release_delay_s - clear_for
+                if turn:
+                    return self._rotate_only(inp, evidence)
                 return GuardResult(self.name, Action.BRAKE, Reason.HOLDING, 0.0, ZERO_TWIST, inp.trajectory,
                                    evidence)
             logger.info("reflex hold released at t=%.3f after %.3f s clear", t, clear_for)
@@ -738,6 +798,11 @@ class ReflexZoneGuard:
             self._clear_since_s = None
         return GuardResult(self.name, Action.PASS, Reason.CLEAR, float(inp.speed_limit_mps), inp.command,
                            inp.trajectory, evidence)
+
+    def _rotate_only(self, inp: GuardInput, evidence: dict[str, float | int | str]) -> GuardResult:
+        """LIMIT at speed 0 with the candidate turn in place: held, but the turn sweeps nothing."""
+        self._holding = True
+        return GuardResult(self.name, Action.LIMIT, Reason.ROTATE_ONLY, 0.0, inp.command, inp.trajectory, evidence)
 
     def _scan(self, op: ObstaclePoints, objects: NDArray[np.float64], frame: _TravelFrame, omega_cmd: float,
               omega_meas: float) -> _Scan:
@@ -778,16 +843,31 @@ class ReflexZoneGuard:
         if not hit.any():
             return _Scan(0, 0, 0, _EMPTY2, _EMPTY, _EMPTY)
         j = np.flatnonzero(hit)
-        reg = op.registered_at(idx[j], objects, s.known_object_margin_m, cand[j])
+        reg = op.registered_at(idx[j], objects, s.known_object_margin_m, cand[j], s.mask_trust_margin_m)
         zone_j, near_j = zone[j], near[j]
-        counted = counted_points(zone_j, reg, near_j)
+        swept_j = self._swept(xz[j], yz[j], frame, omegas)
+        counted = _as_mask(counted_points(zone_j, reg, near_j, swept_j), zone_j.shape)
         n_zone = int(np.count_nonzero(zone_j & ~reg))
         n_registered = int(np.count_nonzero(zone_j & reg))
+        near_counted = near_j & (reg | swept_j)
         k = j[counted]
         hit_xy = np.ascontiguousarray(cand[k])
         ttc = np.where(near[k], 0.0, along[k] / frame.speed if frame.speed > 0.0 else np.inf)
         dist = np.hypot(hit_xy[:, 0], hit_xy[:, 1])
-        return _Scan(n_zone, int(np.count_nonzero(near_j)), n_registered, hit_xy, ttc, dist)
+        n_rem = int(np.count_nonzero(idx[k] >= len(op) - op.n_remembered)) if op.n_remembered else 0
+        return _Scan(n_zone, int(np.count_nonzero(near_counted)), n_registered, hit_xy, ttc, dist,
+                     int(np.count_nonzero(near_j & ~near_counted)), n_rem)
+
+    def _swept(self, xz: NDArray[np.float64], yz: NDArray[np.float64], frame: _TravelFrame,
+               omegas: tuple[float, ...]) -> NDArray[np.bool_]:
+        """Which points (travel frame) lie in the footprint + ``swept_clearance_m`` swept by any of the motions."""
+        s = self.settings
+        out = np.zeros(xz.shape, dtype=bool)
+        for w in omegas:
+            out |= _as_mask(swept_contains(xz, yz, frame.speed, w, s.horizon_s, self.robot.footprint_radius_m,
+                                           s.swept_clearance_m, s.omega_eps, zone_sweep(w, s.horizon_s)),
+                            xz.shape)
+        return out
 
     def _injection(self, scan: _Scan) -> CostInjection:
         """Cost discs at (a thinned subset of) the offending points; sooner hit -> higher cost."""

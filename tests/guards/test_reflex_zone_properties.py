@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from g2nav_safe.types import Twist2D
 from guards.base import Action, Reason
 from guards.reflex_zone import ReflexZoneGuard, near_field_mask, reflex_zone_mask
-from tests.guards.inputs import COSTMAP, NEAR_FIELD_M, ROBOT, RZ, make_input
+from tests.guards.inputs import COSTMAP, NEAR_FIELD_M, ROBOT, RZ, make_input, tracked
 
 speeds = st.floats(0.01, 5.0)
 horizons = st.floats(0.1, 10.0)
@@ -207,14 +207,17 @@ twists = st.builds(Twist2D, st.floats(-2.0, 2.0), st.floats(-3.0, 3.0), st.just(
 @given(twists, twists, st.floats(-math.pi, math.pi), st.floats(0.0, 0.999), st.booleans())
 @example(Twist2D(0.0, 0.0), Twist2D(0.0, 0.0), 0.0, 0.5, False)
 @example(Twist2D(0.0, 2.0), Twist2D(0.0, 2.0), 1.57, 0.95, True)
-def test_near_field_holds_the_robot_whatever_its_motion(command, measured, ang, f, tracked):
+def test_near_field_holds_the_robot_whatever_its_motion(command, measured, ang, f, is_tracked):
     g = ReflexZoneGuard(RZ, ROBOT, COSTMAP)
-    rho = f * NEAR_FIELD_M
+    # a tracked point anywhere in the near field; an untracked one within footprint + swept
+    # clearance (beyond it, only where the motion sweeps: tests/guards/test_near_field_motion.py)
+    rho = f * (NEAR_FIELD_M if is_tracked else ROBOT.footprint_radius_m + RZ.swept_clearance_m)
     c = np.array([rho * math.cos(ang), rho * math.sin(ang)])
     n = RZ.min_points
     pts = np.column_stack([np.full(n, c[0]), np.full(n, c[1]), np.full(n, 0.8)])  # body height
-    mask = np.full(RZ.min_points, tracked)  # tracked or not: the near field counts every point
-    res = g.apply(make_input(pts, command=command, measured=measured, registered_mask=mask))
+    mask = np.full(RZ.min_points, is_tracked)
+    objects = (tracked(1, float(c[0]), float(c[1]), 0.1),) if is_tracked else ()
+    res = g.apply(make_input(pts, command=command, measured=measured, registered_mask=mask, objects=objects))
     assert res.action == Action.BRAKE and res.reason == Reason.NEAR_FIELD_INTRUSION
 
 
