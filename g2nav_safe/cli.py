@@ -174,11 +174,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from g2nav_safe.config import load_settings
+    from g2nav_safe.errors import AuditWriteError
     from g2nav_safe.registries import validate_names
     from g2nav_safe.sim.metrics import aggregate, format_metrics_table
     from g2nav_safe.sim.runner import RunOptions, run_episode
     from g2nav_safe.sim.scenarios import build_scenario, load_scenario_file, replay_scenario
-    from guards.audit import AuditLog
+    from guards.audit import AuditLog, load_key
     from guards.registry import guard_stages, make_chain
 
     # every refusal that needs no simulation comes first: a bad option costs no episode
@@ -188,6 +189,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--seeds", args.seeds, "1 when --audit or --render is given (one episode)")
     check_output_path("--json", args.json)
     check_output_path("--audit", args.audit)
+    if args.audit_key_file and not args.audit:
+        raise ConfigError("--audit-key-file", args.audit_key_file, "--audit FILE as well (the log it seals)")
+    audit_key = load_key(args.audit_key_file) if args.audit else None  # a bad key: refused before any work
     check_output_path("--render", args.render, (".png", ".gif"))
     settings = load_settings(args.config, check_names=False)  # names: after --planner/--guards
     changes = {}
@@ -239,12 +243,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
                          snapshot_time_s=args.snapshot_s, progress=progress, perception=args.perception,
                          **timing)
-    audit = AuditLog(args.audit) if args.audit else None
+    audit = AuditLog(args.audit, key=audit_key) if args.audit else None  # a device, a bad log: refused here
+    audit_error: str | None = None
     try:
         res = run_episode(scenario, settings, options, audit=audit)
     finally:
         if audit is not None:
-            audit.close()
+            try:
+                audit.close()
+            except AuditWriteError as exc:  # reported after the metrics, which are written regardless
+                audit_error = str(exc)
     m = res.metrics
     print(format_metrics_table(m, title=f"{scenario.name} (seed {args.seed}, {header})"))
     print(f"simulated {res.log.t_s[-1]:.1f} s in {res.wall_time_s:.1f} s wall ({res.realtime_factor:.1f}x real time)")
@@ -257,8 +265,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         draw(res, render, progress=progress)  # --quiet (or no terminal) silences the GIF's bar too
         print(f"picture written to {render}")
-    if args.audit:
-        print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify {args.audit})")
+    if audit is not None:
+        key_opt = f" --key-file {args.audit_key_file}" if args.audit_key_file else ""
+        print(f"audit log written to {args.audit} (check it with: g2nav-safe audit --verify{key_opt} {args.audit})")
+        print(audit.anchor_line())
+        if audit_error is not None:
+            print(f"error: {_one_line(audit_error)}", file=sys.stderr)
+            return 2
     return 0
 
 
@@ -374,18 +387,31 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 def _cmd_audit(args: argparse.Namespace) -> int:
     from g2nav_safe.errors import InputError
-    from guards.audit import check_audit_file, format_summary, summarise_log, verify_log
+    from guards.audit import anchor_path, check_audit_file, format_summary, load_key, summarise_log
+    from guards.audit.verify import iter_records, verify_log
 
-    check_audit_file(args.file)  # missing, empty, or not an audit log at all: one line, exit 2
+    if not args.verify:
+        for option in ("key_file", "anchor"):
+            if getattr(args, option):
+                raise ConfigError(f"--{option.replace('_', '-')}", getattr(args, option), "--verify as well")
+    if args.anchor and not os.path.lexists(args.anchor):
+        raise InputError("--anchor", "an existing anchor file", f"{args.anchor}: no such file")
+    anchor = args.anchor or anchor_path(args.file)
+    has_anchor = bool(args.anchor) or anchor.exists()
+    # missing, empty (without an anchor), a device, or not an audit log at all: one line, exit 2
+    check_audit_file(args.file, allow_empty=args.verify and has_anchor)
     if args.verify:
-        rep = verify_log(args.file)
-        if rep.ok:
-            print(f"OK: {rep.lines} lines, hash chain intact")
-            return 0
-        if rep.first_bad_line is None:
+        key = load_key(args.key_file, field="--key-file")
+        if key is None:
+            first = next((rec for rec, _ in iter_records(args.file) if rec is not None), None)
+            if first is not None and "mac" in first:
+                raise InputError("--key-file", "the key the log was written with",
+                                 f"the log is keyed (key id {str(first.get('key_id'))[:20]})")
+        rep = verify_log(args.file, key, anchor if has_anchor else False)
+        if rep.unreadable:
             raise InputError(f"audit log {args.file}", "a readable file", rep.why)
-        print(f"BROKEN at line {rep.first_bad_line}: {rep.why}")
-        return 1
+        print(rep.summary())
+        return 0 if rep.ok else 1
     print(format_summary(summarise_log(args.file)))
     return 0
 
@@ -471,7 +497,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, default=1, help="run this many seeds from --seed on and aggregate")
     r.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
     r.add_argument("--json", metavar="FILE", help="write the metrics as JSON (default: not written)")
-    r.add_argument("--audit", metavar="FILE", help="write the audit log, JSON lines (default: not written)")
+    r.add_argument("--audit", metavar="FILE", help="write the audit log, JSON lines, and its anchor FILE.anchor "
+                                                   "(default: not written)")
+    r.add_argument("--audit-key-file", metavar="K",
+                   help="seal the audit log with HMAC-SHA256 under the secret key in K (mode 0600; "
+                        "default: $G2NAV_AUDIT_KEY if set, else unkeyed)")
     r.add_argument("--render", metavar="FILE",
                    help="draw a top-down picture (FILE.png) or an animation (FILE.gif) (default: none)")
     r.add_argument("--snapshot-s", type=float, metavar="S",
@@ -540,7 +570,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = command("audit", "summarise or verify an audit log")
     a.add_argument("file", metavar="FILE", help="the audit log (JSON lines, as run --audit writes it)")
-    a.add_argument("--verify", action="store_true", help="check the hash chain; exit 1 if it is broken")
+    a.add_argument("--verify", action="store_true",
+                   help="check the hash chain (and the anchor FILE.anchor if present); exit 1 if it is broken")
+    a.add_argument("--key-file", metavar="K",
+                   help="with --verify: check the HMAC of every record with the key in K "
+                        "(default: $G2NAV_AUDIT_KEY if set)")
+    a.add_argument("--anchor", metavar="A", help="with --verify: the anchor file (default: FILE.anchor if present)")
     a.set_defaults(func=_cmd_audit)
 
     c = command("config", "print the settings (defaults, or a file merged over them)")

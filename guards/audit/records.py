@@ -11,9 +11,16 @@ A record is one JSON object per line::
 ``separators=(',', ':')``, ASCII) of the record without ``hash``; ``prev`` is
 the previous line's ``hash`` (64 zeros for the first line) and ``seq`` counts
 from 0. So an edited line fails its own hash, and a removed, inserted or
-reordered line breaks the chain at the first line after the change. Removing
-lines from the *end* of a log cannot be detected from the log alone: keep the
-last hash (``VerifyReport.last_hash``) elsewhere if that matters.
+reordered line breaks the chain at the first line after the change.
+
+An unkeyed chain protects only against accidents: anyone can rewrite a record
+and recompute every hash after it. A *keyed* log (written with a secret key,
+:mod:`guards.audit.keys`) seals each record with ``"mac": "hmac-sha256"`` and
+``"key_id"`` (:func:`key_id`, a tag that names the key without revealing it) and
+its ``hash`` is the HMAC-SHA256 of the same canonical JSON under the key: without
+the key a changed record cannot be resealed. The key itself is never written.
+Removing lines from the *end* of a log cannot be detected from the log alone:
+the anchor file (:mod:`guards.audit.anchor`) keeps the count and last hash apart.
 
 Values in ``evidence`` and the commands are made JSON-safe: numpy scalars
 become Python numbers, small arrays lists, other objects their ``str``, and
@@ -29,6 +36,7 @@ from __future__ import annotations
 
 import enum
 import hashlib
+import hmac
 import json
 import math
 from collections.abc import Mapping
@@ -40,12 +48,14 @@ from g2nav_safe.types import Twist2D
 
 __all__ = [
     "FIELDS",
+    "MAC",
     "NOT_GUARDS",
     "SCHEMA",
     "ZERO_HASH",
     "RecordChain",
     "canonical_json",
     "json_safe",
+    "key_id",
     "make_record",
     "pipeline_record",
     "record_hash",
@@ -53,12 +63,15 @@ __all__ = [
 
 SCHEMA = 1
 ZERO_HASH = "0" * 64
+#: the ``mac`` field of a keyed record (an unkeyed record has no ``mac`` and no ``key_id``)
+MAC = "hmac-sha256"
 #: the fields of a sealed record
 FIELDS = ("schema", "seq", "time_s", "cycle", "guard", "action", "reason", "state_change", "cmd_in",
           "cmd_out", "evidence", "prev", "hash")
-#: record sources that are not guard decisions: the planner's state (no plan, fallback) and the
-#: pipeline's own fail-closed stops (cycle errors); they are not counted as intervention cycles
-NOT_GUARDS = ("planner", "pipeline")
+#: record sources that are not guard decisions: the planner's state (no plan, fallback), the
+#: pipeline's own fail-closed stops (cycle errors) and the audit log's own records (records
+#: dropped from a full queue, a log ended by a write failure); they are not intervention cycles
+NOT_GUARDS = ("planner", "pipeline", "audit")
 
 
 def json_safe(value: Any) -> Any:
@@ -94,10 +107,21 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
 
 
-def record_hash(record: Mapping[str, Any]) -> str:
-    """SHA-256 hex of the canonical JSON of ``record`` without its ``hash`` field."""
+def record_hash(record: Mapping[str, Any], key: bytes | None = None) -> str:
+    """Hex digest of the canonical JSON of ``record`` without its ``hash`` field.
+
+    SHA-256 without ``key``; HMAC-SHA256 under ``key`` with it.
+    """
     body = {k: v for k, v in record.items() if k != "hash"}
-    return hashlib.sha256(canonical_json(body).encode("ascii")).hexdigest()
+    data = canonical_json(body).encode("ascii")
+    if key is None:
+        return hashlib.sha256(data).hexdigest()
+    return hmac.new(key, data, hashlib.sha256).hexdigest()
+
+
+def key_id(key: bytes) -> str:
+    """A 16-hex-digit tag naming ``key`` in the records and anchors (an HMAC of a constant, not the key)."""
+    return hmac.new(key, b"g2nav-safe audit key id", hashlib.sha256).hexdigest()[:16]
 
 
 def _twist_dict(cmd: Any) -> dict[str, Any]:
@@ -136,19 +160,37 @@ pipeline_record = make_record
 
 
 class RecordChain:
-    """Seals records: assigns ``schema``, ``seq``, ``prev`` and ``hash``."""
+    """Seals records: assigns ``schema``, ``seq``, ``prev`` and ``hash`` (and ``mac``, ``key_id`` with a key).
 
-    def __init__(self, last_hash: str = ZERO_HASH, next_seq: int = 0) -> None:
+    Args:
+        last_hash, next_seq: where the chain continues.
+        key: the secret key of a keyed chain (``None``: plain SHA-256).
+    """
+
+    def __init__(self, last_hash: str = ZERO_HASH, next_seq: int = 0, key: bytes | None = None) -> None:
         self.last_hash = last_hash
         self.next_seq = next_seq
+        self.key = key
+        self.key_id = key_id(key) if key is not None else None
 
-    def seal(self, record: Mapping[str, Any]) -> tuple[dict[str, Any], str]:
-        body = {k: json_safe(v) for k, v in record.items() if k not in ("schema", "seq", "prev", "hash")}
+    def seal(self, record: Mapping[str, Any], commit: bool = True) -> tuple[dict[str, Any], str]:
+        """``(sealed record, its line)``; with ``commit=False`` the chain does not advance
+        (call :meth:`commit` once the line is stored)."""
+        body = {k: json_safe(v) for k, v in record.items()
+                if k not in ("schema", "seq", "prev", "hash", "mac", "key_id")}
         body["schema"] = SCHEMA
         body["seq"] = self.next_seq
         body["prev"] = self.last_hash
+        if self.key is not None:
+            body["mac"] = MAC
+            body["key_id"] = self.key_id
         sealed = dict(body)
-        sealed["hash"] = record_hash(body)
-        self.last_hash = sealed["hash"]
-        self.next_seq += 1
+        sealed["hash"] = record_hash(body, self.key)
+        if commit:
+            self.commit(sealed)
         return sealed, canonical_json(sealed) + "\n"
+
+    def commit(self, sealed: Mapping[str, Any]) -> None:
+        """Advance the chain past ``sealed`` (a record :meth:`seal` made with ``commit=False``)."""
+        self.last_hash = sealed["hash"]
+        self.next_seq = sealed["seq"] + 1

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
@@ -10,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from guards.audit.records import NOT_GUARDS
-from guards.audit.verify import iter_lines
+from guards.audit.verify import iter_records
 
 __all__ = ["AuditSummary", "Intervention", "format_summary", "summarise_log", "summarise_records"]
 
@@ -133,8 +132,9 @@ def summarise_log(path: str | os.PathLike[str]) -> AuditSummary:
     never returns to PASS). A record earlier than the one before it starts a
     new run (a log appended to by several episodes): interventions still open
     end at the last record of their run. ``first_time_s``/``last_time_s`` are
-    the times of the first and last records in file order. Lines that are not JSON objects are skipped and
-    counted in ``bad_lines``; use :func:`verify_log` for integrity.
+    the times of the first and last records in file order. Lines that are not JSON objects (binary data, a
+    ``NaN`` literal, nesting too deep, a line too long) are skipped and counted in ``bad_lines``;
+    use :func:`verify_log` for integrity.
 
     Raises:
         OSError: the file cannot be read.
@@ -143,16 +143,11 @@ def summarise_log(path: str | os.PathLike[str]) -> AuditSummary:
 
     def records() -> Iterator[dict[str, Any]]:
         nonlocal bad
-        for text in iter_lines(path):
-            try:
-                rec = json.loads(text)
-            except ValueError:
+        for rec, _ in iter_records(path):
+            if rec is None:
                 bad += 1
-                continue
-            if isinstance(rec, dict):
-                yield rec
             else:
-                bad += 1
+                yield rec
 
     summary = summarise_records(records())
     summary.bad_lines = bad
