@@ -460,8 +460,9 @@ class BlindZoneSettings(_Validated):
     margin_m: float = _num(0.2, 0.0, 5.0, doc="checked beyond the stopping distance along the path")
     width_margin_m: float = _num(0.05, 0.0, 2.0, doc="checked beyond the footprint on either side of the path")
     start_free_margin_m: float = _num(
-        0.1, 0.0, 5.0, doc="the start assumption's disc (taken free at the first cycle) reaches this far beyond "
-                           "the blind radius")
+        1.0, 0.0, 5.0, doc="the start assumption's disc (taken free at the first cycle) reaches this far beyond "
+                           "the blind radius: the LiDAR's first frames see the ground ring just outside it "
+                           "only in part")
     max_inject_points: int = _int(32, 0, 10000, doc="unobserved cells in the path passed to the next costmap as "
                                   "cost (0: none)")
 

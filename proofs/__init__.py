@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from proofs.blind_zone import prove_blind_zone_geometry
     from proofs.cbf import prove_cbf_forward_invariance
     from proofs.core import Result
     from proofs.costmap import prove_costmap_term_bounds
@@ -40,6 +41,7 @@ Z3_MISSING = ('the z3 proofs need the Python module z3 (package z3-solver), whic
 #: public name -> the module that defines it (imported on first use; all of them import z3)
 _LAZY = {
     "Result": "proofs.core",
+    "prove_blind_zone_geometry": "proofs.blind_zone",
     "prove_cbf_forward_invariance": "proofs.cbf",
     "prove_costmap_term_bounds": "proofs.costmap",
     "prove_near_field_covers_footprint": "proofs.near_field",
@@ -58,7 +60,9 @@ def z3_available() -> bool:
 
 
 def _properties() -> tuple[Callable[[], Result], ...]:
-    """The properties: 1-5 in the order of the issue, then 6 (the zone is exactly its documented set)."""
+    """The properties: 1-5 in the order of the issue, then 6 (the zone is exactly its documented set), then 7
+    (the LiDAR's blind zone and clearing)."""
+    from proofs.blind_zone import prove_blind_zone_geometry
     from proofs.cbf import prove_cbf_forward_invariance
     from proofs.costmap import prove_costmap_term_bounds
     from proofs.near_field import prove_near_field_covers_footprint
@@ -75,6 +79,7 @@ def _properties() -> tuple[Callable[[], Result], ...]:
         prove_costmap_term_bounds,
         prove_cbf_forward_invariance,
         prove_zone_is_documented_set,
+        prove_blind_zone_geometry,
     )
 
 
@@ -112,6 +117,7 @@ __all__ = [
     "PROPERTIES",
     "Z3_MISSING",
     "Result",
+    "prove_blind_zone_geometry",
     "prove_cbf_forward_invariance",
     "prove_costmap_term_bounds",
     "prove_near_field_covers_footprint",

@@ -24,6 +24,7 @@ from g2nav_safe.costmap.obstacles import obstacle_cost
 from g2nav_safe.costmap.social import clip_score, truncated_gaussian
 from g2nav_safe.costmap.traversable import trav_cost
 from g2nav_safe.errors import ConfigError
+from g2nav_safe.memory.blind_zone import BlindZone, blind_radius, observable, top_edge_tan
 from g2nav_safe.types import CostInjection, Twist2D
 from guards.reflex_zone import (
     ReflexZoneGuard,
@@ -37,6 +38,7 @@ from guards.reflex_zone import (
     zone_sweep,
 )
 from proofs import PROPERTIES, Result, run_all
+from proofs.blind_zone import prove_blind_zone_geometry
 from proofs.cbf import prove_cbf_forward_invariance
 from proofs.core import Vars, Z3Ops, check, evaluate
 from proofs.costmap import prove_costmap_term_bounds
@@ -61,7 +63,7 @@ def results() -> list[Result]:
 # --- every property is proved ------------------------------------------------------------------
 
 def test_every_property_is_proved(results):
-    assert len(results) == len(PROPERTIES) == 6
+    assert len(results) == len(PROPERTIES) == 7
     failed = [r.line() for r in results if not r.proved]
     assert not failed, "\n".join(failed)
     assert len({r.name for r in results}) == len(results)
@@ -141,6 +143,11 @@ def cbf_row_without_delta(dx, dy, dist, h, wx, wy, delta, gamma, dt):
     return barrier_row(dx, dy, dist, h, wx, wy, 0.0 * delta, gamma, dt)
 
 
+def top_edge_unclipped(r, z_lo, z_hi, H, tl, th, ops):
+    """The beam aimed at a low band's top edge even where that is below the lowest beam."""
+    return (z_hi - H) / r
+
+
 BROKEN = {
     "zone with half its width": (lambda: prove_zone_contains_path(zone_half_width), "box_drift"),
     "zone without its width bound": (lambda: prove_zone_is_documented_set(zone_without_width_bound), "box"),
@@ -156,6 +163,16 @@ BROKEN = {
     "obstacle cost growing with distance": (lambda: prove_costmap_term_bounds(obstacle_fn=obstacle_cost_growing),
                                             "obs"),
     "CBF row without delta": (lambda: prove_cbf_forward_invariance(barrier_row=cbf_row_without_delta), "dcbf_decay"),
+    "blind radius of the ground, whatever the height": (
+        lambda: prove_blind_zone_geometry(radius=lambda h, H, tl, ops: H / (0.0 - tl)), "boundary"),
+    "observable by the lowest beam alone": (
+        lambda: prove_blind_zone_geometry(seen=lambda r, lo, hi, H, tl, th, ops: H + r * tl <= hi),
+        "observable_exact[witness]"),
+    "top-edge beam not clipped to the field of view": (
+        lambda: prove_blind_zone_geometry(aim=top_edge_unclipped), "seen_beyond"),
+    "a ray clears beyond its return": (
+        lambda: prove_blind_zone_geometry(clears=lambda r, g, t, lo, hi, H, ops: ops.and_(
+            r >= 0.0, H + r * t >= lo, H + r * t <= hi)), "clearing_needs_a_ray_through"),
 }
 
 
@@ -378,3 +395,23 @@ def test_the_settings_refuse_a_box_turn_beyond_half_a_circle_which_would_leave_t
     v, w, t = 0.005, 0.5, 8.0                   # |w| < eps, w t = 4 rad > pi
     p = np.array([[v / w * math.sin(w * t), v / w * (1.0 - math.cos(w * t))]])
     assert p[0, 0] < 0.0 and not reflex_zone_mask(p, v, w, rz.horizon_s, rz.width_m, rz.omega_eps)[0]
+
+
+def test_the_blind_zone_the_guard_uses_agrees_with_the_z3_formulas():
+    """BlindZone (numpy, what the guard and the figure run) against the proved formulas in exact arithmetic."""
+    bz = BlindZone.from_settings(StackSettings().sensor)
+    ops = Z3Ops()
+    H, tl, th = R(bz.mount_height_m), R(bz.tan_lowest), R(bz.tan_highest)
+    rng = np.random.default_rng(9)
+    for h in rng.uniform(0.0, 0.44, 20):
+        assert _close(bz.radius_m(float(h)), evaluate(blind_radius(R(float(h)), H, tl, ops)))
+    pts = np.column_stack([rng.uniform(0.05, 6.0, 120), np.zeros(120)])
+    for z_lo, z_hi in ((0.0, 0.05), (0.0, 0.2), (0.6, 0.9)):
+        got = bz.observable(pts, z_lo, z_hi)
+        for (r, _), g in zip(pts, got, strict=True):
+            exact = bool(evaluate(observable(R(float(r)), R(z_lo), R(z_hi), H, tl, th, ops)))
+            assert g == exact, (r, z_lo, z_hi)
+            if exact:
+                t = evaluate(top_edge_tan(R(float(r)), R(z_lo), R(z_hi), H, tl, th, ops))
+                assert z_lo - 1e-12 <= bz.mount_height_m + r * t <= z_hi + 1e-12
+        assert got.any() and not got.all()

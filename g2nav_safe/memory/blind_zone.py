@@ -111,23 +111,21 @@ def beam_heights(r: Any, mount_height_m: Any, tan_lowest: Any, tan_highest: Any)
 
 def blind_radius(h: Any, mount_height_m: Any, tan_lowest: Any, ops: Any = NUMERIC_OPS) -> Any:
     """Horizontal distance from the sensor [m] inside which a ground-standing obstacle of height ``h``
-    is below every beam: ``(H - h) / (-tl)``.
+    is below every beam: ``(H - h) / (-tl)``, for a lowest beam pointing down (``tl < 0``).
 
-    0 for ``h >= H`` (the horizontal beam or one below it meets it everywhere); ``inf`` when
-    no beam points down (``tl >= 0``) and ``h < H``. The exact boundary: the lowest beam is at
-    or below ``h`` at ``r`` iff ``r >= blind_radius(h)`` (proved in ``proofs/blind_zone.py``).
+    0 for ``h >= H`` (the horizontal beam or one below it meets it everywhere). The exact
+    boundary: the lowest beam is at or below ``h`` at ``r >= 0`` iff ``r >= blind_radius(h)``
+    (proved in ``proofs/blind_zone.py``). With no beam pointing down (``tl >= 0``) the radius of
+    an obstacle lower than the sensor is infinite: :meth:`BlindZone.radius_m` says so.
     """
-    return ops.branch(h >= mount_height_m, lambda: 0.0,
-                      lambda: ops.branch(tan_lowest < 0.0, lambda: (mount_height_m - h) / (0.0 - tan_lowest),
-                                         lambda: math.inf))
+    return ops.branch(h >= mount_height_m, lambda: 0.0, lambda: (mount_height_m - h) / (0.0 - tan_lowest))
 
 
 def blind_radius_above(z_lo: Any, mount_height_m: Any, tan_highest: Any, ops: Any = NUMERIC_OPS) -> Any:
     """Horizontal distance from the sensor [m] inside which an overhang with its underside at ``z_lo``
-    is above every beam: ``(z_lo - H) / th`` (0 for ``z_lo <= H``; ``inf`` if no beam points up)."""
-    return ops.branch(z_lo <= mount_height_m, lambda: 0.0,
-                      lambda: ops.branch(tan_highest > 0.0, lambda: (z_lo - mount_height_m) / tan_highest,
-                                         lambda: math.inf))
+    is above every beam: ``(z_lo - H) / th``, for a highest beam pointing up (``th > 0``); 0 for
+    ``z_lo <= H``. (:meth:`BlindZone.radius_above_m`: infinite when no beam points up.)"""
+    return ops.branch(z_lo <= mount_height_m, lambda: 0.0, lambda: (z_lo - mount_height_m) / tan_highest)
 
 
 def observable(r: Any, z_lo: Any, z_hi: Any, mount_height_m: Any, tan_lowest: Any, tan_highest: Any,
@@ -190,11 +188,15 @@ class BlindZone(NamedTuple):
     def radius_m(self, height_m: float) -> float:
         """:func:`blind_radius` of a ground-standing obstacle ``height_m`` tall [m], from the sensor."""
         _check_height("height_m", height_m)
+        if self.tan_lowest >= 0.0 and height_m < self.mount_height_m:
+            return math.inf  # no beam points down
         return float(blind_radius(float(height_m), self.mount_height_m, self.tan_lowest, NUMERIC_OPS))
 
     def radius_above_m(self, underside_m: float) -> float:
         """:func:`blind_radius_above` of an overhang with its underside at ``underside_m`` [m], from the sensor."""
         _check_height("underside_m", underside_m)
+        if self.tan_highest <= 0.0 and underside_m > self.mount_height_m:
+            return math.inf  # no beam points up
         return float(blind_radius_above(float(underside_m), self.mount_height_m, self.tan_highest, NUMERIC_OPS))
 
     @property
