@@ -202,3 +202,44 @@ def test_the_start_assumption_disc_is_the_blind_disc_about_the_sensor():
     centre, radius = start_free_disc(Pose2D(1.0, 2.0, math.pi / 2), sensor, 0.05, 0.1)
     assert centre == pytest.approx([1.0, 2.2])
     assert radius == pytest.approx(0.40 / math.tan(math.radians(7.0)) + 0.1)
+
+
+# --- in the stack: the real obstacle memory, the start assumption, ground returns -----------------------
+
+def _stack_step(ground_xy: np.ndarray, poses: list[Pose2D]):
+    """A stack with the blind-zone stage driven through ``poses`` (one cycle each, moving at 1 m/s); each
+    cloud holds ground returns at ``ground_xy`` (odom) seen from that pose. The blind-zone results."""
+    from g2nav_safe.geometry import to_robot_frame
+    from g2nav_safe.perception.types import PerceptionResult
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+
+    s = dataclasses.replace(S, guards=dataclasses.replace(S.guards, stages=("input", "reflex", "blind_zone")),
+                            planner=dataclasses.replace(S.planner, name="straight"))
+    stack = ControlStack(s)
+    found = []
+    for k, pose in enumerate(poses):
+        t = 0.1 * k
+        xy = to_robot_frame(pose, ground_xy)
+        cloud = np.column_stack([xy, np.zeros(len(xy))])
+        perceived = dataclasses.replace(PerceptionResult.of_points(cloud, t, (), None, None), stamp_s=t)
+        out = stack.step(CycleInput(time_s=t, pose=pose, measured=FORWARD if k else Twist2D(0.0, 0.0),
+                                    odom_stamp_s=t, goal=Pose2D(20.0, 0.0, 0.0), perception=perceived))
+        found.append(next(r for r in out.guard.results if r.guard == "blind_zone"))
+    return found
+
+
+def test_in_the_stack_the_start_disc_is_free_and_ground_seen_from_further_away_lets_the_robot_on():
+    start_r = start_free_disc(Pose2D(0.0, 0.0, 0.0), S.sensor, S.costmap.min_height_m,
+                              S.blind_zone.start_free_margin_m)[1]
+    beyond = Pose2D(start_r - 0.3, 0.0, 0.0)  # the stopping region now reaches past the start disc
+    far = np.array([[x, y] for x in np.arange(-15.0, 15.0, 1.0) for y in (-15.0, 15.0)])
+    # only far ground returns: what lies just beyond the start disc was never seen free
+    first, there = _stack_step(far, [Pose2D(0.0, 0.0, 0.0), beyond])
+    assert first.action == Action.PASS
+    assert there.action == Action.BRAKE and there.reason == Reason.UNOBSERVED_IN_PATH
+    # the same, but the first frame also saw the ground ahead of the start disc (a strip on the path)
+    strip = np.array([[x, y] for x in np.arange(start_r - 0.5, start_r + 1.5, 0.03)
+                      for y in np.arange(-0.7, 0.71, 0.03)])
+    first, there = _stack_step(np.vstack([far, strip]), [Pose2D(0.0, 0.0, 0.0), beyond])
+    assert there.action == Action.PASS, there.evidence
+    assert there.evidence["cells_free"] == there.evidence["cells_checked"]
