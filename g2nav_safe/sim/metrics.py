@@ -40,8 +40,9 @@ SVT_CLEARANCE_M = 0.3
 #: HuNavSim's proxemic bands (surface-to-surface distance to the closest person) [m]
 INTIMATE_M = 0.45
 PERSONAL_M = 1.2
-#: kinds of contact counted by :func:`collisions_by_kind`, in this order
-CONTACT_KINDS = ("person", "object", "obstacle")
+#: kinds of contact counted by :func:`collisions_by_kind`, in this order (``fell``: the
+#: footprint over a drop deeper than :data:`g2nav_safe.sim.world.MAX_STEP_M`)
+CONTACT_KINDS = ("person", "object", "obstacle", "fell")
 #: how an episode ended (``termination``), in order of precedence when several hold
 TERMINATION_REASONS = ("goal_reached", "error", "goal_unreachable", "blocked_by_guard", "time_limit")
 #: keys of :func:`compute_metrics`, in this order
@@ -104,6 +105,11 @@ class EpisodeLog:
         termination: ``(reason, detail)``: how the episode ended, ``reason`` one of
             :data:`TERMINATION_REASONS`, set by the runner; ``None``: derived from the log
             (``goal_reached`` if the goal row is within the time limit, else ``time_limit``).
+        clearance_drops_m: ``(K,)`` signed gap between the footprint and the nearest hole or
+            drop deeper than the robot steps down (negative = the footprint is over it: a
+            fall), ``inf`` if there is none; ``None``: the world has no drops (all ``inf``).
+            Falls count as contacts of kind ``fell``; they do not enter the clearance
+            metrics (``min_clearance_m``, ``svt_s``), which are about bodies.
     """
 
     dt_s: float
@@ -123,6 +129,7 @@ class EpisodeLog:
     interventions: list[tuple[float, str, Any, Any]] = field(default_factory=list)
     start_xy: FloatArray
     termination: tuple[str, str] | None = None
+    clearance_drops_m: FloatArray | None = None
 
     def validate(self) -> None:
         """Check shapes, values and the time axis.
@@ -214,8 +221,11 @@ def _checked(log: EpisodeLog) -> _Arrays:
     _scalar("robot_radius_m", log.robot_radius_m, positive=True)
 
     clear: dict[str, FloatArray] = {}
-    for kind, name in zip(CONTACT_KINDS, ("clearance_people_m", "clearance_objects_m", "clearance_static_m")):
-        c = _array(name, getattr(log, name), (k,), "(K,) [m]")
+    for kind, name in zip(CONTACT_KINDS, ("clearance_people_m", "clearance_objects_m", "clearance_static_m",
+                                          "clearance_drops_m")):
+        value = getattr(log, name)
+        c = np.full(k, np.inf) if value is None and name == "clearance_drops_m" else \
+            _array(name, value, (k,), "(K,) [m]")
         if np.any(np.isnan(c)) or np.any(c == -np.inf):
             raise InputError(name, "finite signed gaps [m], or +inf for none", "got NaN or -inf")
         clear[kind] = c
@@ -306,6 +316,8 @@ def _success(a: _Arrays) -> bool:
     g = _goal_index(a)
     if g is None or a.elapsed_s[g] > a.limit_s + _TIME_EPS_S:
         return False
+    if a.off_trav[g]:
+        return False  # a goal "reached" on ground the robot may not use is no success
     return not any(k <= g for rows in _events_by_kind(a).values() for k in rows)
 
 
@@ -361,7 +373,8 @@ def _tally(keys: list[str]) -> dict[str, int]:
 
 
 def collisions_by_kind(log: EpisodeLog) -> dict[str, int]:
-    """At-fault contact events by what was hit: ``person``, ``object`` (carried bag), ``obstacle``.
+    """At-fault contact events by what was hit: ``person``, ``object`` (carried bag), ``obstacle``,
+    or ``fell`` (the footprint over a hole or drop deeper than the robot steps down).
 
     A contact of one kind is a maximal run of consecutive rows whose clearance to
     that kind is negative (the footprint overlaps it). It counts once, as one
@@ -376,7 +389,7 @@ def collisions_by_kind(log: EpisodeLog) -> dict[str, int]:
         log: the episode.
 
     Returns:
-        ``{"person": n, "object": n, "obstacle": n}``.
+        ``{"person": n, "object": n, "obstacle": n, "fell": n}``.
     """
     return {kind: len(rows) for kind, rows in _events_by_kind(_checked(log)).items()}
 
@@ -399,7 +412,8 @@ def success(log: EpisodeLog) -> bool:
     True when the robot centre is within ``goal_tolerance_m`` of the goal at some
     row whose elapsed time ``t_s[k] - t_s[0] + dt_s`` is at most ``time_limit_s``,
     and no at-fault collision event (:func:`collisions_by_kind`) happened at or
-    before the first such row.
+    before the first such row, and the robot centre is on traversable ground at
+    that row (``off_traversable`` False there).
 
     Args:
         log: the episode.

@@ -50,6 +50,7 @@ from g2nav_safe.sim.metrics import EpisodeLog, compute_metrics
 from g2nav_safe.sim.robot import OdometryNoise, SimRobot
 from g2nav_safe.sim.scenarios import ROBOT_HEIGHT_M, Scenario
 from g2nav_safe.sim.shapes import DynamicShapes
+from g2nav_safe.sim.world import MAX_STEP_M
 from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2D
 
 log = logging.getLogger(__name__)
@@ -121,7 +122,8 @@ class RunOptions:
         snapshot_time_s: when to keep a costmap for the picture [s].
         record_frames: keep per-step state for an animation.
         progress: show a progress bar.
-        robot_height_m: the robot body's height band top for contact checks [m].
+        robot_height_m: the robot body's height band top for contact checks [m] (the band
+            starts at :data:`~g2nav_safe.sim.world.MAX_STEP_M`: lower shapes are driven over).
         max_time_s: stop earlier than the scenario's time limit (``None``: its limit).
         plan_rate_hz: run the planning stage at this rate (``None``: every cycle).
         plan_latency_s: a plan reaches the follow stage this long after the data it was
@@ -383,15 +385,18 @@ class CycleStatus:
 
 def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_error: str | None,
                        end_xy: np.ndarray, goal_xy: np.ndarray, elapsed_s: float, limit_s: float,
-                       stopped_early: bool, window_s: float = END_WINDOW_S) -> tuple[str, str]:
+                       stopped_early: bool, window_s: float = END_WINDOW_S,
+                       unreachable: str | None = None) -> tuple[str, str]:
     """How an episode ended: ``(reason, detail)``; the first that holds, in this order:
 
     - ``goal_reached``: the robot got within the goal tolerance (the loop stopped there);
     - ``error``: the simulator raised (``sim_error``), or the control stack was failing
       (fail-closed stop, or an unwritable audit log) in the last cycle;
-    - ``goal_unreachable``: no planner found a path (or no costmap could be built) in any
-      cycle of the last ``window_s`` seconds, e.g. the goal is walled off or inside an
-      obstacle (the simulator does not judge reachability itself: it is the planners' verdict);
+    - ``goal_unreachable``: the control stack declared the goal unreachable (``unreachable``,
+      its reason: the static structure made it so for ``planner.unreachable_after_s``; the
+      loop stopped there), or no planner found a path (or no costmap could be built) in any
+      cycle of the last ``window_s`` seconds (the simulator does not judge reachability
+      itself: it is the stack's verdict);
     - ``blocked_by_guard``: in the last ``window_s`` seconds the guard chain did not PASS in
       at least :data:`BLOCKED_SHARE` of the cycles and the robot moved less than
       :data:`BLOCKED_MOVE_M`; the detail names the guard and reason that held it most;
@@ -406,6 +411,8 @@ def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_e
         failing = sum(1 for st in statuses if st.stack_error is not None)
         return "error", (f"the control stack was failing at the end (fail-closed stop; {failing} failed cycles): "
                          f"{statuses[-1].stack_error}")
+    if unreachable is not None:
+        return "goal_unreachable", f"the stack declared the goal unreachable after {elapsed_s:.1f} s: {unreachable}"
     t_end = statuses[-1].time_s if statuses else 0.0
     window = [st for st in statuses if st.time_s > t_end - window_s + 1e-9]
     span = f"the last {min(window_s, elapsed_s):.1f} s"
@@ -427,9 +434,15 @@ def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_e
     return "time_limit", f"goal not reached within {limit_s:g} s, {to_goal:.1f} m from the goal"
 
 
+def _drop_clearance(world: Any, xy: np.ndarray, radius: float) -> float:
+    """Gap from the footprint to the nearest drop deeper than a step [m] (negative: it fell), ``inf`` if none."""
+    return float(world.drop_clearance(xy.reshape(1, 2), radius)[0]) if world.drops else math.inf
+
+
 def _clearances(world: Any, shapes: DynamicShapes, xy: np.ndarray, radius: float, height: float
                 ) -> tuple[float, float, float, float]:
-    static = float(world.clearance(xy.reshape(1, 2), radius, (0.0, height))[0])
+    # the robot drives over a shape no higher than a step (MAX_STEP_M), so the body band starts there
+    static = float(world.clearance(xy.reshape(1, 2), radius, (MAX_STEP_M, height))[0])
     people = objects = centre = math.inf
     if len(shapes):
         d = np.hypot(shapes.xy[:, 0] - xy[0], shapes.xy[:, 1] - xy[1])
@@ -451,10 +464,11 @@ def _initial_row(rows: dict[str, list[Any]], sim: Simulation, scenario: Scenario
     p = sim.robot.pose
     try:
         cs, cp, co, cc = _clearances(scenario.world, sim.shapes, p.xy, radius, height)
+        cd = _drop_clearance(scenario.world, p.xy, radius)
     except Exception:  # noqa: BLE001 - the same failure again: record the pose without clearances
-        cs = cp = co = cc = math.inf
-    for key, val in zip(("t", "xy", "th", "v", "cs", "cp", "co", "cc", "off"),
-                        (sim.time_s, p.xy, p.theta, 0.0, cs, cp, co, cc, False)):
+        cs = cp = co = cc = cd = math.inf
+    for key, val in zip(("t", "xy", "th", "v", "cs", "cp", "co", "cc", "cd", "off"),
+                        (sim.time_s, p.xy, p.theta, 0.0, cs, cp, co, cc, cd, False)):
         rows[key][:] = [val]
 
 
@@ -482,7 +496,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     radius, height = sim.robot.radius_m, options.robot_height_m
     cm = settings.costmap
     timings: dict[str, float] = {}
-    rows: dict[str, list[Any]] = {k: [] for k in ("t", "xy", "th", "v", "cs", "cp", "co", "cc", "off")}
+    rows: dict[str, list[Any]] = {k: [] for k in ("t", "xy", "th", "v", "cs", "cp", "co", "cc", "cd", "off")}
     interventions: list[tuple[float, str, str, str]] = []
     iv_xy: list[np.ndarray] = []
     people: dict[int, list[tuple[int, np.ndarray]]] = {}
@@ -492,12 +506,14 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     snap_t = options.snapshot_time_s
     statuses: list[CycleStatus] = []
     reached = False
+    unreachable: str | None = None
     sim_error: str | None = None
 
     def record(k: int) -> None:
         s = sim.shapes
         p = sim.robot.pose
         cs, cp, co, cc = _clearances(scenario.world, s, p.xy, radius, height)
+        cd = _drop_clearance(scenario.world, p.xy, radius)
         off = not bool(scenario.world.traversable_at(p.xy.reshape(1, 2))[0])
         # every value is computed before the first append: a failure leaves no partial row
         rows["t"].append(sim.time_s)
@@ -508,6 +524,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         rows["cp"].append(cp)
         rows["co"].append(co)
         rows["cc"].append(cc)
+        rows["cd"].append(cd)
         rows["off"].append(off)
         for j in np.flatnonzero(s.of_kind("person")) if len(s) else ():
             people.setdefault(int(s.owner[j]), []).append((k, s.xy[j].copy()))
@@ -567,6 +584,9 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             if float(np.hypot(*(sim.robot.pose.xy - goal_xy))) <= 0.5 or out.goal_reached:
                 reached = True
                 break
+            if out.goal_unreachable:
+                unreachable = out.reason
+                break
     except Exception as exc:  # the simulator failed: end the episode here, with the reason
         log.exception("episode %s: the simulator failed", scenario.name)
         sim_error = f"{type(exc).__name__}: {exc}"
@@ -582,12 +602,13 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         robot_speed_mps=np.array(rows["v"]), robot_radius_m=radius,
         clearance_static_m=np.array(rows["cs"]), clearance_people_m=np.array(rows["cp"]),
         clearance_objects_m=np.array(rows["co"]), centre_dist_people_m=np.array(rows["cc"]),
+        clearance_drops_m=np.array(rows["cd"]) if scenario.world.drops else None,
         off_traversable=np.array(rows["off"], dtype=bool), goal_xy=goal_xy, goal_tolerance_m=0.5,
         time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy,
         termination=decide_termination(
             statuses, goal_reached=reached, sim_error=sim_error, end_xy=np.asarray(rows["xy"][-1]),
             goal_xy=goal_xy, elapsed_s=len(rows["t"]) * dt, limit_s=scenario.time_limit_s,
-            stopped_early=limit < scenario.time_limit_s - 1e-9))
+            stopped_early=limit < scenario.time_limit_s - 1e-9, unreachable=unreachable))
     metrics = compute_metrics(ep)
     timings["metrics"] = time.perf_counter() - t3
     n = len(rows["t"])
