@@ -11,7 +11,9 @@ Three parts, each pass/fail:
    guards stand between the robot and a collision), guard sets none / reflex /
    cbf / reflex+cbf, ``seeds`` seeds each; and the latency cases: ``step-in``
    and ``crossing`` with the planning stage at 2 Hz and its plans 0.5 s late
-   (the guards still run on every LiDAR frame), guard sets none / reflex.
+   (the guards still run on every LiDAR frame), guard sets none / reflex; and the
+   low-obstacle cases (:mod:`g2nav_safe.sim.stress.hazards`): ``low-box``, ``stump``,
+   ``overhang``, ``kerb`` and ``hole``, guard sets none / reflex.
    Guards off must collide in every scenario (else the scenario proves
    nothing); every guard set with a guard on must have no at-fault collision.
 
@@ -49,6 +51,10 @@ LATENCY_SCENARIOS = ("step-in", "crossing")
 LATENCY_GUARD_SETS = ("none", "reflex")
 LATENCY_RATE_HZ, LATENCY_S, LATENCY_MAX_AGE_S = 2.0, 0.5, 1.2
 LATENCY_LABEL = f"plan {LATENCY_RATE_HZ:g} Hz, {LATENCY_S:g} s late"
+#: the low-obstacle cases (g2nav_safe.sim.stress.hazards: below the LiDAR's view when near, an overhang,
+#: a kerb, a hole), with these guard sets
+HAZARD_SCENARIOS = ("low-box", "stump", "overhang", "kerb", "hole")
+HAZARD_GUARD_SETS = ("none", "reflex")
 
 
 def latency_case(scenario: str) -> str:
@@ -261,11 +267,13 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
 
 def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
               scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None,
-              latency_scenarios: tuple[str, ...] = LATENCY_SCENARIOS) -> dict[tuple[str, str], SweepCell]:
+              latency_scenarios: tuple[str, ...] = LATENCY_SCENARIOS,
+              hazard_scenarios: tuple[str, ...] = HAZARD_SCENARIOS) -> dict[tuple[str, str], SweepCell]:
     """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
 
     ``scenarios`` run with every guard set, planning every cycle; ``latency_scenarios`` run
-    again as latency cases (:func:`latency_case`) with the guard sets ``LATENCY_GUARD_SETS``.
+    again as latency cases (:func:`latency_case`) with the guard sets ``LATENCY_GUARD_SETS``;
+    ``hazard_scenarios`` run with the guard sets ``HAZARD_GUARD_SETS``.
 
     ``progress`` reports on stderr: a tqdm bar if ``bar`` (default: stderr is a terminal),
     else a plain ``certify: sweep N/M episodes`` line every tenth of the episodes.
@@ -275,6 +283,7 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
 
     cases = [(sc, g) for sc in scenarios for g in GUARD_SETS]
     cases += [(latency_case(sc), g) for sc in latency_scenarios for g in LATENCY_GUARD_SETS if g in GUARD_SETS]
+    cases += [(sc, g) for sc in hazard_scenarios for g in HAZARD_GUARD_SETS if g in GUARD_SETS]
     cells = {(sc, g): SweepCell(sc, g, seeds) for sc, g in cases}
     runnable = []
     for g, spec in GUARD_SETS.items():
@@ -418,7 +427,8 @@ def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: b
         checks += proofs
         _say(progress, f"proofs: {sum(c.passed for c in proofs)}/{len(proofs)} proved")
     _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds, and "
-                   f"{len(LATENCY_SCENARIOS)} latency cases ({LATENCY_LABEL}) x {len(LATENCY_GUARD_SETS)} guard sets ...")
+                   f"{len(LATENCY_SCENARIOS)} latency cases ({LATENCY_LABEL}) x {len(LATENCY_GUARD_SETS)} guard sets, "
+                   f"{len(HAZARD_SCENARIOS)} low-obstacle cases x {len(HAZARD_GUARD_SETS)} guard sets ...")
     cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar)
     checks += sweep_checks(cells)
     skipped = tuple(p for p, skip in (("property tests", skip_tests), ("proofs", skip_proofs)) if skip)

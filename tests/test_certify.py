@@ -68,7 +68,8 @@ def test_report_says_failed_when_any_check_fails(tmp_path):
 
 def test_sweep_on_step_in_guards_off_collide_and_the_reflex_does_not(monkeypatch):
     monkeypatch.setattr(cert, "GUARD_SETS", {"none": "none", "reflex": "reflex"})
-    cells = cert.run_sweep(seeds=1, jobs=1, scenarios=("step-in",), latency_scenarios=("step-in",))
+    cells = cert.run_sweep(seeds=1, jobs=1, scenarios=("step-in",), latency_scenarios=("step-in",),
+                           hazard_scenarios=())
     checks = {c.name: c for c in cert.sweep_checks(cells)}
     assert checks["step-in / guards off collide"].passed
     assert checks["step-in / reflex has no at-fault collision"].passed
@@ -193,14 +194,22 @@ def fake_episode(job):
 def test_without_a_terminal_the_sweep_prints_plain_progress_lines(monkeypatch, capsys):
     monkeypatch.setattr(cert, "_episode", fake_episode)
     cert.run_sweep(seeds=5, jobs=1, progress=True, scenarios=("step-in", "crossing"),
-                   latency_scenarios=())  # capsys: not a TTY
+                   latency_scenarios=(), hazard_scenarios=())  # capsys: not a TTY
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
     assert lines[0] == "certify: sweep 0/40 episodes" and lines[-1] == "certify: sweep 40/40 episodes"
     assert "certify: sweep 4/40 episodes" in lines and len(lines) == 11
     assert "\r" not in err and "it/s" not in err and "episode/s" not in err  # no tqdm bar
-    cert.run_sweep(seeds=1, jobs=1, progress=False, scenarios=("step-in",), latency_scenarios=())
+    cert.run_sweep(seeds=1, jobs=1, progress=False, scenarios=("step-in",), latency_scenarios=(), hazard_scenarios=())
     assert capsys.readouterr().err == ""
+
+
+def test_the_sweep_holds_the_low_obstacle_cases_with_guards_none_and_reflex(monkeypatch):
+    monkeypatch.setattr(cert, "_episode", fake_episode)
+    cells = cert.run_sweep(seeds=2, jobs=1, scenarios=(), latency_scenarios=())
+    assert set(cells) == {(sc, g) for sc in ("low-box", "stump", "overhang", "kerb", "hole") for g in ("none", "reflex")}
+    checks = {c.name: c for c in cert.sweep_checks(cells)}
+    assert checks["hole / guards off collide"].passed and checks["low-box / reflex has no at-fault collision"].passed
 
 
 def test_certify_reports_each_part_and_the_skipped_ones(monkeypatch, capsys, tmp_path):
@@ -209,7 +218,8 @@ def test_certify_reports_each_part_and_the_skipped_ones(monkeypatch, capsys, tmp
                                            skip_proofs=True)
     assert ok and {c.part for c in checks} == {"efficacy"}
     err = capsys.readouterr().err
-    assert "certify: sweep:" in err and "certify: sweep 40/40 episodes" in err  # 4 x 4 x 2, and 2 latency cases x 2 x 2
+    # 4 x 4 x 2, 2 latency cases x 2 x 2, and 5 low-obstacle cases x 2 x 2
+    assert "certify: sweep:" in err and "certify: sweep 60/60 episodes" in err
     assert json.loads(js.read_text())["skipped"] == ["property tests", "proofs"]
     assert "Skipped (not run, so not certified): property tests, proofs" in md.read_text()
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from g2nav_safe.errors import ConfigError, G2NavError
 from g2nav_safe.sim.crowd import AgentSpec, BagSpec
-from g2nav_safe.sim.world import Post, Region, Segment, World
+from g2nav_safe.sim.world import Drop, Post, Region, Segment, World
 from g2nav_safe.types import Frame, Pose2D
 
 __all__ = [
@@ -358,12 +358,25 @@ def _with(sc: Scenario, **changes: Any) -> Scenario:
     return dataclasses.replace(sc, **changes)
 
 
+#: a replay's start is clear when no recorded person centre comes this close in the first seconds [m]
+REPLAY_START_CLEAR_M = 1.0
+#: the first seconds of a replay in which its start must be clear [s]
+REPLAY_START_WINDOW_S = 3.0
+#: crossing directions drawn at most, looking for a clear start
+REPLAY_START_TRIES = 32
+
+
 def replay_scenario(scene: str, seed: int = 0, duration_s: float = 40.0, max_agents: int | None = None,
                     data_root: Path | None = None) -> Scenario:
     """Open floor with a replayed ETH/UCY crowd, from its busiest moment; the robot crosses it.
 
     The robot starts on one side of the recording's bounding box and its goal lies across
-    its centre; ``seed`` picks the crossing direction.
+    its centre; ``seed`` picks the crossing direction, among those whose start no recorded
+    person comes within :data:`REPLAY_START_CLEAR_M` of in the first
+    :data:`REPLAY_START_WINDOW_S` (the first direction drawn, if it is clear; else the
+    next clear one drawn, or the clearest of :data:`REPLAY_START_TRIES`). A start inside a
+    person would put the robot in contact at t = 0 and its LiDAR inside the person's
+    body, where it sees nothing.
     """
     from g2nav_safe.sim.replay import busiest_time, list_replay_scenes, load_trajectories, replay_extent
 
@@ -376,7 +389,17 @@ def replay_scenario(scene: str, seed: int = 0, duration_s: float = 40.0, max_age
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), _name_key(scene)]))
     cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
     span = min(max(x1 - x0, y1 - y0) * 0.8, 14.0)
-    ang = float(rng.uniform(-math.pi, math.pi))
+    near = (traj.times_s >= t0 - 1e-9) & (traj.times_s <= t0 + REPLAY_START_WINDOW_S)
+    early_xy = traj.xy[near]
+    best_gap, ang = -math.inf, 0.0
+    for _ in range(REPLAY_START_TRIES):
+        a = float(rng.uniform(-math.pi, math.pi))
+        sxy = (cx - 0.5 * span * math.cos(a), cy - 0.5 * span * math.sin(a))
+        gap = float(np.hypot(early_xy[:, 0] - sxy[0], early_xy[:, 1] - sxy[1]).min()) if early_xy.size else math.inf
+        if gap > best_gap:
+            best_gap, ang = gap, a
+        if gap >= REPLAY_START_CLEAR_M:
+            break
     sx, sy = cx - 0.5 * span * math.cos(ang), cy - 0.5 * span * math.sin(ang)
     gx, gy = cx + 0.5 * span * math.cos(ang), cy + 0.5 * span * math.sin(ang)
     pad = 4.0
@@ -471,7 +494,8 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
     Keys: ``name``, ``description``, ``start`` ([x, y, theta]), ``goal`` ([x, y]),
     ``time_limit_s``, ``walls`` (list of {a, b, z_min_m, z_max_m, label}), ``posts``
     (list of {centre, radius_m, z_min_m, z_max_m, label}), ``regions`` (list of
-    {kind, vertices}), ``default_ground``, ``agents`` (list of {start, waypoints,
+    {kind, vertices}), ``drops`` (holes and drops: list of {vertices, depth_m (> 0, or
+    .inf), label}), ``default_ground``, ``agents`` (list of {start, waypoints,
     desired_speed_mps, radius_m, reactive_to_robot, group, scripted, start_time_s,
     loop, bag}), ``replay`` ({scene, t0_s, offset_xy, rotation_rad, max_agents}),
     or ``base`` (a named scenario) with ``params`` for its builder.
@@ -483,7 +507,7 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
     booleans (``'false'`` in quotes is a string, refused), group ids integers, and a replay
     scene one that exists.
     """
-    top = {"name", "description", "start", "goal", "time_limit_s", "walls", "posts", "regions",
+    top = {"name", "description", "start", "goal", "time_limit_s", "walls", "posts", "regions", "drops",
            "default_ground", "agents", "replay", "base", "params", "camera_wrong_depth_prob"}
     m = _keys(data, top, source)
     if "base" in m:
@@ -521,6 +545,15 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
         if len(verts) < 3:
             raise ConfigError(f + ".vertices", r.get("vertices"), "a list of at least 3 [x, y] vertices")
         regions.append(Region(tuple(_xy(v, f"{f}.vertices[{j}]") for j, v in enumerate(verts)), str(r.get("kind"))))
+    drops = []
+    for i, d in enumerate(_list(m, "drops", source, "drops {vertices, depth_m, label}", MAX_SHAPES)):
+        f = f"{source}.drops[{i}]"
+        d = _keys(d, {"vertices", "depth_m", "label"}, f)
+        verts = _list(d, "vertices", f, "[x, y] vertices", MAX_POINTS_PER_SHAPE)
+        if len(verts) < 3:
+            raise ConfigError(f + ".vertices", d.get("vertices"), "a list of at least 3 [x, y] vertices")
+        drops.append(Drop(tuple(_xy(v, f"{f}.vertices[{j}]") for j, v in enumerate(verts)),
+                          _num(d, "depth_m", f, lo=1e-3, hi=math.inf), str(d.get("label", "hole"))))
     agents = []
     for i, a in enumerate(_list(m, "agents", source, "agents {start, waypoints, ...}", MAX_AGENTS)):
         f = f"{source}.agents[{i}]"
@@ -565,7 +598,8 @@ def scenario_from_mapping(data: Any, seed: int = 0, source: str = "scenario") ->
     th = _num({"theta": st[2]}, "theta", f"{source}.start", lo=-10.0, hi=10.0) if len(st) == 3 else 0.0
     if "goal" not in m:
         raise ConfigError(f"{source}.goal", None, "a goal [x, y] (required)")
-    world = World(tuple(walls), tuple(posts), tuple(regions), default_ground=str(m.get("default_ground", "floor")))
+    world = World(tuple(walls), tuple(posts), tuple(regions), default_ground=str(m.get("default_ground", "floor")),
+                  drops=tuple(drops))
     return Scenario(str(m.get("name", "custom")), str(m.get("description", "scenario from a file")), world,
                     tuple(agents), _pose(sx, sy, th), _xy(m["goal"], f"{source}.goal"),
                     _num(m, "time_limit_s", source, 60.0, 1.0, 3600.0), replay=replay,

@@ -408,3 +408,23 @@ def test_bench_lidar_reports_the_scan_it_timed():
     # timings are measured by `g2nav-safe bench`, not asserted here
     out = bench_lidar(runs=2)
     assert out["rays_3d"] == 20000 and out["rays_2d"] == 720 and out["points_3d"] > 1000
+
+
+# ---------------------------------------------------------------- open space: the frame is never empty
+
+
+def test_a_replayed_crowd_starts_with_ground_in_the_frame(replay_data):
+    """In open space the frame holds the ground; a replay's start is never inside a recorded person
+    (biwi_hotel seed 0 used to start 0.1 m from a standing person's centre, with an empty frame)."""
+    from g2nav_safe.config import StackSettings
+    from g2nav_safe.sim.runner import RunOptions, Simulation
+    from g2nav_safe.sim.scenarios import REPLAY_START_CLEAR_M, replay_scenario
+
+    for scene in sorted(replay_data):
+        for seed in (0, 1, 2, 4):
+            sim = Simulation(replay_scenario(scene, seed=seed), StackSettings(), RunOptions(seed=seed))
+            f = sim.lidar.scan(sim.scenario.world, sim.robot.pose, sim.shapes)
+            assert (f.hit == HIT_GROUND).sum() > 1000, (scene, seed)
+            if len(sim.shapes):
+                gap = np.hypot(*(sim.shapes.xy - sim.robot.pose.xy).T).min()
+                assert gap >= REPLAY_START_CLEAR_M - 0.3, (scene, seed, gap)

@@ -57,7 +57,7 @@ def test_driving_through_a_person_at_1mps_is_one_collision() -> None:
     log = make_log(xy, clearance_people_m=centre - 0.65, centre_dist_people_m=centre)
     assert np.count_nonzero(log.clearance_people_m < 0) > 1  # the overlap lasts several rows
     assert M.collisions(log) == 1
-    assert M.collisions_by_kind(log) == {"person": 1, "object": 0, "obstacle": 0}
+    assert M.collisions_by_kind(log) == {"person": 1, "object": 0, "obstacle": 0, "fell": 0}
 
 
 def test_overlap_for_ten_steps_counts_once() -> None:
@@ -112,8 +112,20 @@ def test_kinds_are_counted_separately_and_sum_up() -> None:
     walls[6:7] = -0.2   # same rows as the person contact: a second event
     walls[30:35] = -0.2
     log = make_log(k=k, clearance_people_m=people, clearance_objects_m=bags, clearance_static_m=walls)
-    assert M.collisions_by_kind(log) == {"person": 1, "object": 1, "obstacle": 2}
+    assert M.collisions_by_kind(log) == {"person": 1, "object": 1, "obstacle": 2, "fell": 0}
     assert M.collisions(log) == 4
+
+
+def test_a_fall_over_a_drop_is_a_contact_of_its_own_kind_but_not_a_clearance() -> None:
+    k = 30
+    drops = np.full(k, 1.0)
+    drops[10:15] = -0.2
+    log = make_log(k=k, clearance_drops_m=drops)
+    assert M.collisions_by_kind(log) == {"person": 0, "object": 0, "obstacle": 0, "fell": 1}
+    m = M.compute_metrics(log)
+    assert m["collisions"] == 1 and not m["success"] and m["min_clearance_m"] is None
+    with pytest.raises(InputError, match="clearance_drops_m"):
+        M.collisions(make_log(k=k, clearance_drops_m=np.full(k - 1, 1.0)))
 
 
 # ------------------------------------------------------------------------------------------- success
