@@ -36,12 +36,14 @@ from g2nav_safe.memory import MemoryView, ObstacleMemory
 from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.stack.follow import FollowResult, FollowStage
+from g2nav_safe.stack.input_gate import refusal, time_of
 from g2nav_safe.stack.planning import Plan, PlanningStage
 from g2nav_safe.stack.stamped import Latest, Stamped
 from g2nav_safe.types import ZERO_TWIST, CostmapGrid, Pose2D, Twist2D
 from guards.audit import AuditQueue, pipeline_record
 from guards.base import Action, Reason
 from guards.chain import ChainResult, GuardChain
+from guards.input_check import InputProblem
 from planners.base import Planner, PlanResult
 
 logger = logging.getLogger(__name__)
@@ -103,6 +105,8 @@ class CycleOutput:
     plan_age_s: float | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
     audit_error: str | None = None
+    #: the planning stage declared the goal unreachable (``reason`` says why; the robot comes to rest)
+    goal_unreachable: bool = False
 
 
 class ControlStack:
@@ -270,8 +274,16 @@ class ControlStack:
         """Run the planning stage on ``inp``; its plan reaches the follow stage ``latency_s`` later.
 
         Never raises: an exception inside becomes a plan-less result (the follow
-        stage then comes to rest) and a ``planner`` BRAKE record.
+        stage then comes to rest) and a ``planner`` BRAKE record; an input the gate
+        refuses (:func:`~g2nav_safe.stack.input_gate.refusal`) is a plan-less result that
+        is not offered to the follow stage, with an ``input`` STOP record.
         """
+        problem = refusal(inp, self.settings.input_check)
+        if problem is not None:
+            t = time_of(inp)
+            self._record(t, "input", Action.STOP, problem.reason.value, ZERO_TWIST, ZERO_TWIST, problem.evidence())
+            return Plan(t, Pose2D(math.nan, math.nan, math.nan), None, None, None, None, None, False,
+                        f"input refused: {problem.field}: {problem.detail}")
         try:
             plan = self.planning.plan(inp.time_s, inp.pose, inp.goal, inp.perception,
                                       self._obstacles(inp.perception, inp.pose))
@@ -290,7 +302,23 @@ class ControlStack:
         self.cycle += 1
         return self._follow(inp)
 
+    def _refused(self, inp: Any, problem: InputProblem) -> CycleOutput:
+        """The cycle's output for an input the gate refuses: a zero command and an ``input`` STOP record."""
+        self.following.hold()
+        self._record(time_of(inp), "input", Action.STOP, problem.reason.value, ZERO_TWIST, ZERO_TWIST,
+                     problem.evidence())
+        out = CycleOutput(self.cycle, ZERO_TWIST, ZERO_TWIST, ZERO_TWIST, None, None, None, None, False,
+                          f"input: {problem.reason.value} ({problem.field}: {problem.detail})")
+        err = self._flush_audit()
+        if err is not None:
+            out.reason = "audit log not writable"
+            out.audit_error = err
+        return out
+
     def _follow(self, inp: CycleInput) -> CycleOutput:
+        problem = refusal(inp, self.settings.input_check)
+        if problem is not None:
+            return self._refused(inp, problem)
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         newest = self.plans.newest(inp.time_s)
@@ -333,13 +361,19 @@ class ControlStack:
             self.cycle, res.command, res.target, res.candidate,
             plan.result if plan is not None else None, plan.planner if plan is not None else None,
             chain, plan.costmap if plan is not None else None, res.goal_reached, reason,
-            plan_age_s=(time_s - plan.stamp_s) if plan is not None else None)
+            plan_age_s=(time_s - plan.stamp_s) if plan is not None else None,
+            goal_unreachable=plan is not None and plan.goal_unreachable and not res.goal_reached)
 
     # -- both, synchronously -----------------------------------------------------------------------
     def step(self, inp: CycleInput) -> CycleOutput:
         """Plan and follow in one call (the synchronous mode); never raises."""
         t = time.perf_counter()
         self.cycle += 1  # one cycle: the plan's records and the follow step's share its number
+        problem = refusal(inp, self.settings.input_check)
+        if problem is not None:  # refused once, by the follow step (not by the planning stage too)
+            out = self._refused(inp, problem)
+            out.timings_s["total"] = time.perf_counter() - t
+            return out
         plan = self.plan(inp)
         out = self._follow(inp)
         out.timings_s.update(plan.timings_s)

@@ -127,6 +127,17 @@ def near_field_open_disc(x, y, outer_m, self_filter_radius_m, ops):
                     ops.branch(self_filter_radius_m > 0.0, lambda: d2 > self_filter_radius_m ** 2, lambda: True))
 
 
+def swept_without_end_disc(x, y, v, w, T, f, c, eps, sweep, ops):
+    """The swept footprint without the disc where the path ends: the footprint's front is lost."""
+    r = f + c
+    return ops.or_(x * x + y * y <= r * r, zone_contains(x, y, v, w, T, 2.0 * r, eps, sweep, ops))
+
+
+def swept_disc_only(x, y, v, w, T, f, c, eps, sweep, ops):
+    """Only the disc where the robot is: a straight drive would not see what it runs into."""
+    return x * x + y * y <= (f + c) * (f + c)
+
+
 def combine_without_lethal_max(goal, obs, obj, trav, reflex, lethal, settings, maximum=None):
     """The total with the negative social term kept on lethal cells (a leader cancels a wall)."""
     return settings.w_goal * goal + settings.w_obs * obs + settings.w_obj * obj + trav + reflex
@@ -158,6 +169,12 @@ BROKEN = {
     "zone with its inner bound always": (lambda: prove_zone_contains_path(zone_inner_bound_always), "arc["),
     "near field as an open disc": (lambda: prove_near_field_covers_footprint(near_field_open_disc), "covers"),
     "near field without its margin": (lambda: prove_near_field_covers_footprint(outer_of=lambda f, m: f), "covers"),
+    "swept footprint without its end disc": (
+        lambda: prove_near_field_covers_footprint(swept_of=swept_without_end_disc),
+        "straight_motion_keeps_uncounted_points_clear"),
+    "swept footprint as the disc alone": (
+        lambda: prove_near_field_covers_footprint(swept_of=swept_disc_only),
+        "straight_motion_keeps_uncounted_points_clear"),
     "combine without the lethal max": (lambda: prove_costmap_term_bounds(combine_fn=combine_without_lethal_max),
                                        "lethal_floor"),
     "obstacle cost growing with distance": (lambda: prove_costmap_term_bounds(obstacle_fn=obstacle_cost_growing),

@@ -475,3 +475,110 @@ class NavigationFunction:
         #: ``d_off`` [m] of the last :meth:`cost`: ``d_geo = C_goal * d_norm + d_off`` where ``C_goal < 1``
         self.last_offset_m = d_ref - shift
         return geodesic_cost(fine, shift, self.norm_m)  # inf -> GOAL_COST_MAX
+
+
+class GoalReachability:
+    """Whether the STATIC structure around the robot makes the goal unreachable (one costmap's verdict).
+
+    :meth:`verdict` looks at the lethal mask of the obstacle points that no tracked object
+    explains (people are not walls: a person standing on the goal or in a door is not
+    structure) and at the traversable mask. It answers only for a goal on the grid (the
+    costmap is local: of a goal beyond it nothing can be said), and then says why the goal
+    cannot be reached, in this order:
+
+    * the goal's cell is lethal (the goal lies in or next to an obstacle);
+    * the traversable mask marks the goal's cell as ground the robot may not use;
+    * the navigation function (:class:`NavigationFunction` on that lethal mask) reaches no
+      cell within the footprint of the robot: the robot is walled off from the goal (a
+      closed room, either side of its wall).
+
+    A single verdict is not a decision: the planning stage requires it to persist
+    (``planner.unreachable_after_s``).
+
+    Args:
+        shape, origin_xy, resolution_m, factor: the costmap's grid and the coarse factor.
+        footprint_radius_m: lethal radius around an obstacle point [m].
+    """
+
+    def __init__(self, shape: tuple[int, int], origin_xy: tuple[float, float], resolution_m: float,
+                 factor: int, footprint_radius_m: float, after_s: float = 2.0) -> None:
+        self.after_s = float(after_s)
+        self.reset()
+        self._nav = NavigationFunction(shape, origin_xy, resolution_m, factor)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.origin_xy = (float(origin_xy[0]), float(origin_xy[1]))
+        self.resolution_m = float(resolution_m)
+        self.footprint_radius_m = float(footprint_radius_m)
+        ny, nx = self.shape
+        xs = self.origin_xy[0] + (np.arange(nx) + 0.5) * self.resolution_m
+        ys = self.origin_xy[1] + (np.arange(ny) + 0.5) * self.resolution_m
+        # cells whose centre lies within the footprint of the robot (the grid centre)
+        self._robot_cells = (ys * ys)[:, None] + (xs * xs)[None, :] <= footprint_radius_m ** 2 + 1e-12
+
+    def reset(self) -> None:
+        """Forget the persistence (a new run, or a new goal)."""
+        self._since_s: float | None = None
+        self._goal_key: FloatArray | None = None
+        self.declared: str | None = None
+
+    def observe(self, time_s: float, goal_key: FloatArray, verdict: str | None) -> str | None:
+        """Persistence: the verdict once it has held for ``after_s`` without a break, else ``None``.
+
+        ``goal_key`` is the goal in a fixed frame (odom); a goal moved by more than 0.5 m
+        starts again. A ``None`` verdict (reachable, or not known) ends the run of verdicts and
+        withdraws a declaration. ``after_s = 0`` never declares.
+        """
+        key = np.asarray(goal_key, dtype=np.float64)
+        if self._goal_key is None or float(np.hypot(*(key - self._goal_key))) > 0.5:
+            self.reset()
+            self._goal_key = key.copy()
+        if verdict is None or self.after_s <= 0.0:
+            self._since_s = None
+            self.declared = None
+            return None
+        if self._since_s is None:
+            self._since_s = float(time_s)
+        if float(time_s) - self._since_s >= self.after_s - 1e-9:
+            self.declared = f"{verdict} for {float(time_s) - self._since_s:.1f} s"
+        return self.declared
+
+    def _cell(self, xy: FloatArray) -> tuple[int, int] | None:
+        j = math.floor((float(xy[0]) - self.origin_xy[0]) / self.resolution_m)
+        i = math.floor((float(xy[1]) - self.origin_xy[1]) / self.resolution_m)
+        return (i, j) if 0 <= i < self.shape[0] and 0 <= j < self.shape[1] else None
+
+    def verdict(self, static_lethal: NDArray[np.bool_], goal_xy: FloatArray,
+                traversable: Any = None) -> str | None:
+        """Why the goal is unreachable in this costmap, or ``None`` (reachable, or not known).
+
+        Args:
+            static_lethal: ``(ny, nx)`` lethal mask of the static structure (the grid's geometry).
+            goal_xy: ``(2,)`` finite goal [m], robot frame.
+            traversable: a :class:`~g2nav_safe.types.TraversableMask` (robot frame) or ``None``.
+        """
+        goal = np.asarray(goal_xy, dtype=np.float64)
+        cell = self._cell(goal)
+        if cell is None:
+            return None
+        if static_lethal[cell]:
+            return "the goal's cell is lethal (inside or next to an obstacle)"
+        if traversable is not None and not _traversable_at(traversable, goal):
+            return "the goal lies on ground the robot may not use (traversable mask)"
+        free = self._robot_cells & ~static_lethal
+        if not free.any():
+            return None  # structure inside the footprint: the guards' case, not a verdict on the goal
+        dist = self._nav.distance_m(static_lethal, goal)
+        if not np.isfinite(dist[free]).any():
+            return "no path: the static structure walls the robot off from the goal"
+        return None
+
+
+def _traversable_at(mask: Any, xy: FloatArray) -> bool:
+    """The mask's value at the cell holding ``xy``; True off the mask (unknown ground is not refused)."""
+    res = float(mask.resolution_m)
+    j = math.floor((float(xy[0]) - float(mask.origin_xy[0])) / res)
+    i = math.floor((float(xy[1]) - float(mask.origin_xy[1])) / res)
+    m = np.asarray(mask.mask)
+    if not (0 <= i < m.shape[0] and 0 <= j < m.shape[1]):
+        return True
+    return bool(m[i, j])

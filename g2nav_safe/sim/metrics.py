@@ -316,6 +316,8 @@ def _success(a: _Arrays) -> bool:
     g = _goal_index(a)
     if g is None or a.elapsed_s[g] > a.limit_s + _TIME_EPS_S:
         return False
+    if a.off_trav[g]:
+        return False  # a goal "reached" on ground the robot may not use is no success
     return not any(k <= g for rows in _events_by_kind(a).values() for k in rows)
 
 
@@ -410,7 +412,8 @@ def success(log: EpisodeLog) -> bool:
     True when the robot centre is within ``goal_tolerance_m`` of the goal at some
     row whose elapsed time ``t_s[k] - t_s[0] + dt_s`` is at most ``time_limit_s``,
     and no at-fault collision event (:func:`collisions_by_kind`) happened at or
-    before the first such row.
+    before the first such row, and the robot centre is on traversable ground at
+    that row (``off_traversable`` False there).
 
     Args:
         log: the episode.

@@ -385,15 +385,18 @@ class CycleStatus:
 
 def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_error: str | None,
                        end_xy: np.ndarray, goal_xy: np.ndarray, elapsed_s: float, limit_s: float,
-                       stopped_early: bool, window_s: float = END_WINDOW_S) -> tuple[str, str]:
+                       stopped_early: bool, window_s: float = END_WINDOW_S,
+                       unreachable: str | None = None) -> tuple[str, str]:
     """How an episode ended: ``(reason, detail)``; the first that holds, in this order:
 
     - ``goal_reached``: the robot got within the goal tolerance (the loop stopped there);
     - ``error``: the simulator raised (``sim_error``), or the control stack was failing
       (fail-closed stop, or an unwritable audit log) in the last cycle;
-    - ``goal_unreachable``: no planner found a path (or no costmap could be built) in any
-      cycle of the last ``window_s`` seconds, e.g. the goal is walled off or inside an
-      obstacle (the simulator does not judge reachability itself: it is the planners' verdict);
+    - ``goal_unreachable``: the control stack declared the goal unreachable (``unreachable``,
+      its reason: the static structure made it so for ``planner.unreachable_after_s``; the
+      loop stopped there), or no planner found a path (or no costmap could be built) in any
+      cycle of the last ``window_s`` seconds (the simulator does not judge reachability
+      itself: it is the stack's verdict);
     - ``blocked_by_guard``: in the last ``window_s`` seconds the guard chain did not PASS in
       at least :data:`BLOCKED_SHARE` of the cycles and the robot moved less than
       :data:`BLOCKED_MOVE_M`; the detail names the guard and reason that held it most;
@@ -408,6 +411,8 @@ def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_e
         failing = sum(1 for st in statuses if st.stack_error is not None)
         return "error", (f"the control stack was failing at the end (fail-closed stop; {failing} failed cycles): "
                          f"{statuses[-1].stack_error}")
+    if unreachable is not None:
+        return "goal_unreachable", f"the stack declared the goal unreachable after {elapsed_s:.1f} s: {unreachable}"
     t_end = statuses[-1].time_s if statuses else 0.0
     window = [st for st in statuses if st.time_s > t_end - window_s + 1e-9]
     span = f"the last {min(window_s, elapsed_s):.1f} s"
@@ -501,6 +506,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     snap_t = options.snapshot_time_s
     statuses: list[CycleStatus] = []
     reached = False
+    unreachable: str | None = None
     sim_error: str | None = None
 
     def record(k: int) -> None:
@@ -578,6 +584,9 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             if float(np.hypot(*(sim.robot.pose.xy - goal_xy))) <= 0.5 or out.goal_reached:
                 reached = True
                 break
+            if out.goal_unreachable:
+                unreachable = out.reason
+                break
     except Exception as exc:  # the simulator failed: end the episode here, with the reason
         log.exception("episode %s: the simulator failed", scenario.name)
         sim_error = f"{type(exc).__name__}: {exc}"
@@ -599,7 +608,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         termination=decide_termination(
             statuses, goal_reached=reached, sim_error=sim_error, end_xy=np.asarray(rows["xy"][-1]),
             goal_xy=goal_xy, elapsed_s=len(rows["t"]) * dt, limit_s=scenario.time_limit_s,
-            stopped_early=limit < scenario.time_limit_s - 1e-9))
+            stopped_early=limit < scenario.time_limit_s - 1e-9, unreachable=unreachable))
     metrics = compute_metrics(ep)
     timings["metrics"] = time.perf_counter() - t3
     n = len(rows["t"])

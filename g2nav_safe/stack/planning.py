@@ -34,11 +34,15 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.costmap import CostmapBuilder
+from g2nav_safe.costmap.goal import GoalReachability, auto_coarse_factor
+from g2nav_safe.costmap.obstacles import obstacle_layer
 from g2nav_safe.errors import G2NavError
 from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.obstacle_points import ObstaclePoints
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.types import (
     ZERO_TWIST,
@@ -74,6 +78,8 @@ class Plan:
         planner: name of the backend that produced it.
         costmap: the costmap it was planned on (``None`` if it could not be built).
         goal_reached: the goal was within tolerance: nothing to plan.
+        goal_unreachable: the static structure has made the goal unreachable for
+            ``planner.unreachable_after_s`` (no plan; ``reason`` says why).
         reason: ``"ok"``, ``"goal reached"`` or why there is no plan.
         timings_s: wall time of ``costmap`` and ``plan`` [s].
     """
@@ -88,6 +94,7 @@ class Plan:
     goal_reached: bool
     reason: str
     timings_s: dict[str, float] = field(default_factory=dict)
+    goal_unreachable: bool = False
 
 
 class GoalView(NamedTuple):
@@ -142,6 +149,11 @@ class PlanningStage:
         pl = s.planner
         self._ratchet = ProgressRatchet(pl.max_regress_m, unicycle=s.robot.model != "holonomic") \
             if pl.limit_regress else None
+        b = self.costmap_builder
+        self._reach = GoalReachability(
+            b.shape, b.origin_xy, b.resolution_m,
+            s.costmap.goal_coarse_factor or auto_coarse_factor(b.resolution_m, s.robot.footprint_radius_m),
+            s.robot.footprint_radius_m, pl.unreachable_after_s)
         self.reset()
 
     def reset(self) -> None:
@@ -155,6 +167,7 @@ class PlanningStage:
         if self._ratchet is not None:
             self._ratchet.reset()
         self._ratchet_goal: FloatArray | None = None
+        self._reach.reset()
         self._regress_cut = False
 
     def note_injection(self, injection_odom: CostInjection | None) -> None:
@@ -243,6 +256,63 @@ class PlanningStage:
             hazard = hazard - self.settings.costmap.w_goal * costmap.layer("goal").value(traj.xy)
         return hazard
 
+    def _static_lethal(self, costmap: CostmapGrid, perception: PerceptionResult | None,
+                       obstacles: Any) -> NDArray[np.bool_]:
+        """The lethal mask of the obstacle points no tracked object explains (people are not walls).
+
+        Without tracked objects it is the costmap's own lethal mask.
+        """
+        objects = perception.objects if perception is not None else ()
+        lethal = costmap.lethal if costmap.lethal is not None else np.zeros(costmap.cost.shape, dtype=bool)
+        if not objects:
+            return lethal
+        b, cm = self.costmap_builder, self.settings.costmap
+        if not isinstance(obstacles, ObstaclePoints):
+            cloud = perception.cloud if perception is not None else None
+            if cloud is None:
+                return lethal
+            obstacles = ObstaclePoints.build(cloud.points_xyz, min_height_m=cm.min_height_m,
+                                             max_height_m=cm.max_height_m)
+        xy = obstacles.xy
+        margin = self.settings.reflex_zone.known_object_margin_m
+        keep = np.ones(xy.shape[0], dtype=bool)
+        for o in objects:
+            d2 = (xy[:, 0] - o.position[0]) ** 2 + (xy[:, 1] - o.position[1]) ** 2
+            keep &= d2 > (o.radius_m + margin) ** 2
+        occ = np.zeros(b.shape, dtype=bool)
+        col = np.floor((xy[keep, 0] - b.origin_xy[0]) / b.resolution_m).astype(np.int64)
+        row = np.floor((xy[keep, 1] - b.origin_xy[1]) / b.resolution_m).astype(np.int64)
+        on = (col >= 0) & (col < b.shape[1]) & (row >= 0) & (row < b.shape[0])
+        occ[row[on], col[on]] = True
+        return obstacle_layer(occ, b.footprint_cells, b.footprint_cells, b.resolution_m, cm.cost_scaling_per_m)[1]
+
+    def _check_reachable(self, time_s: float, goal: Pose2D, goal_xy: FloatArray, costmap: CostmapGrid,
+                         perception: PerceptionResult | None, obstacles: Any) -> str | None:
+        """Why the goal is unreachable once that has persisted (``planner.unreachable_after_s``), else ``None``.
+
+        The verdict of :class:`~g2nav_safe.costmap.goal.GoalReachability` on the static structure
+        and the traversable mask; audited when the goal is declared unreachable and when a
+        declaration is withdrawn.
+        """
+        if self.settings.planner.unreachable_after_s <= 0.0:
+            return None
+        was = self._reach.declared
+        verdict = self._reach.verdict(self._static_lethal(costmap, perception, obstacles), goal_xy,
+                                      perception.traversable if perception is not None else None)
+        declared = self._reach.observe(time_s, goal.xy, verdict)
+        if (declared is None) != (was is None):
+            if declared is not None:
+                logger.warning("goal unreachable: %s", declared)
+                self._record(time_s, "planner", Action.BRAKE, Reason.GOAL_UNREACHABLE.value, ZERO_TWIST,
+                             ZERO_TWIST, {"why": declared, "goal_x": round(float(goal_xy[0]), 3),
+                                          "goal_y": round(float(goal_xy[1]), 3)})
+            else:
+                logger.info("goal reachable again")
+                self._record(time_s, "planner", Action.PASS, Reason.CLEAR.value, ZERO_TWIST, ZERO_TWIST,
+                             {"why": "the goal is no longer found unreachable"})
+            self._last_planner = "<start>"  # the backend record is written again when planning resumes
+        return declared
+
     # -- the stage ---------------------------------------------------------------------------------
     def plan(self, time_s: float, pose: Pose2D, goal: Pose2D, perception: PerceptionResult | None,
              obstacles: Any = None) -> Plan:
@@ -271,6 +341,11 @@ class PlanningStage:
                 cm_error = str(exc)
         robot_m = self._observe_progress(pose, goal, costmap) if costmap is not None else None
         timings["costmap"] = time.perf_counter() - t
+        if costmap is not None:
+            unreachable = self._check_reachable(time_s, goal, goal_xy, costmap, perception, obstacles)
+            if unreachable is not None:
+                return Plan(time_s, pose, None, None, None, None, costmap, False,
+                            f"goal unreachable: {unreachable}", timings, goal_unreachable=True)
 
         t = time.perf_counter()
         result: PlanResult | None = None
