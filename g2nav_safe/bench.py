@@ -139,20 +139,58 @@ def stack_cases(points_xyz: np.ndarray, objects: tuple[TrackedObject, ...], runs
 
     out: list[tuple[str, Callable[[], Any], float | None, float | None, int]] = []
     for stages, target in ((("input", "reflex"), 0.5e-3), (("input", "reflex", "cbf"), 1e-3)):
+        # the obstacle memory's update has its own figure (memory_case); here the follow stage alone
         s = from_mapping(StackSettings, {"guards": {"stages": list(stages)},
-                                         "planner": {"max_plan_age_s": 10.0}})
+                                         "planner": {"max_plan_age_s": 10.0}, "memory": {"enabled": False}})
         follower = ControlStack(s)
         follower.plan(cycle_input())  # one plan, then follow it frame after frame
-        out.append((f"follow stage (pursuit + guards {', '.join(stages)}), 20k pts, 30 objects",
+        out.append((f"follow stage (pursuit + guards {', '.join(stages)}), 20k pts, 30 objects, memory off",
                     lambda f=follower: f.follow(cycle_input()), target, None, runs))
     big = from_mapping(StackSettings, {"costmap": {"size_m": 20.0, "resolution_m": 0.1}})
     planning = ControlStack(big)
     out.append(("planning stage (costmap 200x200 + casadi warm), 20k pts, 30 agents",
                 lambda: planning.plan(cycle_input()), 5e-3, None, max(10, runs // 4)))
     sync = ControlStack(StackSettings())
-    out.append(("full synchronous cycle (plan + follow), 20k pts, 30 agents",
+    out.append(("full synchronous cycle (plan + follow + memory update), 20k pts, 30 agents",
                 lambda: sync.step(cycle_input()), 5e-3, None, max(10, runs // 4)))
     return out
+
+
+def memory_case(runs: int) -> tuple[str, Callable[[], Any], float | None, float | None, int]:
+    """The obstacle memory's update (:meth:`~g2nav_safe.memory.ObstacleMemory.update`) per Mid-360 frame.
+
+    The simulator's LiDAR (20k rays) in the ``corridor`` scenario with its 50 people, the robot
+    driving 0.1 m per frame along it (30 frames, then the drive starts again from a reset
+    memory). No point is registered, so the people are remembered too and their trails are
+    cleared by rays: more work than on the robot, where the tracker registers them.
+    """
+    from g2nav_safe.memory import ObstacleMemory
+    from g2nav_safe.sim.crowd import Crowd
+    from g2nav_safe.sim.lidar import Lidar, LidarSpec
+    from g2nav_safe.sim.scenarios import build_scenario
+    from g2nav_safe.types import Frame
+
+    corridor = build_scenario("corridor", 0)
+    people = Crowd(corridor.agents, corridor.world, rng=np.random.default_rng(0))
+    lidar = Lidar(LidarSpec(), np.random.default_rng(1))
+    frames = []
+    for i in range(30):
+        pose = Pose2D(2.0 + 0.1 * i, 0.0, 0.0, Frame.ODOM)
+        frames.append((pose, lidar.scan(corridor.world, pose, people.shapes(0.1 * i)).points_xyz))
+        people.step(0.1, 0.1 * i, pose.xy, np.array([1.0, 0.0]), 0.35)
+    memory = ObstacleMemory.from_settings(StackSettings())
+    state = {"k": 0}
+
+    def update() -> Any:
+        k = state["k"]
+        state["k"] += 1
+        if k % len(frames) == 0:
+            memory.reset()
+        pose, pts = frames[k % len(frames)]
+        return memory.update(0.1 * (k % len(frames)), pose, pts)
+    n = round(float(np.mean([len(p) for _, p in frames])) / 1000.0)
+    return (f"obstacle memory update, Mid-360 frame ({n}k returns of 20k rays), corridor",
+            update, 3e-3, None, runs)
 
 
 def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
@@ -216,6 +254,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
                       max(10, runs // 4)))
 
     cases += stack_cases(pts3, objects, runs)
+    cases.append(memory_case(runs))
 
     # simulator parts, on the corridor the episode figure uses
     from g2nav_safe.sim.crowd import Crowd

@@ -78,6 +78,13 @@ _Z_BITS = 8
 _Z_MAX = (1 << _Z_BITS) - 1
 #: height of the bottom of band 0 [m] (drops down to this depth have their own band)
 _Z_FLOOR_M = -2.0
+# a frame's voxels within the window and its point indices, packed in one int64 to sort once
+_WIN_BITS = 11
+_WIN_MASK = (1 << _WIN_BITS) - 1
+_IDX_BITS = 64 - 1 - 2 * _WIN_BITS - _Z_BITS  # 33: up to 8.6e9 points
+_IDX_MASK = (1 << _IDX_BITS) - 1
+#: samples per ground ray of its part below the band's bottom (seen free)
+_FREE_SAMPLES = 6
 
 
 @dataclass(frozen=True)
@@ -327,7 +334,8 @@ class ObstacleMemory:
         take = band | drop
         if self.self_filter_radius_m > 0.0:
             take &= pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1] > self.self_filter_radius_m ** 2
-        fkeys, fxyz, fdrop = self._frame_voxels(pose, pts[take], drop[take])
+        sel = np.flatnonzero(take)
+        fkeys, fxyz, fdrop = self._frame_voxels(pose, pts.take(sel, axis=0), drop[sel])
 
         # 1. the rolling window and the age limit
         k = len(self)
@@ -368,8 +376,8 @@ class ObstacleMemory:
             self._insert(fkeys[new], fxyz[new], fdrop[new], t)
 
         # 4. seen-free ground
-        ground = np.abs(z) <= float(s.ground_tolerance_m)
-        n_free = self._mark_ground(pose, pts[ground], t)
+        ground = np.flatnonzero(np.abs(z) <= float(s.ground_tolerance_m))
+        n_free = self._mark_ground(pose, pts.take(ground, axis=0), t)
 
         self.time_s, self.pose = t, pose
         self.last_update = MemoryUpdate(len(self), n_added, int(fkeys.size), n_ray, n_age, n_win, n_free)
@@ -464,9 +472,20 @@ class ObstacleMemory:
         inside = (np.abs(ix - rx[0]) <= self._half) & (np.abs(iy - ry[0]) <= self._half)  # the rolling window
         if not inside.all():
             xyz, drop, ix, iy = xyz[inside], drop[inside], ix[inside], iy[inside]
+            if not ix.size:
+                return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)
         iz = np.clip(np.floor((xyz[:, 2] - _Z_FLOOR_M) / self.height_step_m), 0, _Z_MAX).astype(np.int64)
-        keys = (_column_key(ix, iy) << _Z_BITS) | iz
-        ukeys, first = np.unique(keys, return_index=True)
+        # one sort of (voxel within the window, point index) in one int64: voxels in order, and the
+        # first point of each (the window is at most 2001 cells a side: 11 bits each, 8 for the height)
+        ox, oy = rx[0] - self._half, ry[0] - self._half
+        local = ((((ix - ox) << _WIN_BITS) | (iy - oy)) << _Z_BITS) | iz
+        packed = np.sort((local << _IDX_BITS) | np.arange(local.size, dtype=np.int64))
+        lkeys = packed >> _IDX_BITS
+        head = np.concatenate(([True], lkeys[1:] != lkeys[:-1]))
+        first = packed[head] & _IDX_MASK
+        lk = lkeys[head]
+        col = lk >> _Z_BITS
+        ukeys = (_column_key((col >> _WIN_BITS) + ox, (col & _WIN_MASK) + oy) << _Z_BITS) | (lk & _Z_MAX)
         return ukeys, xyz[first], drop[first]
 
     def _insert(self, keys: NDArray[np.int64], xyz: NDArray[np.float64], drop: NDArray[np.bool_], t: float) -> None:
@@ -488,40 +507,31 @@ class ObstacleMemory:
         self._columns = None
 
     def _mark_ground(self, pose: Pose2D, ground: NDArray[np.float64], t: float) -> int:
-        """Seen free: the ground returns' cells, and the cells their rays crossed below the band's bottom."""
+        """Seen free: the cells of the ground returns within ``free_range_m``, and cells their rays crossed
+        below the band's bottom, at ``k + 1`` evenly spaced points of each ray's low part (``k`` at most
+        ``_FREE_SAMPLES``, fewer when a cell apart covers it): a cell between two samples may stay
+        unknown, but no cell is marked that a ray did not cross low."""
         if not ground.shape[0]:
             return 0
         res = self.resolution_m
-        reach = self._half * res
+        reach = min(float(self.settings.free_range_m), self._half * res)
         sx, h = float(self.sensor.mount_x_m), float(self.sensor.mount_height_m)
-        gx, gy = ground[:, 0], ground[:, 1]
-        near = (np.abs(gx) <= reach) & (np.abs(gy) <= reach)
-        gx, gy, gz = gx[near], gy[near], ground[near, 2]
-        if not gx.size:
+        dx, gy, gz = ground[:, 0] - sx, ground[:, 1], ground[:, 2]
+        horiz2 = dx * dx + gy * gy
+        near = np.flatnonzero(horiz2 <= reach * reach)
+        if not near.size:
             return 0
+        dx, gy, gz, horiz = dx[near], gy[near], gz[near], np.sqrt(horiz2[near])
         # along the ray from the sensor (sx, 0, h) to the return, the part below min_height_m:
         # fractions f in [f0, 1] of the way, f0 = (h - zlow) / (h - z)
-        zlow = self.min_height_m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f0 = np.where(h - gz > 0.0, (h - zlow) / (h - gz), 1.0)
-        f0 = np.clip(f0, 0.0, 1.0)
-        length = (1.0 - f0) * np.hypot(gx - sx, gy)
-        steps = np.minimum(np.ceil(length / res).astype(np.int64), 64)
-        total = int(steps.sum())
-        xs, ys = [gx], [gy]
-        if total:
-            rep = np.repeat(np.arange(gx.size), steps)
-            start = np.cumsum(steps) - steps
-            k = np.arange(total) - np.repeat(start, steps)        # 0 .. steps-1 for each ray
-            f = 1.0 - (1.0 - f0[rep]) * (k + 1) / steps[rep]       # from the return back to f0
-            xs.append(sx + f * (gx[rep] - sx))
-            ys.append(f * gy[rep])
-        x = np.concatenate(xs)
-        y = np.concatenate(ys)
+        f0 = np.clip((h - self.min_height_m) / np.maximum(h - gz, 1e-9), 0.0, 1.0)
+        span = 1.0 - f0
+        k = min(_FREE_SAMPLES, max(1, math.ceil(float((span * horiz).max()) / res)))
+        f = 1.0 - span[:, None] * (np.arange(k + 1) / k)[None, :]  # from the return (f = 1) back to f0
+        x = (sx + f * dx[:, None]).ravel()
+        y = (f * gy[:, None]).ravel()
         c, s = math.cos(pose.theta), math.sin(pose.theta)
-        ox = pose.x + c * x - s * y
-        oy = pose.y + s * x + c * y
-        ix, iy = self._cell(ox, oy)
+        ix, iy = self._cell(pose.x + c * x - s * y, pose.y + s * x + c * y)
         self._mark_free(ix, iy, t)
         return int(ix.size)
 
