@@ -303,8 +303,13 @@ class ObstaclePoints:
         return self._registered
 
     def registered_at(self, sel: NDArray[np.intp], objects: NDArray[np.float64], margin_m: float,
-                      xy: NDArray[np.float64] | None = None) -> NDArray[np.bool_]:
-        """Which of the points ``xy[sel]`` perception explains: flagged in the mask, or inside an object's reach.
+                      xy: NDArray[np.float64] | None = None, mask_margin_m: float = 0.5) -> NDArray[np.bool_]:
+        """Which of the points ``xy[sel]`` perception explains: inside an object's reach, or flagged in
+        the mask and near a tracked object.
+
+        The mask is trusted only near what it claims to explain: a flagged point farther than
+        ``mask_margin_m`` from every tracked object's disc is not explained (a mask that flags a
+        wall no object accounts for must not hide the wall). Without tracked objects no flag counts.
 
         Args:
             sel: indices into :attr:`xy`.
@@ -312,24 +317,33 @@ class ObstaclePoints:
                 (:func:`guards.input_check.objects_table`).
             margin_m: added to each object's radius (``reflex_zone.known_object_margin_m``).
             xy: ``self.xy[sel]`` when the caller already has it.
+            mask_margin_m: how far beyond an object's disc a flagged point is still explained
+                (``reflex_zone.mask_trust_margin_m``).
 
         Returns:
             ``(len(sel),)`` bool, a new array.
         """
-        reg = self._mask_at(self.rows[sel])
+        flagged = self._mask_at(self.rows[sel])
+        reg = np.zeros(flagged.shape, dtype=bool)
         if objects.shape[0] and sel.size:
             pts = self.xy[sel] if xy is None else xy
-            reach = objects[:, 4] + margin_m
+            trust = objects[:, 4] + max(float(mask_margin_m), float(margin_m))
+            reach = trust if flagged.any() else objects[:, 4] + margin_m
             # only objects whose reach (padded for rounding) meets the points' bounding box can hold one
             pad = reach * (1.0 + 1e-9) + 1e-9
             lo, hi = pts.min(axis=0), pts.max(axis=0)
             meets = ((objects[:, 0] + pad >= lo[0]) & (objects[:, 0] - pad <= hi[0])
                      & (objects[:, 1] + pad >= lo[1]) & (objects[:, 1] - pad <= hi[1]))
             if meets.any():
-                obj, reach = objects[meets], reach[meets]
+                obj = objects[meets]
                 dx = pts[:, 0:1] - obj[:, 0]
                 dy = pts[:, 1:2] - obj[:, 1]
-                reg |= ((dx * dx + dy * dy) <= reach * reach).any(axis=1)
+                d2 = dx * dx + dy * dy
+                near = obj[:, 4] + margin_m
+                reg |= (d2 <= near * near).any(axis=1)
+                if flagged.any():
+                    far = trust[meets]
+                    reg |= flagged & (d2 <= far * far).any(axis=1)
         return reg
 
     # -- grid cells ----------------------------------------------------------------------------------

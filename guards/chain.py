@@ -187,8 +187,10 @@ class GuardChain:
             return ChainResult(Action.STOP, "chain", Reason.GUARD_ERROR, 0.0, ZERO_TWIST, None, (), (),
                                (rec,))
         limit = inp.speed_limit_mps
-        if not isinstance(limit, (int, float)) or math.isnan(limit) or limit < 0.0:
-            limit = 0.0  # a broken limit from upstream fails closed; the input stage reports it
+        bad_limit = (isinstance(limit, bool) or not isinstance(limit, (int, float)) or math.isnan(limit)
+                     or limit < 0.0)
+        if bad_limit:
+            limit = 0.0  # a broken limit from upstream fails closed, as a STOP of the chain's own (audited)
         command = inp.command
         if isinstance(command, Twist2D) and command.is_finite():
             command = limit_command(command, limit)
@@ -196,6 +198,15 @@ class GuardChain:
         results: list[GuardResult] = []
         records: list[dict[str, Any]] = []
         stopped = False
+        if bad_limit:
+            evidence = {"field": "speed_limit_mps", "detail": "not a number >= 0",
+                        "value": repr(inp.speed_limit_mps)[:80]}
+            results.append(GuardResult("chain", Action.STOP, Reason.MALFORMED_INPUT, 0.0, ZERO_TWIST,
+                                       trajectory if isinstance(trajectory, Trajectory) else None, evidence))
+            records.append(make_record(inp.time_s, inp.cycle, "chain", Action.STOP, Reason.MALFORMED_INPUT,
+                                       ZERO_TWIST, ZERO_TWIST, evidence, True))
+            stopped = True
+            command = ZERO_TWIST
         for i, stage in enumerate(self.stages):
             stage_inp = dataclasses.replace(inp, speed_limit_mps=limit, command=command,
                                             trajectory=trajectory)

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from g2nav_safe.config import InputCheckSettings
-from g2nav_safe.types import ZERO_TWIST, Frame, TrackedObject, Trajectory, Twist2D
+from g2nav_safe.types import ZERO_TWIST, Frame, Pose2D, TrackedObject, Trajectory, Twist2D
 from guards.base import Action, GuardInput, GuardResult, Reason
 
 logger = logging.getLogger(__name__)
@@ -37,9 +37,11 @@ __all__ = [
     "InputProblem",
     "PointsCheck",
     "check_cycle",
+    "check_object_count",
     "check_objects",
     "check_perception",
     "check_points",
+    "check_pose",
     "check_registered_mask",
     "check_speed_limit",
     "check_stamp",
@@ -69,6 +71,10 @@ class InputProblem(NamedTuple):
 
     def evidence(self) -> dict[str, float | int | str]:
         return {"field": self.field, "detail": self.detail, **(self.values or {})}
+
+
+#: the most columns a LiDAR cloud may have (x, y, z, intensity); more means a transposed ``(3, N)`` array
+MAX_POINT_COLUMNS = 4
 
 
 class PointsCheck(NamedTuple):
@@ -156,8 +162,15 @@ def check_perception(time_s: float, stamp_s: Any, max_age_s: float) -> InputProb
 
 
 def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
-                 drop_nonfinite: bool, min_points: int = 0) -> PointsCheck:
-    """The cloud exists, is an ``(N, >=2)`` real array, is fresh, and is finite.
+                 drop_nonfinite: bool, min_points: int = 0, max_points: int | None = None) -> PointsCheck:
+    """The cloud exists, is an ``(N, 3)`` real array (x, y, z rows; ``(N, k)`` with ``2 <= k <=``
+    :data:`MAX_POINT_COLUMNS` is accepted too: x, y first, e.g. a planar scan or an intensity
+    column), is fresh, and is finite.
+
+    A transposed cloud (``(3, N)`` for ``N >`` :data:`MAX_POINT_COLUMNS`) is refused as
+    MALFORMED_INPUT naming the shape (it used to pass as 3 points; a ``(3, k)`` array with
+    ``k <= 4`` cannot be told from 3 points). More than ``max_points`` rows STOP with
+    INPUT_TOO_LARGE before anything is computed on them.
 
     A point (row) is non-finite if any of its coordinates is. With
     ``drop_nonfinite`` such rows are dropped and counted; otherwise they STOP.
@@ -168,6 +181,10 @@ def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
     """
     if points is None:
         return PointsCheck(InputProblem(Reason.NO_POINTS, "points_xyz", "no point cloud"))
+    rows = np.shape(points)[0] if isinstance(points, np.ndarray) and points.ndim else None
+    if max_points is not None and rows is not None and rows > max_points:
+        return PointsCheck(InputProblem(Reason.INPUT_TOO_LARGE, "points_xyz", f"more than {max_points} points "
+                                        "(input_check.max_frame_points)", {"n_points": int(rows)}))
     if isinstance(points, np.ndarray) and points.dtype.kind not in "fiu":
         return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not a real-valued array",
                                         {"dtype": str(points.dtype)}))
@@ -176,9 +193,14 @@ def check_points(points: Any, stamp_s: Any, time_s: float, max_age_s: float,
     except (TypeError, ValueError) as exc:
         return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not a numeric array",
                                         {"error": type(exc).__name__}))
-    if arr.ndim != 2 or arr.shape[1] < 2:
-        return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", "not an (N, >=2) array",
-                                        {"shape": str(arr.shape)}))
+    if arr.ndim != 2 or not 2 <= arr.shape[1] <= MAX_POINT_COLUMNS:
+        detail = f"not an (N, 3) array of x, y, z rows (or (N, 2..{MAX_POINT_COLUMNS}): x, y first)"
+        if arr.ndim == 2 and arr.shape[0] in (2, 3):
+            detail += f" ({arr.shape[0]} rows of {arr.shape[1]}: transposed?)"
+        return PointsCheck(InputProblem(Reason.MALFORMED_INPUT, "points_xyz", detail, {"shape": str(arr.shape)}))
+    if max_points is not None and arr.shape[0] > max_points:
+        return PointsCheck(InputProblem(Reason.INPUT_TOO_LARGE, "points_xyz", f"more than {max_points} points "
+                                        "(input_check.max_frame_points)", {"n_points": int(arr.shape[0])}))
     stale = check_stamp(time_s, stamp_s, max_age_s, "points_stamp_s", Reason.STALE_POINTS,
                         Reason.MALFORMED_INPUT)
     if stale is not None:
@@ -304,10 +326,11 @@ class CloudCheck(NamedTuple):
 def check_cloud(inp: GuardInput, time_s: float, settings: InputCheckSettings) -> CloudCheck:
     """The cloud (:func:`check_points`), the registered mask against it, and the objects table."""
     pc = check_points(inp.points_xyz, inp.points_stamp_s, time_s, settings.max_points_age_s,
-                      settings.drop_nonfinite_points, settings.min_frame_points)
+                      settings.drop_nonfinite_points, settings.min_frame_points, settings.max_frame_points)
     if pc.problem is not None or pc.points is None:
         return CloudCheck(pc.problem or InputProblem(Reason.NO_POINTS, "points_xyz", "no points"))
-    problem = check_registered_mask(inp.registered_mask, int(pc.points.shape[0]) + pc.n_dropped)
+    problem = (check_registered_mask(inp.registered_mask, int(pc.points.shape[0]) + pc.n_dropped)
+               or check_object_count(inp.objects, settings.max_objects))
     table: NDArray[np.float64] | None = None
     if problem is None:
         problem, table = objects_table(inp.objects)
@@ -317,6 +340,29 @@ def check_cloud(inp: GuardInput, time_s: float, settings: InputCheckSettings) ->
     if reg is not None and pc.keep is not None:
         reg = reg[pc.keep]
     return CloudCheck(None, pc.points, reg, table, pc.n_dropped)
+
+
+def check_object_count(objects: Any, max_objects: int) -> InputProblem | None:
+    """At most ``max_objects`` tracked objects (INPUT_TOO_LARGE otherwise; checked before they are tabled)."""
+    n = len(objects) if isinstance(objects, (tuple, list)) else 0
+    if n > max_objects:
+        return InputProblem(Reason.INPUT_TOO_LARGE, "objects", f"more than {max_objects} tracked objects "
+                            "(input_check.max_objects)", {"n_objects": n})
+    return None
+
+
+def check_pose(pose: Any, field: str, nonfinite: Reason) -> InputProblem | None:
+    """A :class:`Pose2D` with real, finite ``x``, ``y``, ``theta`` (``nonfinite`` for NaN or inf)."""
+    if not isinstance(pose, Pose2D):
+        return InputProblem(Reason.MALFORMED_INPUT, field, "not a Pose2D", {"type": type(pose).__name__})
+    for name in ("x", "y", "theta"):
+        value = getattr(pose, name)
+        if not is_real(value):
+            return InputProblem(Reason.MALFORMED_INPUT, f"{field}.{name}", "not a number",
+                                {"type": type(value).__name__})
+        if not math.isfinite(float(value)):
+            return InputProblem(nonfinite, f"{field}.{name}", "not finite", {"value": float(value)})
+    return None
 
 
 def check_objects(objects: Any) -> InputProblem | None:
@@ -363,17 +409,20 @@ class InputCheckGuard:
     ========================  =============================================
     field                     reason
     ========================  =============================================
-    time_s, cycle             MALFORMED_INPUT
+    time_s, cycle             MALFORMED_INPUT; TIME_WENT_BACKWARDS when
+                              ``time_s`` is earlier than the last cycle's
     speed_limit_mps           MALFORMED_INPUT (NaN or negative)
     command                   NONFINITE_COMMAND / MALFORMED_INPUT
     measured                  NONFINITE_ODOMETRY / MALFORMED_INPUT
     odom_stamp_s              STALE_ODOMETRY (missing, too old or future)
     perception_stamp_s        STALE_PERCEPTION (too old or future; None is
                               not checked) / MALFORMED_INPUT (not finite)
-    points_xyz                NO_POINTS / MALFORMED_INPUT / STALE_POINTS /
+    points_xyz                NO_POINTS / MALFORMED_INPUT (not (N, 3)) /
+                              INPUT_TOO_LARGE / STALE_POINTS /
                               NONFINITE_POINTS
     registered_mask           MALFORMED_INPUT
-    objects                   NONFINITE_OBJECTS / MALFORMED_INPUT
+    objects                   INPUT_TOO_LARGE / NONFINITE_OBJECTS /
+                              MALFORMED_INPUT
     trajectory                NONFINITE_TRAJECTORY / MALFORMED_INPUT;
                               NO_PLAN when there is no plan but the command
                               is faster than the last sent one
@@ -382,16 +431,19 @@ class InputCheckGuard:
     The limits are ``settings`` (:class:`~g2nav_safe.config.InputCheckSettings`).
     With ``settings.drop_nonfinite_points`` non-finite points are not a
     problem here (the reflex guard drops them); their count is in the evidence.
-    The guard has no state and never raises.
+    Its one piece of state is the latest cycle time seen (time running backwards
+    STOPs until it passes that time again, or until :meth:`reset`). It never raises.
     """
 
     name = "input"
 
     def __init__(self, settings: InputCheckSettings) -> None:
         self.settings = settings
+        self._last_time_s: float | None = None
 
     def reset(self) -> None:
-        """Nothing to forget (stateless); present for the chain's ``reset``."""
+        """Forget the latest cycle time (call between runs)."""
+        self._last_time_s = None
 
     def apply(self, inp: GuardInput) -> GuardResult:
         try:
@@ -402,7 +454,15 @@ class InputCheckGuard:
 
     def _apply(self, inp: GuardInput) -> GuardResult:
         s = self.settings
-        problem = check_time(inp.time_s) or check_cycle(inp.cycle) or check_speed_limit(inp.speed_limit_mps)
+        problem = check_time(inp.time_s)
+        if problem is None:
+            t = float(inp.time_s)
+            if self._last_time_s is not None and t < self._last_time_s:
+                problem = InputProblem(Reason.TIME_WENT_BACKWARDS, "time_s", "earlier than the last cycle",
+                                       {"time_s": t, "last_time_s": self._last_time_s})
+            else:
+                self._last_time_s = t
+        problem = problem or check_cycle(inp.cycle) or check_speed_limit(inp.speed_limit_mps)
         problem = problem or check_twist(inp.command, "command", Reason.NONFINITE_COMMAND)
         problem = problem or check_twist(inp.measured, "measured", Reason.NONFINITE_ODOMETRY)
         if problem is None:
@@ -412,12 +472,13 @@ class InputCheckGuard:
         pts = PointsCheck(None)
         if problem is None:
             pts = check_points(inp.points_xyz, inp.points_stamp_s, inp.time_s, s.max_points_age_s,
-                               s.drop_nonfinite_points, s.min_frame_points)
+                               s.drop_nonfinite_points, s.min_frame_points, s.max_frame_points)
             problem = pts.problem
         if problem is None:
             n = 0 if inp.points_xyz is None else int(np.shape(inp.points_xyz)[0])
             problem = check_registered_mask(inp.registered_mask, n)
-        problem = problem or check_objects(inp.objects) or check_trajectory(inp.trajectory)
+        problem = (problem or check_object_count(inp.objects, s.max_objects) or check_objects(inp.objects)
+                   or check_trajectory(inp.trajectory))
         if problem is None and inp.trajectory is None and _speeds_up(inp.command, inp.last_sent):
             # without a plan the robot may only come to rest (from the last sent command)
             problem = InputProblem(Reason.NO_PLAN, "trajectory", "no plan, but the command speeds the robot up",

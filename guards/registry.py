@@ -8,7 +8,10 @@ exists, and whether the stages are in an allowed order, is decided here:
   naming the field, e.g. ``guards.stages[1]``, and listing the available names);
 - ``"cbf"`` must be the last stage (:data:`LAST_ONLY`), else :class:`StageOrderError`:
   the chain sends exactly the command it lets through, and the CBF-QP filter's barrier
-  rows hold only for the command that comes out of it; a later stage could change it.
+  rows hold only for the command that comes out of it; a later stage could change it;
+- ``"input"`` (:data:`FIRST`) always runs first: :func:`make_chain` inserts it when it is
+  left out (``stages: []`` is the input check alone), and it is refused anywhere but first;
+- a stage named twice is refused (a ConfigError naming ``guards.stages[i]``).
 
 :func:`guard_stages` turns a ``--guards`` value (``"reflex+cbf"``, ``"reflex,cbf"``,
 ``"none"``) into stages in an allowed order.
@@ -26,7 +29,7 @@ from guards.chain import GuardChain
 from guards.input_check import InputCheckGuard
 from guards.reflex_zone import ReflexZoneGuard
 
-__all__ = ["LAST_ONLY", "GuardNotAvailable", "GuardNotFound", "StageOrderError", "available_guards",
+__all__ = ["FIRST", "LAST_ONLY", "GuardNotAvailable", "GuardNotFound", "StageOrderError", "available_guards",
            "check_stages", "guard_stages", "make_chain", "make_guard"]
 
 _FACTORIES: dict[str, Callable[[StackSettings], Guard]] = {
@@ -49,10 +52,11 @@ def _blind_zone_guard(s: StackSettings) -> Guard:
                           "remove it from guards.stages to run without memory)")
     return BlindZoneGuard(s.blind_zone, s.robot, s.reflex_zone, s.costmap, s.sensor, s.input_check,
                           1.0 / s.control_rate_hz)
-
-
 # Known names that cannot be built yet, with what they are.
 _NOT_YET: dict[str, str] = {}
+
+#: the stage that always runs first (:func:`make_chain` inserts it when it is left out)
+FIRST = "input"
 
 #: stages that must come last in the chain, with why
 LAST_ONLY: dict[str, str] = {
@@ -131,11 +135,18 @@ def check_stages(stages: Sequence[str], field: str = "guards.stages") -> None:
             (:class:`GuardNotAvailable` for a known name that is not built yet).
         StageOrderError: naming ``field`` and why the stage must be last.
     """
+    seen: dict[str, int] = {}
     for i, name in enumerate(stages):
         _lookup(name, f"{field}[{i}]")
+        if name in seen:
+            raise ConfigError(f"{field}[{i}]", name, f"no duplicate stages ({name!r} is already {field}[{seen[name]}])")
+        seen[name] = i
     for i, name in enumerate(stages):
         if name in LAST_ONLY and i != len(stages) - 1:
             raise StageOrderError(field, stages, name)
+        if name == FIRST and i != 0:
+            raise ConfigError(f"{field}[{i}]", name, f"{FIRST!r} only as the first stage (or left out: the input "
+                                                    "check always runs first, whatever the configuration)")
 
 
 def make_guard(name: str, settings: StackSettings) -> Guard:
@@ -149,15 +160,22 @@ def make_guard(name: str, settings: StackSettings) -> Guard:
 
 
 def make_chain(settings: StackSettings) -> GuardChain:
-    """The guard chain of ``settings.guards.stages``, in that order.
+    """The guard chain of ``settings.guards.stages``, in that order, with the input check first.
+
+    The input check (:data:`FIRST`) is not optional: when ``guards.stages`` leaves it out
+    (``stages: []`` included) it is inserted in front, so no configuration lets a NaN or a
+    malformed input reach the other stages unchecked.
 
     Raises:
         GuardNotFound: a stage name is unknown (the field, e.g. ``guards.stages[1]``, and the
             available names are in the message).
         StageOrderError: ``"cbf"`` is not the last stage.
+        ConfigError: a stage is named twice, or ``"input"`` is not the first stage.
     """
     stages = settings.guards.stages
     check_stages(stages)
+    if FIRST not in stages:
+        stages = (FIRST, *stages)
     return GuardChain([make_guard(name, settings) for name in stages])
 
 

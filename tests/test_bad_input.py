@@ -3,13 +3,28 @@ with its reason in the audit log; never a traceback, never a hang."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import re
+
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from g2nav_safe.cli import main
 from g2nav_safe.config import StackSettings, from_mapping, load_settings
 from g2nav_safe.errors import ConfigError
+from g2nav_safe.perception.types import PerceptionResult
+from g2nav_safe.pipeline import ControlStack, CycleInput
 from g2nav_safe.sim.scenarios import MAX_AGENTS, load_scenario_file, scenario_from_mapping
+from g2nav_safe.types import ZERO_TWIST, Pose2D, TrackedObject, Twist2D
 from g2nav_safe.yaml_input import MAX_FILE_BYTES
+from guards.audit import MemoryAuditSink
+from guards.base import Action, Reason
+from guards.input_check import InputCheckGuard
+from guards.registry import check_stages, make_chain, make_guard
+from tests.guards.inputs import T0, make_input
 
 
 @pytest.fixture
@@ -127,3 +142,189 @@ def test_well_formed_files_still_load(tmp_path):
     cfg.write_text("robot:\n  max_speed_mps: 0.8\ninput_check:\n  drop_nonfinite_points: true\n")
     s = load_settings(cfg)
     assert s.robot.max_speed_mps == 0.8 and s.input_check.drop_nonfinite_points is True
+
+
+# --------------------------------------------------------------------------- the guard stages
+
+def _settings(**sections) -> StackSettings:
+    return from_mapping(StackSettings, sections)
+
+
+def test_an_empty_stage_list_still_runs_the_input_check_first_and_nan_points_stop():
+    stack = ControlStack(_settings(guards={"stages": []}), planner="straight")
+    assert stack.guards.names[1:] == ("input",)  # after the plan-age check
+    nan_cloud = EMPTY.copy()
+    nan_cloud[5, 0] = math.nan
+    out = stack.step(cycle_input(1.0, points=nan_cloud, measured=Twist2D(1.0, 0.0)))
+    assert out.command == ZERO_TWIST and out.guard.reason == Reason.NONFINITE_POINTS
+    stack = ControlStack(_settings(guards={"stages": ["reflex"]}), planner="straight")
+    assert stack.guards.names[1:] == ("input", "reflex")
+
+
+@pytest.mark.parametrize(("stages", "field"), [(["reflex", "input"], "guards.stages[1]"),
+                                               (["input", "reflex", "reflex"], "guards.stages[2]")])
+def test_the_input_check_only_first_and_no_stage_twice(tmp_path, stages, field):
+    with pytest.raises(ConfigError) as exc:
+        check_stages(tuple(stages))
+    assert exc.value.field == field
+    path = tmp_path / "c.yaml"
+    path.write_text(f"guards:\n  stages: {stages}\n")
+    with pytest.raises(ConfigError, match=re.escape(field)):
+        load_settings(path)
+
+
+# --------------------------------------------------------------------------- ControlStack is total
+
+GOAL = Pose2D(6.0, 0.0, 0.0)
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+_g = np.linspace(-6.0, 6.0, 13)
+EMPTY = np.column_stack([np.repeat(_g, 13), np.tile(_g, 13), np.zeros(169)])  # the ground
+
+
+def cycle_input(t: float, *, points=EMPTY, measured=ZERO_TWIST, pose=ORIGIN, goal=GOAL, objects=(),
+                registered_mask=None) -> CycleInput:
+    perceived = dataclasses.replace(PerceptionResult.of_points(points, t, objects, registered_mask), stamp_s=t)
+    return CycleInput(time_s=t, pose=pose, measured=measured, odom_stamp_s=t, goal=goal, perception=perceived)
+
+
+def _stopped_with(out, sink, reason: Reason, field: str) -> None:
+    assert out.command == ZERO_TWIST
+    rec = [r for r in sink.records if r["action"] == "STOP" and r["reason"] == reason.value]
+    assert rec, sink.records
+    assert any(str(r["evidence"].get("field", "")).startswith(field) for r in rec), rec
+
+
+JUNK_INPUTS = {
+    "None": (None, "input"),
+    "a tuple": ((1.0, ORIGIN, ZERO_TWIST, 1.0, GOAL, None), "input"),
+    "measured None": (dataclasses.replace(cycle_input(1.0), measured=None), "measured"),
+    "measured a tuple": (dataclasses.replace(cycle_input(1.0), measured=(0.5, 0.0)), "measured"),
+    "non-numeric twist": (dataclasses.replace(cycle_input(1.0), measured=Twist2D("fast", 0.0)), "measured.v"),
+    "perception a string": (dataclasses.replace(cycle_input(1.0), perception="cloud"), "perception"),
+    "time a string": (dataclasses.replace(cycle_input(1.0), time_s="now"), "time_s"),
+}
+
+
+@pytest.mark.parametrize("case", list(JUNK_INPUTS))
+@pytest.mark.parametrize("call", ["step", "follow", "plan"])
+def test_the_stack_never_raises_on_junk_and_stops_with_the_field(case, call):
+    inp, field = JUNK_INPUTS[case]
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink, planner="straight")
+    result = getattr(stack, call)(inp)
+    if call == "plan":
+        assert result.trajectory is None and "input refused" in result.reason
+        out = stack.follow(cycle_input(1.0))  # the refused plan was not offered; the records are written now
+        assert out.command.speed == 0.0
+    else:
+        _stopped_with(result, sink, Reason.MALFORMED_INPUT, field)
+    assert any(r["guard"] == "input" and r["action"] == "STOP" for r in sink.records)
+
+
+@pytest.mark.parametrize(("change", "reason", "field"), [
+    ({"pose": Pose2D(math.nan, 0.0, 0.0)}, Reason.NONFINITE_ODOMETRY, "pose.x"),
+    ({"pose": Pose2D(0.0, 0.0, math.inf)}, Reason.NONFINITE_ODOMETRY, "pose.theta"),
+    ({"goal": Pose2D(math.inf, 0.0, 0.0)}, Reason.MALFORMED_INPUT, "goal.x"),
+    ({"goal": Pose2D(6.0, math.nan, 0.0)}, Reason.MALFORMED_INPUT, "goal.y"),
+])
+def test_a_non_finite_pose_or_goal_is_a_stop_with_its_reason(change, reason, field):
+    sink = MemoryAuditSink()
+    stack = ControlStack(audit=sink, planner="straight")
+    for k in range(5):  # moving at speed first
+        out = stack.step(cycle_input(0.1 * k, measured=Twist2D(0.8, 0.0)))
+    assert out.command.v > 0.0
+    out = stack.step(dataclasses.replace(cycle_input(0.5, measured=Twist2D(0.8, 0.0)), **change))
+    _stopped_with(out, sink, reason, field)
+    assert out.reason.startswith("input: ")
+
+
+def _usable(name: str, value) -> bool:
+    """Whether ``value`` is a usable ``name`` of :func:`cycle_input` (only junk is asserted on)."""
+    real = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if name == "time_s":
+        return real and math.isfinite(value)
+    if name in ("pose", "goal"):
+        return isinstance(value, Pose2D) and value.is_finite()
+    if name == "measured":
+        return isinstance(value, Twist2D) and value.is_finite()
+    if name == "odom_stamp_s":
+        return real and math.isfinite(value) and abs(value - 1.0) <= 0.3
+    return value is None
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.one_of(st.none(), st.integers(), st.text(max_size=5), st.floats(), st.tuples(st.floats(), st.floats()),
+                 st.builds(Twist2D, st.floats(), st.floats()), st.builds(Pose2D, st.floats(), st.floats(),
+                                                                          st.floats())),
+       st.sampled_from(["time_s", "pose", "measured", "odom_stamp_s", "goal", "perception"]))
+def test_any_junk_in_any_field_gives_a_zero_command_and_never_raises(value, name):
+    max_speed = StackSettings().robot.max_speed_mps
+    for call in ("step", "follow"):
+        stack = ControlStack(planner="straight")
+        inp = dataclasses.replace(cycle_input(1.0, measured=Twist2D(0.5, 0.0)), **{name: value})
+        out = getattr(stack, call)(inp)
+        assert isinstance(out.command, Twist2D) and out.command.is_finite() and isinstance(out.reason, str)
+        assert out.command.speed <= max_speed + 1e-9
+        if not _usable(name, value):
+            assert out.command == ZERO_TWIST, (name, value, out.reason)
+
+
+# --------------------------------------------------------------------------- the input check
+
+@pytest.mark.parametrize("stages", [["input"], ["reflex"], ["cbf"], ["input", "reflex", "cbf"]])
+def test_a_transposed_cloud_is_refused_by_every_stage_naming_the_shape(stages):
+    transposed = np.ascontiguousarray(EMPTY.T)  # (3, 169): used to pass as 3 points
+    s = _settings(guards={"stages": stages})
+    for stage in stages:  # each guard on its own, and the chain
+        res = make_guard(stage, s).apply(make_input(transposed))
+        assert res.action == Action.STOP and res.reason == Reason.MALFORMED_INPUT, (stage, res.reason)
+        assert res.evidence["field"] == "points_xyz" and res.evidence["shape"] == "(3, 169)"
+        assert "transposed" in res.evidence["detail"]
+    assert make_chain(s).apply(make_input(transposed)).command == ZERO_TWIST
+    assert make_chain(s).apply(make_input(EMPTY)).action != Action.STOP  # the (169, 3) cloud is fine
+
+
+def test_time_going_backwards_is_caught_by_the_input_check():
+    guard = InputCheckGuard(StackSettings().input_check)
+    assert guard.apply(make_input(time_s=T0)).action == Action.PASS
+    res = guard.apply(make_input(time_s=T0 - 0.5))
+    assert res.action == Action.STOP and res.reason == Reason.TIME_WENT_BACKWARDS
+    assert res.evidence["last_time_s"] == T0
+    assert guard.apply(make_input(time_s=T0)).action == Action.PASS  # the same time again is fine
+    guard.reset()
+    assert guard.apply(make_input(time_s=T0 - 0.5)).action == Action.PASS
+    chain = make_chain(_settings(guards={"stages": []}))  # the input check alone still catches it
+    assert chain.apply(make_input(time_s=T0)).action == Action.PASS
+    assert chain.apply(make_input(time_s=T0 - 1.0)).reason == Reason.TIME_WENT_BACKWARDS
+
+
+@pytest.mark.parametrize("limit", [math.nan, -1.0, "fast"])
+def test_a_broken_speed_limit_is_a_stop_with_an_audit_record(limit):
+    chain = make_chain(StackSettings())
+    res = chain.apply(dataclasses.replace(make_input(), speed_limit_mps=limit))
+    assert res.command == ZERO_TWIST and res.action == Action.STOP and res.reason == Reason.MALFORMED_INPUT
+    assert any(r["reason"] == Reason.MALFORMED_INPUT.value and r["evidence"]["field"] == "speed_limit_mps"
+               for r in res.records)
+
+
+def test_more_points_or_objects_than_the_limits_stop_before_any_stage_runs(monkeypatch):
+    s = StackSettings()
+    sink = MemoryAuditSink()
+    stack = ControlStack(s, audit=sink, planner="straight")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the planning stage ran")
+
+    monkeypatch.setattr(stack.planning, "plan", refuse)
+    big = np.zeros((s.input_check.max_frame_points + 1, 3))
+    out = stack.step(cycle_input(1.0, points=big, measured=Twist2D(0.5, 0.0)))
+    _stopped_with(out, sink, Reason.INPUT_TOO_LARGE, "points_xyz")
+    crowd = tuple(TrackedObject(i, np.array([5.0 + i * 1e-3, 3.0]), np.zeros(2), 0.2)
+                  for i in range(s.input_check.max_objects + 1))
+    out = stack.step(cycle_input(1.1, objects=crowd, measured=Twist2D(0.5, 0.0)))
+    _stopped_with(out, sink, Reason.INPUT_TOO_LARGE, "objects")
+    # the guards alone refuse them too
+    res = InputCheckGuard(s.input_check).apply(make_input(big))
+    assert res.reason == Reason.INPUT_TOO_LARGE
+    res = InputCheckGuard(s.input_check).apply(make_input(objects=crowd))
+    assert res.reason == Reason.INPUT_TOO_LARGE

@@ -77,8 +77,11 @@ def test_registered_at_combines_the_mask_and_the_objects_reach():
     pts = np.array([[1.0, 0.0, 0.5], [2.0, 0.0, 0.5], [3.0, 0.0, 0.5]])
     op = ObstaclePoints.build(pts, np.array([True, False, False]), min_height_m=0.0, max_height_m=1.0)
     table = np.array([[2.1, 0.0, 0.0, 0.0, 0.1, 0.0]])
-    assert op.registered_at(np.arange(3), table, 0.05).tolist() == [True, True, False]
-    assert op.registered_at(np.arange(3), table, 0.0).tolist() == [True, False, False]
+    # the flag of the point 1.0 m from the object's disc counts only with a mask margin of 1.0 m
+    assert op.registered_at(np.arange(3), table, 0.05, mask_margin_m=1.0).tolist() == [True, True, False]
+    assert op.registered_at(np.arange(3), table, 0.0, mask_margin_m=1.0).tolist() == [True, False, False]
+    assert op.registered_at(np.arange(3), table, 0.05, mask_margin_m=0.5).tolist() == [False, True, False]
+    assert op.registered_at(np.arange(3), table[:0], 0.05, mask_margin_m=1.0).tolist() == [False] * 3
 
 
 def test_cells_are_computed_once_per_grid_and_match_the_costmap_formula():

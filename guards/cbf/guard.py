@@ -264,7 +264,8 @@ class CbfQpGuard:
                                            min_height_m=self.costmap.min_height_m,
                                            max_height_m=self.costmap.max_height_m,
                                            self_filter_radius_m=rz.self_filter_radius_m)
-        cells, counts = lidar_obstacles(op, table, s.obstacle_range_m, s.cell_m, rz.known_object_margin_m)
+        cells, counts = lidar_obstacles(op, table, s.obstacle_range_m, s.cell_m, rz.known_object_margin_m,
+                                        rz.mask_trust_margin_m)
         agents = agent_obstacles(table, inp.objects, s.agent_range_m, s.agent_velocity_error_mps)
         obstacles = Obstacles.concat(cells, agents)
         info: dict[str, float | int | str] = {

@@ -160,7 +160,7 @@ class LidarInfo(NamedTuple):
 
 
 def lidar_obstacles(points: ObstaclePoints, objects: NDArray[np.float64], range_m: float, cell_m: float,
-                    known_object_margin_m: float) -> tuple[Obstacles, LidarInfo]:
+                    known_object_margin_m: float, mask_margin_m: float = 0.5) -> tuple[Obstacles, LidarInfo]:
     """The LiDAR structure's discs: unregistered obstacle points within ``range_m``, thinned.
 
     Args:
@@ -169,10 +169,11 @@ def lidar_obstacles(points: ObstaclePoints, objects: NDArray[np.float64], range_
         range_m: ``cbf.obstacle_range_m``.
         cell_m: ``cbf.cell_m``.
         known_object_margin_m: ``reflex_zone.known_object_margin_m``.
+        mask_margin_m: ``reflex_zone.mask_trust_margin_m``.
     """
     near = np.flatnonzero(points.r2 <= range_m * range_m)
     cand = points.xy[near]
-    registered = points.registered_at(near, objects, known_object_margin_m, cand)
+    registered = points.registered_at(near, objects, known_object_margin_m, cand, mask_margin_m)
     n_reg = int(np.count_nonzero(registered))
     free = cand[~registered] if n_reg else cand
     centres, radii = thin_points(free, cell_m)

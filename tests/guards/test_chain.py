@@ -230,8 +230,8 @@ def test_a_known_guard_that_is_not_built_yet_says_so(monkeypatch):
 
 
 def test_make_chain_follows_the_configured_order():
-    s = StackSettings(guards=GuardSettings(stages=("reflex", "input")))
-    assert make_chain(s).names == ("reflex", "input")
+    s = StackSettings(guards=GuardSettings(stages=("input", "reflex")))
+    assert make_chain(s).names == ("input", "reflex")
     assert make_chain(StackSettings(guards=GuardSettings(stages=("input", "cbf")))).names == ("input", "cbf")
 
 

@@ -197,9 +197,23 @@ def test_points_flagged_as_registered_do_not_brake():
     pts = with_points(corridor(), person_points(1.0, 0.0))
     mask = np.zeros(len(pts), dtype=bool)
     mask[-12:] = True
-    assert guard().apply(make_input(pts, registered_mask=mask)).action == Action.PASS
+    # the flags are trusted near a tracked object (its disc of 0.05 m alone does not reach the ring of 0.15 m)
+    g = guard(known_object_margin_m=0.0, predict_contacts=False)
+    person = (tracked(1, 1.0, 0.0, radius_m=0.05),)
+    assert g.apply(make_input(pts, registered_mask=mask, objects=person)).action == Action.PASS
     mask[-3:] = False  # three points perception did not explain: enough to brake
-    assert guard().apply(make_input(pts, registered_mask=mask)).action == Action.BRAKE
+    assert g.apply(make_input(pts, registered_mask=mask, objects=person)).action == Action.BRAKE
+
+
+def test_a_registered_mask_far_from_every_tracked_object_does_not_hide_a_wall():
+    wall = np.column_stack([np.full(20, 1.0), np.linspace(-0.3, 0.3, 20), np.full(20, 0.5)])
+    mask = np.ones(20, dtype=bool)  # perception flags the whole wall, but tracks nothing there
+    assert guard().apply(make_input(wall, registered_mask=mask)).action == Action.BRAKE
+    far = (tracked(1, 5.0, 3.0),)
+    assert guard().apply(make_input(wall, registered_mask=mask, objects=far)).action == Action.BRAKE
+    near = (tracked(1, 1.3, 0.0, radius_m=0.05),)  # within mask_trust_margin_m (0.5 m) of every wall point
+    assert guard(predict_contacts=False).apply(make_input(wall, registered_mask=mask, objects=near)).action \
+        == Action.PASS
 
 
 def test_object_margin_extends_registration_beyond_the_radius():
@@ -564,7 +578,9 @@ def test_dropping_non_finite_points_when_allowed_counts_them():
     res = ReflexZoneGuard(RZ, ROBOT, COSTMAP, dataclasses.replace(IC, drop_nonfinite_points=True)).apply(make_input(pts, registered_mask=mask))
     assert res.action == Action.BRAKE and res.evidence["n_dropped_nonfinite"] == 1
     mask[-12:] = True  # the mask still lines up with the points after the drop
-    res = ReflexZoneGuard(RZ, ROBOT, COSTMAP, dataclasses.replace(IC, drop_nonfinite_points=True)).apply(make_input(pts, registered_mask=mask))
+    rz = dataclasses.replace(RZ, known_object_margin_m=0.0, predict_contacts=False)  # the mask explains the ring
+    res = ReflexZoneGuard(rz, ROBOT, COSTMAP, dataclasses.replace(IC, drop_nonfinite_points=True)).apply(
+        make_input(pts, registered_mask=mask, objects=(tracked(1, 1.0, 0.0, radius_m=0.05),)))
     assert res.action == Action.PASS
 
 
