@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from g2nav_safe.errors import InputError
-from guards.audit.records import MAC, ZERO_HASH, canonical_json, key_id, record_hash
+from guards.audit.records import MAC, canonical_json, key_id, record_hash
 
 __all__ = ["ANCHOR_BYTES", "ANCHOR_SUFFIX", "ENDINGS", "Anchor", "AnchorFile", "anchor_path", "read_anchor"]
 
@@ -139,11 +139,13 @@ class AnchorFile:
     The spare (``path`` + ``.spare``) is created at full size as soon as the previous
     one has been used, so writing the next anchor needs no new disk space on
     file systems that overwrite in place (ext4, xfs, tmpfs; not copy-on-write ones).
+    With ``fsync`` the spare is forced to the disk before it replaces the anchor.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], fsync: bool = False) -> None:
         self.path = Path(path)
         self.spare = Path(os.fspath(path) + ".spare")
+        self.fsync = fsync
         self._prepare()
 
     def _prepare(self) -> None:
@@ -172,6 +174,8 @@ class AnchorFile:
             if n != len(data):
                 raise OSError(28, f"short write of the anchor ({n} of {len(data)} bytes)")
             os.ftruncate(fd, len(data))
+            if self.fsync:
+                os.fsync(fd)
         finally:
             os.close(fd)
         os.replace(self.spare, self.path)
@@ -185,6 +189,3 @@ class AnchorFile:
             pass
 
 
-def zero_anchor() -> Anchor:
-    """The anchor of a log with no records."""
-    return Anchor(0, ZERO_HASH)

@@ -203,7 +203,7 @@ class AuditLog:
             if anchor is not False:
                 self.anchor_path = anchor_path(self.path) if anchor is True else Path(anchor)
                 self._check_anchor()
-                self._anchor = AnchorFile(self.anchor_path)
+                self._anchor = AnchorFile(self.anchor_path, fsync)
             if needs_newline:  # the last record lacks its newline: end it before appending
                 self._write_line(b"\n")
             if self._anchor is not None and not self._update_anchor("open"):

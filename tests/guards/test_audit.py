@@ -803,3 +803,46 @@ def test_the_stack_stays_stopped_while_the_log_cannot_be_written_and_reports_the
     stack.step(cycle_input(0.6, measured=Twist2D(0.0, 0.0)))
     log.close()
     assert log.pending == [] and verify_log(path).ok
+
+
+FILE_SIZE_LIMIT_SCRIPT = r"""
+import json, resource, signal, sys
+from guards.audit import AuditLog, make_record
+from g2nav_safe.errors import AuditWriteError
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit then fails (EFBIG) or is cut short
+resource.setrlimit(resource.RLIMIT_FSIZE, (3000, resource.RLIM_INFINITY))
+log = AuditLog(sys.argv[1])
+failures = 0
+for i in range(40):
+    try:
+        log.write(make_record(0.1 * i, i, "reflex", "BRAKE", "x", None, None, {"i": i}))
+    except AuditWriteError:
+        failures += 1
+try:
+    log.close()
+    print(json.dumps({"failures": failures, "close": "ok"}))
+except AuditWriteError as exc:
+    print(json.dumps({"failures": failures, "close": str(exc)}))
+"""
+
+
+def test_a_real_file_size_limit_leaves_whole_lines_and_an_anchor_that_says_so(tmp_path):
+    """The kernel's own short writes and EFBIG (RLIMIT_FSIZE, in a child process), not a stand-in."""
+    import subprocess
+    import sys
+
+    from guards.audit import read_anchor
+
+    path = tmp_path / "audit.jsonl"
+    res = subprocess.run([sys.executable, "-c", FILE_SIZE_LIMIT_SCRIPT, str(path)], capture_output=True,
+                         text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["failures"] > 0 and "ended by a write failure" in out["close"]
+    data = path.read_bytes()
+    assert len(data) <= 3000 and data.endswith(b"\n")
+    n = len(data.splitlines())
+    a = read_anchor(Path(str(path) + ".anchor"), None)
+    assert (a.records, a.ended) == (n, "write_failure") and a.unwritten > 0
+    rep = verify_log(path)
+    assert rep.ok and rep.lines == n and "ENDED BY A WRITE FAILURE" in rep.summary()
