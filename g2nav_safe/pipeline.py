@@ -51,12 +51,18 @@ logger = logging.getLogger(__name__)
 __all__ = ["AuditSink", "ControlStack", "CycleInput", "CycleOutput"]
 
 
+def _sink_error(exc: Exception) -> str:
+    """The message of an audit sink's failure (its type too, unless it is an ``AuditWriteError``)."""
+    return str(exc) if isinstance(exc, AuditWriteError) else f"{type(exc).__name__}: {exc}"
+
+
 class AuditSink(Protocol):
     """Where the stack's audit records go (:class:`guards.audit.AuditLog`, :class:`guards.audit.MemoryAuditSink`).
 
     ``write`` raises :class:`~g2nav_safe.errors.AuditWriteError` when the record cannot be
     stored. A sink with ``keeps_failed_records = True`` keeps such a record queued itself
     (bounded); for any other sink the stack keeps it and retries it first next cycle.
+    Any other exception from a sink is treated the same way (the robot stops), never raised.
     """
 
     def write(self, record: dict[str, Any]) -> Any: ...
@@ -242,21 +248,22 @@ class ControlStack:
             for record in list(self._pending):
                 try:
                     self.audit.write(record)
-                except AuditWriteError as exc:
-                    err = str(exc)  # the last message: the sink's true queue length
+                except Exception as exc:  # noqa: BLE001 - any sink failure stops the robot (fail closed)
+                    err = _sink_error(exc)  # the last message: the sink's true queue length
             self._pending.clear()
             if err is None and getattr(self.audit, "pending", None):  # a cycle with no record of its own:
                 try:  # still retry the sink's queue, and stay stopped while it fails
                     self.audit.flush()  # type: ignore[attr-defined]
-                except AuditWriteError as exc:
-                    err = str(exc)
+                except Exception as exc:  # noqa: BLE001
+                    err = _sink_error(exc)
         else:
             while len(self._pending):
                 marker = self._pending.marker()
                 try:
                     self.audit.write(marker if marker is not None else self._pending[0])
-                except AuditWriteError as exc:
-                    err = f"{exc} ({len(self._pending)} record(s) queued, {self._pending.dropped} dropped)"
+                except Exception as exc:  # noqa: BLE001 - any sink failure stops the robot (fail closed)
+                    err = (f"{_sink_error(exc)} ({len(self._pending)} record(s) queued, "
+                           f"{self._pending.dropped} dropped)")
                     break
                 if marker is not None:
                     self._pending.reported()

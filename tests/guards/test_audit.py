@@ -846,3 +846,25 @@ def test_a_real_file_size_limit_leaves_whole_lines_and_an_anchor_that_says_so(tm
     assert (a.records, a.ended) == (n, "write_failure") and a.unwritten > 0
     rep = verify_log(path)
     assert rep.ok and rep.lines == n and "ENDED BY A WRITE FAILURE" in rep.summary()
+
+
+class _RaisingSink:
+    """A sink with a bug: ``write`` raises something other than ``AuditWriteError``."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def write(self, record):
+        self.calls += 1
+        raise ValueError("sink bug")
+
+
+def test_a_sink_that_raises_anything_stops_the_robot_instead_of_escaping_the_stack():
+    from g2nav_safe.pipeline import ControlStack
+    from tests.test_pipeline import cycle_input
+
+    sink = _RaisingSink()
+    stack = ControlStack(audit=sink)
+    out = stack.step(cycle_input(0.0, measured=Twist2D(0.5, 0.0)))  # documented never to raise
+    assert out.command == Twist2D(0.0, 0.0, 0.0) and "ValueError: sink bug" in out.audit_error
+    assert len(stack._pending) > 0 and sink.calls == 1
