@@ -156,6 +156,41 @@ def stack_cases(points_xyz: np.ndarray, objects: tuple[TrackedObject, ...], runs
     return out
 
 
+def oversize_cases(runs: int) -> list[tuple[str, Callable[[], Any], float | None, float | None, int]]:
+    """Too much input (issue 10): a 2M-point frame and 10k tracked objects are refused (input_too_large)
+    before any stage touches them, within 2 ms; a frame of exactly ``input_check.max_frame_points``
+    points is accepted and timed (no target: it shows what the limit costs on this machine)."""
+    from g2nav_safe.perception.types import PerceptionResult
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+    from g2nav_safe.types import Frame
+
+    rng = np.random.default_rng(1)
+    goal = Pose2D(6.0, 0.5, 0.0, Frame.ODOM)
+    origin = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
+    s = StackSettings()
+    huge = PerceptionResult.of_points(mid360_like_cloud(2_000_000, rng), 1.0)
+    many = PerceptionResult.of_points(mid360_like_cloud(20_000, rng), 1.0, crowd(10_000, rng))
+    at_limit = mid360_like_cloud(s.input_check.max_frame_points, rng)
+    clock = {"t": 1.0}
+
+    def step(stack: ControlStack, perception: PerceptionResult | None = None) -> Any:
+        clock["t"] += 0.1
+        t = clock["t"]
+        p = perception if perception is not None else PerceptionResult.of_points(at_limit, t)
+        return stack.step(CycleInput(t, origin, Twist2D(0.8, 0.0), t, goal, p))
+
+    refusing = ControlStack(s)
+    accepting = ControlStack(s)
+    return [
+        ("full synchronous cycle refusing a 2M-point frame (input_too_large)",
+         lambda: step(refusing, huge), 2e-3, None, max(10, runs // 4)),
+        ("full synchronous cycle refusing 10k tracked objects (input_too_large)",
+         lambda: step(refusing, many), 2e-3, None, max(10, runs // 4)),
+        (f"full synchronous cycle at input_check.max_frame_points ({s.input_check.max_frame_points // 1000}k pts)",
+         lambda: step(accepting), None, None, max(3, runs // 40)),
+    ]
+
+
 def memory_case(runs: int) -> tuple[str, Callable[[], Any], float | None, float | None, int]:
     """The obstacle memory's update (:meth:`~g2nav_safe.memory.ObstacleMemory.update`) per Mid-360 frame.
 
@@ -254,6 +289,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
                       max(10, runs // 4)))
 
     cases += stack_cases(pts3, objects, runs)
+    cases += oversize_cases(runs)
     cases.append(memory_case(runs))
 
     # simulator parts, on the corridor the episode figure uses

@@ -175,9 +175,9 @@ class InputCheckSettings(_Validated):
     min_frame_points: int = _int(1, 0, 1000000, doc="a LiDAR frame with fewer points is missing data (STOP "
                                  "NO_POINTS): a 3D LiDAR always sees the ground; 0 for a planar scanner in the open")
     max_frame_points: int = _int(
-        300000, 1, 10000000,
+        100000, 1, 10000000,
         doc="a LiDAR frame with more points STOPs with input_too_large before any stage uses it (a Mid-360 "
-            "gives about 20k per 0.1 s frame; 2M points took about 1 s per cycle)")
+            "gives about 20k per 0.1 s frame; a 100k-point cycle takes 0.05-0.1 s on 2 cores, 2M took 1 s)")
     max_objects: int = _int(1000, 0, 1000000,
                             doc="more tracked objects than this STOP with input_too_large")
 
