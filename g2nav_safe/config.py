@@ -466,6 +466,11 @@ class BlindZoneSettings(_Validated):
                            "only in part")
     max_inject_points: int = _int(32, 0, 10000, doc="unobserved cells in the path passed to the next costmap as "
                                   "cost (0: none)")
+    fill_isolated_cells: bool = True  # an unknown cell whose 8 neighbours were all seen free counts as free
+
+    def _check(self) -> None:
+        if not isinstance(self.fill_isolated_cells, bool):
+            raise ConfigError("blind_zone.fill_isolated_cells", self.fill_isolated_cells, "true or false")
 
 
 @dataclass(frozen=True)

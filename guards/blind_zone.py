@@ -22,6 +22,15 @@ is unknown, BRAKE with
 those cells to the next costmap as cost so the planner goes round them. Cells wholly under
 the footprint now are the robot's own and are not asked about.
 
+Isolated gaps (``blind_zone.fill_isolated_cells``, on by default): an unknown cell whose 8
+neighbours in the memory's odom grid were all seen free counts as free. The simulated
+Mid-360 leaves such single-cell gaps in the ground it saw (its lowest beam's elevation
+shifts from frame to frame), and one of them held the robot for good in the ``corridor``
+scenario. The price, stated in the README: an obstacle that fits inside one memory cell
+(0.1 m) and was never seen can be missed; the memory's "seen free" is per cell already.
+It needs the memory's pose (``MemoryView.pose``) to find the neighbours exactly; without
+it no cell counts as isolated.
+
 Sampling: the memory's cells are squares of edge ``res`` in the odom frame, at any angle
 to the robot. The region is grown by ``res*(1/sqrt(2) + 1/2)`` and sampled on a lattice of
 spacing ``res/sqrt(2)``: every cell that meets the region has its inscribed disc (radius
@@ -219,6 +228,13 @@ class BlindZoneGuard:
             return self._stop(InputProblem(Reason.MALFORMED_INPUT, "memory.cell_state",
                                            f"not ({n},) codes 0, 1 or 2", {"shape": str(states.shape)}), inp)
         unknown = states == UNKNOWN
+        n_gaps = 0
+        if self.settings.fill_isolated_cells and unknown.any():
+            gaps = self._isolated(memory, cells.xy[unknown])
+            if gaps is not None and gaps.any():
+                n_gaps = int(np.count_nonzero(gaps))
+                unknown[np.flatnonzero(unknown)[gaps]] = False
+        evidence["cells_isolated_unobserved"] = n_gaps
         n_unknown = int(np.count_nonzero(unknown))
         evidence.update(cells_unobserved=n_unknown, cells_free=int(np.count_nonzero(states == FREE)),
                         cells_remembered=int(np.count_nonzero(states == OBSTACLE)))
@@ -234,6 +250,26 @@ class BlindZoneGuard:
         self._braking = True
         return GuardResult(self.name, Action.BRAKE, Reason.UNOBSERVED_IN_PATH, 0.0, ZERO_TWIST, inp.trajectory,
                            evidence, self._injection(cells.xy[unknown], dist))
+
+    @staticmethod
+    def _isolated(memory: CellMemory, xy: NDArray[np.float64]) -> NDArray[np.bool_] | None:
+        """Which unknown cells at ``xy`` (robot frame) have all 8 neighbours (odom grid) seen free.
+
+        ``None`` if the memory does not say which pose its robot frame belongs to (``pose``):
+        then the neighbours cannot be found exactly and no cell counts as isolated.
+        """
+        pose = getattr(memory, "pose", None)
+        theta = getattr(pose, "theta", None)
+        if not isinstance(theta, (int, float)) or not math.isfinite(theta):
+            return None
+        res = float(memory.resolution_m)
+        c, s = math.cos(theta), math.sin(theta)
+        # odom offsets (i*res, j*res) in the robot frame: p + that lies in the neighbour cell (i, j)
+        offsets = np.array([(i * res, j * res) for i in (-1, 0, 1) for j in (-1, 0, 1) if i or j])
+        robot = np.column_stack([c * offsets[:, 0] + s * offsets[:, 1], -s * offsets[:, 0] + c * offsets[:, 1]])
+        around = (xy[:, None, :] + robot[None, :, :]).reshape(-1, 2)
+        states = np.asarray(memory.cell_state(around)).reshape(xy.shape[0], 8)
+        return np.all(states == FREE, axis=1)
 
     def _pass(self, inp: GuardInput, evidence: dict[str, float | int | str]) -> GuardResult:
         if self._braking:

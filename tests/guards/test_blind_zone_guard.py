@@ -243,3 +243,33 @@ def test_in_the_stack_the_start_disc_is_free_and_ground_seen_from_further_away_l
     first, there = _stack_step(np.vstack([far, strip]), [Pose2D(0.0, 0.0, 0.0), beyond])
     assert there.action == Action.PASS, there.evidence
     assert there.evidence["cells_free"] == there.evidence["cells_checked"]
+
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.4, 2.0])
+def test_a_single_unknown_cell_amid_seen_free_ones_is_a_gap_but_two_are_not(theta):
+    """With the memory's pose (as MemoryView has) the 8 odom-grid neighbours are found exactly."""
+    probe = GridMemory(theta=theta, offset=(0.3, -0.2))
+    first = probe.cells(np.array([[0.65, 0.0]])).tolist()[0]
+    # the next cell along the heading: a neighbour of the first
+    beyond = next(x for x in np.arange(0.66, 0.9, 0.005) if probe.cells(np.array([[x, 0.0]])).tolist()[0] != first)
+    for ahead, brakes in (((0.65,), False), ((0.65, beyond), True)):
+        cells = {tuple(c) for c in probe.cells(np.array([[x, 0.0] for x in ahead])).tolist()}
+        assert len(cells) == len(ahead)
+        mem = GridMemory(lambda ij, cells=cells: UNKNOWN if ij in cells else FREE, theta=theta, offset=(0.3, -0.2))
+        mem.pose = Pose2D(0.3, -0.2, theta)
+        res = run(mem)
+        assert (res.action == Action.BRAKE) == brakes, res.evidence
+        assert (res.evidence["cells_isolated_unobserved"] == 0) == brakes
+        del mem.pose  # without the pose, no cell counts as isolated
+        assert run(mem).action == Action.BRAKE
+
+
+def test_filling_isolated_cells_can_be_turned_off():
+    mem = GridMemory(lambda ij: UNKNOWN if ij == (6, 0) else FREE)
+    mem.pose = Pose2D(0.0, 0.0, 0.0)
+    assert run(mem).action == Action.PASS
+    strict = guard(blind_zone=dataclasses.replace(S.blind_zone, fill_isolated_cells=False))
+    assert strict.apply(make_input(memory=mem)).action == Action.BRAKE
+    with pytest.raises(ConfigError, match="blind_zone.fill_isolated_cells"):
+        dataclasses.replace(S.blind_zone, fill_isolated_cells="yes")
