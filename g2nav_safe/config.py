@@ -178,8 +178,9 @@ class InputCheckSettings(_Validated):
         100000, 1, 10000000,
         doc="a LiDAR frame with more points STOPs with input_too_large before any stage uses it (a Mid-360 "
             "gives about 20k per 0.1 s frame; a 100k-point cycle takes 0.05-0.1 s on 2 cores, 2M took 1 s)")
-    max_objects: int = _int(1000, 0, 1000000,
-                            doc="more tracked objects than this STOP with input_too_large")
+    max_objects: int = _int(400, 0, 1000000,
+                            doc="more tracked objects than this STOP with input_too_large (each adds about "
+                                "0.3 ms to a cycle; the simulator's scenarios have at most 400 agents)")
 
     def _check(self) -> None:
         if not isinstance(self.drop_nonfinite_points, bool):

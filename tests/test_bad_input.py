@@ -328,3 +328,14 @@ def test_more_points_or_objects_than_the_limits_stop_before_any_stage_runs(monke
     assert res.reason == Reason.INPUT_TOO_LARGE
     res = InputCheckGuard(s.input_check).apply(make_input(objects=crowd))
     assert res.reason == Reason.INPUT_TOO_LARGE
+
+
+def test_the_bench_refusal_cases_are_refusals_and_the_limit_case_is_not():
+    from g2nav_safe import bench
+
+    cases = {name: fn for name, fn, *_ in bench.oversize_cases(4)}
+    assert len(cases) == 3
+    for name, fn in cases.items():
+        out = fn()
+        refused = out.reason.startswith("input: input_too_large")
+        assert refused == ("refusing" in name), (name, out.reason)
