@@ -247,6 +247,11 @@ def _draw_world(ax: Any, world: Any, view: View) -> list[Any]:
         if k != "floor" or len(set(kinds)) > 1:
             handles.append(Patch(facecolor=_REGION_COLOURS.get(k, "white"), edgecolor="0.6", lw=0.5,
                                  label=_REGION_NAMES.get(k, k)))
+    for d in world.drops:
+        ax.add_patch(Polygon(d.vertices, closed=True, facecolor="#4a3b32", edgecolor="#1a1a1a", hatch="//",
+                             lw=0.8, zorder=0.6))
+    if world.drops:
+        handles.append(Patch(facecolor="#4a3b32", edgecolor="#1a1a1a", hatch="//", label="hole / drop"))
     has_wall = has_low = False
     for seg in world.segments:
         low = seg.z_min_m > 0.05

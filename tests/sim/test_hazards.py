@@ -148,6 +148,25 @@ def test_a_scenario_file_can_hold_holes_and_drops():
     assert err.value.field == "f.yaml.drops[0].colour"
 
 
+def test_the_picture_shows_the_hole():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from g2nav_safe.sim.render import build_figure
+
+    res = run_episode(build_scenario("hole", seed=0), options=RunOptions(seed=0, max_time_s=0.5))
+    ef = build_figure(res)
+    try:
+        assert "hole / drop" in [t.get_text() for t in ef.legend.get_texts()]
+        drawn = [p.get_xy()[:-1].tolist() for p in ef.figure.axes[0].patches if isinstance(p, Polygon)]
+        assert [list(v) for v in res.scenario.world.drops[0].vertices] in drawn
+    finally:
+        plt.close(ef.figure)
+
+
 # ------------------------------------------------------------------ closed loop
 
 
