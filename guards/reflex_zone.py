@@ -564,6 +564,16 @@ def _turn_in_place(command: Twist2D) -> bool:
     return command.v == 0.0 and command.vy == 0.0 and command.omega != 0.0 and command.is_finite()
 
 
+#: [m/s] a measured translational speed at or below this is standing still (odometry noise)
+AT_REST_MPS = 0.02
+
+
+def _at_rest(measured: Twist2D, omega_eps: float) -> bool:
+    """The base stands still: no translation and a yaw rate below the straight-zone threshold."""
+    return (math.hypot(float(measured.v), float(measured.vy)) <= AT_REST_MPS
+            and abs(float(measured.omega)) < omega_eps)
+
+
 def _planned_speed(traj: Any, horizon_s: float, max_speed_mps: float) -> float:
     """Fastest planned speed within the horizon, at most ``max_speed_mps`` (0 if there is no usable plan)."""
     if traj is None:
@@ -725,6 +735,11 @@ class ReflexZoneGuard:
             zone_frame = frame._replace(speed=v_release)
         omega_cmd = frame.turn_sign * float(inp.command.omega)
         omega_meas = frame.turn_sign * float(inp.measured.omega)
+        if zone_frame is not frame and _at_rest(inp.measured, s.omega_eps):
+            # the release check of a robot standing still: it will drive off on the command's arc
+            # (the base starts from rest); its measured yaw rate, zero, is no motion it will make (a
+            # robot held at an angle in a corridor would otherwise check straight into the wall for ever)
+            omega_meas = omega_cmd
         scan = self._scan(op, table, zone_frame, omega_cmd, omega_meas)
 
         n_hit = int(scan.points_xy.shape[0])

@@ -30,6 +30,21 @@ from planners.verify import plan_cost, verify_trajectory
 
 #: a step whose direction turns by more than this from the previous one ends descent [rad]
 _REVERSAL_RAD = math.radians(120.0)
+#: fractions of the full step tried, in order, before descent ends ("no descent")
+_STEP_FRACTIONS = (1.0, 0.5, 0.25)
+
+
+def _descend(costmap: CostmapGrid, p: np.ndarray, c_here: float, step: float,
+             directions: tuple[np.ndarray, ...]) -> tuple[np.ndarray | None, float]:
+    """The first of ``p + f * step * u`` (each direction ``u`` in order, then ``f`` = 1, 1/2, 1/4)
+    whose cost is below ``c_here``, and its cost; ``(None, c_here)`` if none descends."""
+    for frac in _STEP_FRACTIONS:
+        for u in directions:
+            q = p + frac * step * u
+            c = float(costmap.value(q[None, :])[0])
+            if c < c_here:
+                return q, c
+    return None, c_here
 
 
 class GradientPlanner:
@@ -65,6 +80,7 @@ class GradientPlanner:
         pts = [p.copy()]
         k = 0
         stop_reason = "horizon"
+        c_here = float(costmap.value(p[None, :])[0])
         for k in range(1, n + 1):
             to_goal = g - p
             dist = float(np.hypot(*to_goal))
@@ -84,10 +100,16 @@ class GradientPlanner:
             u = gs.smoothing * u_prev + (1.0 - gs.smoothing) * d
             nu = float(np.hypot(*u))
             u = d if nu < 1e-9 else u / nu
-            p_next = p + min(step_max, dist) * u
+            step = min(step_max, dist)
+            p_next, c_next = _descend(costmap, p, c_here, step, (u, d))
+            if p_next is None:
+                stop_reason = "no descent"
+                break
             if costmap.is_lethal(p_next[None, :])[0] and not costmap.is_lethal(p[None, :])[0]:
                 stop_reason = "lethal ahead"
                 break
+            c_here = c_next
+            u = (p_next - p) / float(np.hypot(*(p_next - p)))
             p = p_next
             u_prev = u
             pts.append(p.copy())

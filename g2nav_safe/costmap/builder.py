@@ -14,7 +14,14 @@ has its lower-left corner at ``(-n*res/2, -n*res/2)``; row ``i`` runs along y, c
 
 ``C_goal`` (:mod:`g2nav_safe.costmap.goal`): with ``goal_metric = "geodesic"`` (default) the
 path distance to the goal around this cycle's lethal cells, so it is computed after the
-obstacle layer; with ``"euclidean"`` the straight-line distance.
+obstacle layer; with ``"euclidean"`` the straight-line distance. When the lethal cells cut the
+robot off from the goal, or make its way more than ``PEOPLE_DETOUR_M`` (3 m) longer, and
+tracked people are among them (a person filling a corridor ahead, a wall of people coming
+the other way), the path distance is taken around the static structure alone (the points
+outside every person's disc + ``PEOPLE_MARGIN_M``): ``C_goal`` would otherwise be flat (1)
+around the robot, or lead back out of the corridor and round, and a planner would have no
+way to go but away, not even to follow the person or wait for a gap. The people stay lethal
+in the costmap; only the guidance passes through them.
 
 ``C_reflex``: the reflex-zone guard hands a :class:`~g2nav_safe.types.CostInjection`
 (discs around points it saw). Every cell whose centre lies within ``radius_m`` of a disc
@@ -51,6 +58,10 @@ from g2nav_safe.types import CostInjection, CostmapGrid, FloatArray, Frame, Trac
 logger = logging.getLogger(__name__)
 
 _INJECTION_LIMIT_M = 1e6
+#: [m] points this far beyond a tracked object's radius are its own (left out of the static structure)
+PEOPLE_MARGIN_M = 0.2
+#: [m] a way round the people at most this much longer than the way through them is taken
+PEOPLE_DETOUR_M = 3.0
 
 
 def as_goal(goal_xy: Any) -> FloatArray:
@@ -179,6 +190,58 @@ class CostmapBuilder:
                                       settings.trav_margin_m)
         self.last_dropped_points: int = 0
         self._last_goal: FloatArray | None = None
+        # cells whose centre lies within the footprint of the robot (the grid centre)
+        self._robot_cells = (self.ys * self.ys)[:, None] + (self.xs * self.xs)[None, :] \
+            <= robot.footprint_radius_m ** 2 + 1e-12
+
+    def _robot_distance_m(self, c_goal: FloatArray, lethal: Any) -> float:
+        """Path distance to the goal [m] from the robot: the least over the free cells within its
+        footprint (``inf`` when all of them are unreachable, or none is free)."""
+        assert self._nav is not None
+        free = self._robot_cells & ~np.asarray(lethal, dtype=bool)
+        c = float(c_goal[free].min()) if free.any() else 1.0
+        return c * self.goal_norm_m + self._nav.last_offset_m if c < 1.0 - 1e-9 else math.inf
+
+    def _through_people(self, c_goal: FloatArray, lethal: Any, goal: FloatArray, obstacles: ObstaclePoints,
+                        objects: Sequence[TrackedObject]) -> FloatArray:
+        """``C_goal`` around the static structure alone when the people cut the robot off from the goal
+        or make its way longer by more than :data:`PEOPLE_DETOUR_M` (see the module docstring).
+
+        Only computed when the way around the lethal cells is that much longer than the straight
+        line (a lower bound of every way): in an open crowd nothing changes.
+        """
+        assert self._nav is not None
+        d_full = self._robot_distance_m(c_goal, lethal)
+        if d_full <= float(np.hypot(*goal)) + PEOPLE_DETOUR_M:
+            return c_goal
+        offset = self._nav.last_offset_m
+        static = self._static_lethal(obstacles, objects)
+        c_static = self._nav.cost(static, goal)
+        if self._robot_distance_m(c_static, lethal) + PEOPLE_DETOUR_M < d_full:
+            return c_static
+        self._nav.last_offset_m = offset  # the field kept is the first one
+        return c_goal
+
+    def _static_lethal(self, obstacles: ObstaclePoints, objects: Sequence[TrackedObject]) -> Any:
+        """Lethal mask of the obstacle points outside every tracked object's disc (+ :data:`PEOPLE_MARGIN_M`).
+
+        The structure without the people: what the navigation function routes around when the
+        people cut the robot off (:meth:`build`). People remain lethal in the costmap itself.
+        """
+        pos = np.array([o.position for o in objects], dtype=np.float64).reshape(-1, 2)
+        reach = np.array([o.radius_m for o in objects], dtype=np.float64) + PEOPLE_MARGIN_M
+        xy = obstacles.xy
+        keep = np.ones(xy.shape[0], dtype=bool)
+        for (ox, oy), r in zip(pos, reach, strict=True):
+            keep &= (xy[:, 0] - ox) ** 2 + (xy[:, 1] - oy) ** 2 > r * r
+        col, row = obstacles.cells(self.origin_xy, self.resolution_m)
+        ny, nx = self.shape
+        col, row = col[keep], row[keep]
+        on = (col >= 0) & (col < nx) & (row >= 0) & (row < ny)
+        occ = np.zeros(self.shape, dtype=bool)
+        occ[row[on], col[on]] = True
+        return obstacle_layer(occ, self.footprint_cells, self.reach_cells, self.resolution_m,
+                              self.settings.cost_scaling_per_m)[1]
 
     def goal_distance_m(self, costmap: CostmapGrid, xy: Any) -> FloatArray:
         """Distance to the goal [m] at robot-frame points ``(..., 2)``, read off ``costmap``.
@@ -239,6 +302,8 @@ class CostmapBuilder:
         # the geodesic goal term routes around this cycle's lethal cells: after the obstacles
         if self._nav is not None:
             c_goal = self._nav.cost(lethal, goal)
+            if objects:
+                c_goal = self._through_people(c_goal, lethal, goal, obstacles, objects)
         else:
             c_goal = goal_layer(self.xs, self.ys, goal, self.goal_norm_m)
         c_obj = self._social(objects)

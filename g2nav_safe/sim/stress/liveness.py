@@ -69,13 +69,14 @@ def follow_slow(rng: np.random.Generator, width_m: float = 1.6, speed_mps: float
 
 
 def counterflow(rng: np.random.Generator, people: int = 40, width_m: float = 4.0,
-                length_m: float = 30.0) -> Scenario:
+                length_m: float = 20.0, ahead_fraction: float = 0.75, stream_s: float = 20.0) -> Scenario:
     """A stream of people walks against the robot in a corridor, at uneven gaps.
 
-    ``people`` start spread along the corridor ahead of the robot (and keep coming in from
-    behind the far end, staggered by their start times) and walk toward -x at 0.9-1.3 m/s,
-    anywhere across its width; they react to the robot as to anyone. The goal is at the far
-    end: the robot must keep to a side, slow down or wait for a gap.
+    ``ahead_fraction`` of the ``people`` start spread along the corridor ahead of the robot
+    (from 3 m on) at t = 0, the rest come in at the far end over the first ``stream_s``
+    seconds; all walk toward -x at 0.9-1.3 m/s, each on their own line across the width, and
+    react to the robot as to anyone. The goal is at the far end: the robot must keep to a side,
+    slow down or wait for a gap.
     """
     if not 0 <= people <= 200:
         raise ConfigError("counterflow.people", people, "an integer in [0, 200]")
@@ -88,14 +89,19 @@ def counterflow(rng: np.random.Generator, people: int = 40, width_m: float = 4.0
     x_end = length_m + 8.0
     agents = []
     n = int(people)
+    if not 0.0 <= ahead_fraction <= 1.0:
+        raise ConfigError("counterflow.ahead_fraction", ahead_fraction, "a fraction in [0, 1]")
+    if not 0.0 <= stream_s <= 600.0:
+        raise ConfigError("counterflow.stream_s", stream_s, "a time in [0, 600] s")
+    ahead = round(ahead_fraction * n)
     for i in range(n):
         y = float(rng.uniform(-lane, lane))
         speed = float(rng.uniform(0.9, 1.3))
-        # the first half fills the corridor ahead at t = 0; the rest enter from the far end later
-        if i < n // 2:
-            x, t0 = float(rng.uniform(4.0, x_end - 1.0)), 0.0
+        # the first ``ahead`` fill the corridor ahead at t = 0; the rest enter from the far end later
+        if i < ahead:
+            x, t0 = float(rng.uniform(3.0, x_end - 1.0)), 0.0
         else:
-            x, t0 = float(x_end - rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, 40.0))
+            x, t0 = float(x_end - rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, stream_s))
         agents.append(AgentSpec(start=(x, y), waypoints=((-6.0, y),), desired_speed_mps=speed, start_time_s=t0))
     walls = (Segment((-8.0, -half), (x_end + 1.0, -half)), Segment((-8.0, half), (x_end + 1.0, half)))
     regions = (_floor(-8.0, -half, x_end + 1.0, half),)
