@@ -548,13 +548,17 @@ class GoalReachability:
         return (i, j) if 0 <= i < self.shape[0] and 0 <= j < self.shape[1] else None
 
     def verdict(self, static_lethal: NDArray[np.bool_], goal_xy: FloatArray,
-                traversable: Any = None) -> str | None:
+                traversable: Any = None, goal_cost: Any = None) -> str | None:
         """Why the goal is unreachable in this costmap, or ``None`` (reachable, or not known).
 
         Args:
             static_lethal: ``(ny, nx)`` lethal mask of the static structure (the grid's geometry).
             goal_xy: ``(2,)`` finite goal [m], robot frame.
             traversable: a :class:`~g2nav_safe.types.TraversableMask` (robot frame) or ``None``.
+            goal_cost: optionally the costmap's geodesic ``C_goal`` for this goal, computed on a
+                lethal mask that holds ``static_lethal`` (the costmap's own, people included): a
+                value below 1 at a free robot cell proves a path, so the navigation function is
+                not run again (the usual case costs nothing).
         """
         goal = np.asarray(goal_xy, dtype=np.float64)
         cell = self._cell(goal)
@@ -567,6 +571,8 @@ class GoalReachability:
         free = self._robot_cells & ~static_lethal
         if not free.any():
             return None  # structure inside the footprint: the guards' case, not a verdict on the goal
+        if goal_cost is not None and bool((np.asarray(goal_cost)[free] < GOAL_COST_MAX - 1e-9).any()):
+            return None  # reachable around a superset of this structure: no Dijkstra needed
         dist = self._nav.distance_m(static_lethal, goal)
         if not np.isfinite(dist[free]).any():
             return "no path: the static structure walls the robot off from the goal"

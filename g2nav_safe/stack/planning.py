@@ -297,8 +297,10 @@ class PlanningStage:
         if self.settings.planner.unreachable_after_s <= 0.0:
             return None
         was = self._reach.declared
+        geodesic = self.settings.costmap.goal_metric == "geodesic" and "goal" in costmap.layers
         verdict = self._reach.verdict(self._static_lethal(costmap, perception, obstacles), goal_xy,
-                                      perception.traversable if perception is not None else None)
+                                      perception.traversable if perception is not None else None,
+                                      goal_cost=costmap.layers["goal"] if geodesic else None)
         declared = self._reach.observe(time_s, goal.xy, verdict)
         if (declared is None) != (was is None):
             if declared is not None:

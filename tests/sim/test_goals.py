@@ -62,6 +62,16 @@ def test_a_closed_room_walls_the_robot_off_and_a_door_opens_it():
     assert _reach().verdict(_ring(3.0, gap_rad=0.6), np.array([5.0, 0.0])) is None
 
 
+def test_the_costmap_goal_layer_shortcut_gives_the_same_verdicts():
+    from g2nav_safe.costmap.goal import NavigationFunction
+
+    nav = NavigationFunction((N, N), ORIGIN, RES, 4)
+    goal = np.array([5.0, 0.0])
+    for lethal, expect in ((_ring(3.0), "no path"), (_ring(3.0, gap_rad=0.6), None)):
+        got = _reach().verdict(lethal, goal, goal_cost=nav.cost(lethal, goal))
+        assert (got is None) if expect is None else (expect in got)
+
+
 def test_a_goal_on_untraversable_ground_is_unreachable():
     mask = np.ones((N, N), dtype=bool)
     mask[70:90, 120:140] = False  # x 4..6 m, y -1..1 m
