@@ -39,7 +39,6 @@ from numpy.typing import NDArray
 from g2nav_safe.config import StackSettings
 from g2nav_safe.costmap import CostmapBuilder
 from g2nav_safe.costmap.goal import GoalReachability, auto_coarse_factor
-from g2nav_safe.costmap.obstacles import obstacle_layer
 from g2nav_safe.errors import G2NavError
 from g2nav_safe.geometry import to_odom_frame, to_robot_frame
 from g2nav_safe.obstacle_points import ObstaclePoints
@@ -273,18 +272,9 @@ class PlanningStage:
                 return lethal
             obstacles = ObstaclePoints.build(cloud.points_xyz, min_height_m=cm.min_height_m,
                                              max_height_m=cm.max_height_m)
-        xy = obstacles.xy
-        margin = self.settings.reflex_zone.known_object_margin_m
-        keep = np.ones(xy.shape[0], dtype=bool)
-        for o in objects:
-            d2 = (xy[:, 0] - o.position[0]) ** 2 + (xy[:, 1] - o.position[1]) ** 2
-            keep &= d2 > (o.radius_m + margin) ** 2
-        occ = np.zeros(b.shape, dtype=bool)
-        col = np.floor((xy[keep, 0] - b.origin_xy[0]) / b.resolution_m).astype(np.int64)
-        row = np.floor((xy[keep, 1] - b.origin_xy[1]) / b.resolution_m).astype(np.int64)
-        on = (col >= 0) & (col < b.shape[1]) & (row >= 0) & (row < b.shape[0])
-        occ[row[on], col[on]] = True
-        return obstacle_layer(occ, b.footprint_cells, b.footprint_cells, b.resolution_m, cm.cost_scaling_per_m)[1]
+        # the builder's own static structure (the one its navigation function routes around
+        # when people cut the robot off): the points outside every tracked object's disc + margin
+        return b._static_lethal(obstacles, objects)
 
     def _check_reachable(self, time_s: float, goal: Pose2D, goal_xy: FloatArray, costmap: CostmapGrid,
                          perception: PerceptionResult | None, obstacles: Any) -> str | None:
