@@ -7,7 +7,8 @@ What is remembered (from each cloud, with the cycle's odometry pose):
   tracked object (``registered`` mask False: people move, the tracker keeps them) and that lie
   outside the self filter (``reflex_zone.self_filter_radius_m``: the robot's own body moves
   with it); and drops: returns with ``z < -memory.drop_threshold_m`` (the floor of a hole, the
-  road beyond a kerb). A voxel is ``resolution_m`` x ``resolution_m`` x ``height_step_m`` in
+  road beyond a kerb) and, for each, the point where its ray crossed ``z = 0`` (there was no
+  ground there: the near part of a hole, which its floor returns do not show). A voxel is ``resolution_m`` x ``resolution_m`` x ``height_step_m`` in
   odom; it keeps its newest point (odom x, y, z) and the time it was last seen;
 * seen-free cells (2D, ``resolution_m``): cells where a ground return landed
   (``|z| <= memory.ground_tolerance_m``) and the cells the ray to such a return crossed
@@ -26,7 +27,8 @@ How it is forgotten:
   view, nothing in range, a dropout) clears nothing, nor does a ray that stops short of the
   voxel (it hit something in front: the voxel is hidden, not free) or one in another bin
   (it passes above or beside it). So an obstacle that has left the field of view (a low
-  box inside the blind zone) stays remembered;
+  box inside the blind zone) stays remembered. Drops are missing ground, which a ray over
+  them does not disprove: they are not ray-cleared;
 * age: a voxel not seen for ``max_age_s`` is dropped; a cell not seen free for
   ``free_max_age_s`` is unknown again;
 * the rolling window: voxels and cells more than ``window_m / 2`` from the robot
@@ -191,7 +193,8 @@ class ObstacleMemory:
         """``(R, 2)`` x, y [m] in the robot frame of ``pose`` of the remembered voxels within ``radius_m``.
 
         ``radius_m`` defaults to ``memory.merge_radius_m``. Voxels seen in the last update
-        are left out unless ``include_seen_now`` (their points are in this frame already),
+        are left out unless ``include_seen_now`` (their points are in this frame already; not so
+        a drop's, which is below the band: drops are always in),
         as are voxels within the self filter (the robot is on them: a ghost of odometry
         drift or something it already touched, and no ray can clear it there).
         """
@@ -199,7 +202,7 @@ class ObstacleMemory:
             return np.zeros((0, 2))
         r = float(self.settings.merge_radius_m if radius_m is None else radius_m)
         sel = np.ones(len(self), dtype=bool) if include_seen_now or self.time_s is None \
-            else self._seen < self.time_s
+            else (self._seen < self.time_s) | self._drop  # a drop is never among the frame's band points
         xy = self._to_robot(pose, self._xyz[:, 0], self._xyz[:, 1])
         d2 = xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1]
         sel &= d2 <= r * r
@@ -335,7 +338,13 @@ class ObstacleMemory:
         if self.self_filter_radius_m > 0.0:
             take &= pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1] > self.self_filter_radius_m ** 2
         sel = np.flatnonzero(take)
-        fkeys, fxyz, fdrop = self._frame_voxels(pose, pts.take(sel, axis=0), drop[sel])
+        mine, mine_drop = pts.take(sel, axis=0), drop[sel]
+        if mine_drop.any():
+            # where a drop's ray went below z = 0 there was no ground: the hole's near part, which its
+            # floor returns (farther in, past the occluding edge) do not show
+            mine = np.concatenate((mine, self._ground_crossings(mine[mine_drop])))
+            mine_drop = np.concatenate((mine_drop, np.ones(int(mine_drop.sum()), dtype=bool)))
+        fkeys, fxyz, fdrop = self._frame_voxels(pose, mine, mine_drop)
 
         # 1. the rolling window and the age limit
         k = len(self)
@@ -356,7 +365,8 @@ class ObstacleMemory:
             n_age, n_win = int(np.count_nonzero(old)), int(np.count_nonzero(out))
             keep &= ~(old | out)
             # 2. ray clearing of the voxels this frame holds no point of
-            test = np.flatnonzero(keep & ~seen)
+            # (drops are absent ground: a ray over them proves nothing, only age clears them)
+            test = np.flatnonzero(keep & ~seen & ~self._drop)
             if test.size and pts.shape[0]:
                 cleared = self._ray_cleared(pose, pts, test)
                 n_ray = int(cleared.size)
@@ -456,6 +466,20 @@ class ObstacleMemory:
         beyond = (np.sqrt(d2) + float(self.settings.clear_margin_m)) ** 2
         through = np.isfinite(shortest2) & (shortest2 > beyond)
         return idx[through]
+
+    def _ground_crossings(self, below: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Where the rays from the sensor to the robot-frame returns ``below`` (``z < 0``) cross ``z = 0``.
+
+        Given the height ``-drop_threshold_m`` (the top of the drop band): they are kept as drops too,
+        in the height band below the ground's, apart from the obstacles above it.
+        """
+        sx, h = float(self.sensor.mount_x_m), float(self.sensor.mount_height_m)
+        f = h / (h - below[:, 2])
+        out = np.empty_like(below)
+        out[:, 0] = sx + f * (below[:, 0] - sx)
+        out[:, 1] = f * below[:, 1]
+        out[:, 2] = -float(self.settings.drop_threshold_m)
+        return out
 
     def _frame_voxels(self, pose: Pose2D, pts: NDArray[np.float64], drop: NDArray[np.bool_]
                       ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:

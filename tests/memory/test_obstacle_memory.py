@@ -144,8 +144,29 @@ def test_points_outside_the_band_are_not_obstacles_but_drops_are() -> None:
     assert remembered_near(m, ORIGIN, high[:2]) == 0
     assert remembered_near(m, ORIGIN, kerb[:2]) == 0
     assert remembered_near(m, ORIGIN, hole[:2]) == 1
-    assert m.voxels_drop.sum() == 1
-    assert m.view(ORIGIN).cell_state(np.array([hole[:2]]))[0] == OBSTACLE
+    # and where its ray went below the ground: f = 0.45 / 0.75 of the way, just below z = 0
+    assert m.voxels_drop.sum() == 2
+    assert np.any(np.all(np.isclose(m.voxels_xyz, [1.8, -0.6, -0.08]), axis=1))
+    assert remembered_near(m, ORIGIN, (1.8, -0.6)) == 1
+    crossing = m.voxels_xyz[np.argmin(np.hypot(m.voxels_xyz[:, 0] - 1.8, m.voxels_xyz[:, 1] + 0.6)), :2]
+    assert m.view(ORIGIN).cell_state(np.array([hole[:2], crossing])).tolist() == [OBSTACLE, OBSTACLE]
+
+
+def test_drops_are_not_ray_cleared_and_always_join_the_cycle() -> None:
+    m = memory()
+    hole = (3.0, -1.0, -0.3)
+    m.update(0.0, ORIGIN, frame(hole))
+    # seen again: its points are not among the frame's band points, so they are still handed on
+    assert remembered_near(m, ORIGIN, hole[:2]) == 1
+    assert len(m.remembered_xy(ORIGIN)) == 2
+    # a ray through both, deeper into the hole: missing ground stays missing
+    up = m.update(0.1, ORIGIN, frame(along(hole, 1.2)))
+    assert up.n_cleared_ray == 0
+    assert remembered_near(m, ORIGIN, hole[:2]) == 1 and remembered_near(m, ORIGIN, (1.8, -0.6)) >= 1
+    # while an obstacle seen in this frame is not handed on twice
+    m2 = memory()
+    m2.update(0.0, ORIGIN, frame(BOX))
+    assert remembered_near(m2, ORIGIN, BOX[:2]) == 1 and len(m2.remembered_xy(ORIGIN)) == 0
 
 
 def test_self_filter_points_are_not_remembered() -> None:
