@@ -156,6 +156,7 @@ class ObstacleMemory:
         self._xyz = np.zeros((0, 3))                    # newest point of each voxel (odom)
         self._seen = np.zeros(0)                        # time each voxel was last seen [s]
         self._drop = np.zeros(0, dtype=bool)            # the voxel holds a drop
+        self._hidden = np.zeros(0, dtype=bool)          # the last frame's ray stopped short of it
         self._columns: NDArray[np.int64] | None = None  # sorted column keys (cache)
         n = self._n
         # seen-free cells: a toroidal n x n grid of slots; slot (ix mod n, iy mod n) holds the cell
@@ -196,7 +197,12 @@ class ObstacleMemory:
         are left out unless ``include_seen_now`` (their points are in this frame already; not so
         a drop's, which is below the band: drops are always in),
         as are voxels within the self filter (the robot is on them: a ghost of odometry
-        drift or something it already touched, and no ray can clear it there).
+        drift or something it already touched, and no ray can clear it there). Of the voxels
+        above the sensor (``sensor.mount_height_m``) only those the last frame's rays stopped
+        short of (hidden behind something nearer) are handed on: up there a ray past a
+        remembered point often has nothing to return from (the sky), so a ghost of a person's
+        upper body would never be cleared; what the frame can see there, it holds itself. Below
+        the sensor (the blind zone's heights) every ray ends on the ground or on something.
         """
         if not len(self) or not pose.is_finite():
             return np.zeros((0, 2))
@@ -206,6 +212,9 @@ class ObstacleMemory:
         xy = self._to_robot(pose, self._xyz[:, 0], self._xyz[:, 1])
         d2 = xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1]
         sel &= d2 <= r * r
+        # what the frame could have seen and did not is not handed on: above the sensor a ray past
+        # a remembered point often has nothing to return from (the sky), so nothing clears it there
+        sel &= self._drop | (self._xyz[:, 2] < float(self.sensor.mount_height_m)) | self._hidden
         if self.self_filter_radius_m > 0.0:
             sel &= d2 > self.self_filter_radius_m ** 2
         return np.ascontiguousarray(xy[sel])
@@ -351,6 +360,7 @@ class ObstacleMemory:
         keep = np.ones(k, dtype=bool)
         n_age = n_win = n_ray = 0
         seen = np.zeros(k, dtype=bool)
+        hidden = np.zeros(k, dtype=bool)
         pos = np.searchsorted(self._keys, fkeys)
         found = pos < k
         found[found] = self._keys[pos[found]] == fkeys[found]
@@ -368,17 +378,20 @@ class ObstacleMemory:
             # (drops are absent ground: a ray over them proves nothing, only age clears them)
             test = np.flatnonzero(keep & ~seen & ~self._drop)
             if test.size and pts.shape[0]:
-                cleared = self._ray_cleared(pose, pts, test)
+                cleared, hidden_idx = self._ray_cleared(pose, pts, test)
                 n_ray = int(cleared.size)
                 keep[cleared] = False
+                hidden[hidden_idx] = True
         # 3. the voxels seen again take this frame's point and time; the new ones are inserted
         fpos = pos[found]
         self._xyz[fpos] = fxyz[found]
         self._seen[fpos] = t
         self._drop[fpos] = fdrop[found]
+        self._hidden = hidden
         if not keep.all():
             self._keys, self._xyz = self._keys[keep], self._xyz[keep]
             self._seen, self._drop = self._seen[keep], self._drop[keep]
+            self._hidden = hidden[keep]
             self._columns = None
         new = ~found
         n_added = int(np.count_nonzero(new))
@@ -442,13 +455,15 @@ class ObstacleMemory:
         result: NDArray[np.int64] = np.where(inside, ie * self._n_az + ia, self._n_bins)
         return result
 
-    def _ray_cleared(self, pose: Pose2D, pts: NDArray[np.float64], idx: NDArray[np.intp]) -> NDArray[np.intp]:
-        """Indices (of ``idx``'s voxels) that a ray of this frame went through."""
+    def _ray_cleared(self, pose: Pose2D, pts: NDArray[np.float64], idx: NDArray[np.intp]
+                     ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Indices (of ``idx``'s voxels) that a ray of this frame went through, and those it stopped short of."""
         d2, az, tan_el = self._sensor_frame(pose, self._xyz[idx])
         vbin = self._bins(az, tan_el)
         visible = vbin < self._n_bins
+        none = np.zeros(0, dtype=np.intp)
         if not visible.any():
-            return np.zeros(0, dtype=np.intp)
+            return none, none
         idx, d2, vbin = idx[visible], d2[visible], vbin[visible]
         r2, paz, ptan = _polar(pts[:, 0] - float(self.sensor.mount_x_m), pts[:, 1],
                                pts[:, 2] - float(self.sensor.mount_height_m))
@@ -458,14 +473,16 @@ class ObstacleMemory:
         sel = wanted[pbin]
         wanted[vbin] = False
         if not sel.any():
-            return np.zeros(0, dtype=np.intp)
+            return none, none
         hit_bins = pbin[sel]
         np.minimum.at(img, hit_bins, r2[sel])  # the shortest return of each bin (squared)
         shortest2 = img[vbin]
         img[hit_bins] = np.inf
-        beyond = (np.sqrt(d2) + float(self.settings.clear_margin_m)) ** 2
+        margin = float(self.settings.clear_margin_m)
+        beyond = (np.sqrt(d2) + margin) ** 2
         through = np.isfinite(shortest2) & (shortest2 > beyond)
-        return idx[through]
+        short = shortest2 < np.maximum(np.sqrt(d2) - margin, 0.0) ** 2
+        return idx[through], idx[short]
 
     def _ground_crossings(self, below: NDArray[np.float64]) -> NDArray[np.float64]:
         """Where the rays from the sensor to the robot-frame returns ``below`` (``z < 0``) cross ``z = 0``.
@@ -527,7 +544,9 @@ class ObstacleMemory:
         out_t[dest], out_t[is_old] = t, self._seen
         out_d = np.empty(n_old + n_new, dtype=bool)
         out_d[dest], out_d[is_old] = drop, self._drop
-        self._keys, self._xyz, self._seen, self._drop = out_k, out_x, out_t, out_d
+        out_h = np.zeros(n_old + n_new, dtype=bool)
+        out_h[is_old] = self._hidden
+        self._keys, self._xyz, self._seen, self._drop, self._hidden = out_k, out_x, out_t, out_d, out_h
         self._columns = None
 
     def _mark_ground(self, pose: Pose2D, ground: NDArray[np.float64], t: float) -> int:

@@ -314,3 +314,19 @@ def test_remembered_rows_join_the_obstacle_points() -> None:
     assert op.with_remembered(np.zeros((0, 2))) is op
     with pytest.raises(InputError):
         op.with_remembered(np.zeros((2, 3)))
+
+
+def test_above_the_sensor_only_hidden_voxels_are_handed_on() -> None:
+    m = memory()
+    head = (3.0, 0.0, 1.6)     # a person's head, unregistered: the rays past it go to the sky
+    low = (3.0, 1.0, 0.12)
+    m.update(0.0, ORIGIN, frame(head, low))
+    m.update(0.1, ORIGIN, frame())
+    assert np.any(np.all(np.isclose(m.voxels_xyz, head), axis=1))  # remembered (no ray cleared it) ...
+    xy = m.remembered_xy(ORIGIN)
+    assert not np.any(np.hypot(xy[:, 0] - 3.0, xy[:, 1]) < 1e-9)  # ... but not handed on
+    assert np.any(np.hypot(xy[:, 0] - 3.0, xy[:, 1] - 1.0) < 1e-9)  # below the sensor: handed on
+    # hidden behind something nearer: handed on
+    m.update(0.2, ORIGIN, frame(along(head, 0.5)))
+    xy = m.remembered_xy(ORIGIN)
+    assert np.any(np.hypot(xy[:, 0] - 3.0, xy[:, 1]) < 1e-9)
