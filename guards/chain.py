@@ -24,7 +24,9 @@ previous cycle's, so a return to PASS is logged once and a quiet PASS is not
 logged at all. Every stage starts the run in ``(PASS, CLEAR)``.
 
 Fail closed: a stage that raises, or returns something that is not a valid
-:class:`~guards.base.GuardResult`, counts as STOP GUARD_ERROR.
+:class:`~guards.base.GuardResult`, counts as STOP GUARD_ERROR. A NaN, negative or
+non-numeric ``speed_limit_mps`` in the input is a STOP MALFORMED_INPUT of the chain's
+own (guard ``"chain"``, with its record), before any stage runs.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 - :mod:`g2nav_safe.stack.planning`: costmap + planner with fallback (may be slow);
 - :mod:`g2nav_safe.stack.follow`: Pure Pursuit + the guard chain, on every LiDAR frame;
-- :mod:`g2nav_safe.stack.stamped`: :class:`Stamped` results and the :class:`Latest` mailbox.
+- :mod:`g2nav_safe.stack.stamped`: :class:`Stamped` results and the :class:`Latest` mailbox;
+- :mod:`g2nav_safe.stack.input_gate`: the input no stage can use, refused before either runs.
 
 :class:`g2nav_safe.pipeline.ControlStack` composes them.
 """
