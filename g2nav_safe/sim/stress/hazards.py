@@ -4,10 +4,11 @@ Each is an open hall (floor, walls far to the sides) with one hazard across the 
 line from the start (the origin, facing +x) to the goal 12 m ahead, and room to go round
 it on both sides (at least 1.6 m beside it). The hazard's position along the path is
 jittered by the seed. With the Mid-360-like LiDAR at 0.45 m (lowest beam -7 degrees), the
-low box and the stump are seen only from a few metres away and vanish from the frame
-inside about 2.4 m; the kerb (1.5 m deep) stays in view a little longer by its far side;
-the hole shows as ground missing in front of its far wall, seen from about 3.7 m on; the
-table top of ``overhang`` is at the sensor's height and stays in view, its legs are thin.
+low box and the stump are seen from further away but leave the frame once nearer than
+about 2.4 m; the kerb (1.5 m deep) stays in view a little longer by its far side; the
+hole shows as ground missing (and its far wall, below the ground) while it lies beyond
+the nearest ground returns, 3.7 m away; the table top of ``overhang`` is at the sensor's
+height and stays in view, its legs are thin.
 
 Contact (``g2nav_safe.sim.metrics``): the box, the stump, the kerb's face and the table
 (top and legs) are obstacles (their height bands reach above the
