@@ -402,7 +402,8 @@ def cast_rays(world: World, shapes: DynamicShapes | None, origin_xyz: Any, direc
         min_range_m: scalar or ``(R,)``: hits nearer than this are skipped [m] (the ray
             starts there).
         ground: whether the ground ``z = 0`` returns.
-        static: whether the world's segments and posts return.
+        static: whether the world's segments and posts return, and its drops open the
+            ground (without it the ground is flat everywhere).
 
     Returns:
         ``(ranges (R,) [m], hit (R,))``: ``inf`` and :data:`HIT_NONE` where nothing is hit
