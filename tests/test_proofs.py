@@ -33,6 +33,7 @@ from guards.reflex_zone import (
     near_field_contains,
     near_field_mask,
     reflex_zone_mask,
+    swept_contains,
     zone_contains,
     zone_is_box,
     zone_sweep,
@@ -324,8 +325,15 @@ def test_the_reflex_guard_counts_what_the_z3_formulas_count():
         in_zone = [z3_zone(x, y, v, w, rz.horizon_s, rz.width_m, rz.omega_eps) for x, y, _ in pts]
         near = [bool(evaluate(near_field_contains(R(x), R(y), R(outer), R(rz.self_filter_radius_m), Z3Ops())))
                 for x, y, _ in pts]
+        # nothing is registered: a near-field point holds the motion where the footprint sweeps it
+        swept = [bool(evaluate(swept_contains(R(x), R(y), R(v), R(w), R(rz.horizon_s), R(s.robot.footprint_radius_m),
+                                              R(rz.swept_clearance_m), R(rz.omega_eps), zone_sweep(w, rz.horizon_s),
+                                              Z3Ops())))
+                 for x, y, _ in pts]
         assert res.evidence["points_in_zone"] == sum(in_zone), k
-        assert res.evidence["points_in_near_field"] == sum(near), k
+        assert res.evidence["points_in_near_field"] == sum(a and b for a, b in zip(near, swept, strict=True)), k
+        assert res.evidence["points_in_near_field_unswept"] == sum(a and not b for a, b in zip(near, swept,
+                                                                                              strict=True)), k
 
 
 def _close(a: Any, b: Any) -> bool:
