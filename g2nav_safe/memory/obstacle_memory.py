@@ -21,9 +21,9 @@ How it is forgotten:
   ``clear_elevation_bin_deg`` bins as seen from the sensor (its origin is
   ``sensor.mount_x_m``, ``sensor.mount_height_m`` in the robot frame, moved by the pose);
   each bin keeps its SHORTEST return. A remembered voxel, at range ``d`` and direction
-  ``(azimuth, elevation)`` from the sensor (of its point), is cleared when its bin holds a
-  return and that shortest return is longer than ``d + clear_margin_m``: every ray of the
-  frame in that direction went through it. A bin without a return (out of the field of
+  ``(azimuth, elevation)`` from the sensor (of its point), is cleared when its bin or the
+  bins just above and below it hold a return and the shortest return of the three is longer
+  than ``d + clear_margin_m``: every ray of the frame in that direction went through it. A bin without a return (out of the field of
   view, nothing in range, a dropout) clears nothing, nor does a ray that stops short of the
   voxel (it hit something in front: the voxel is hidden, not free) or one in another bin
   (it passes above or beside it). So an obstacle that has left the field of view (a low
@@ -468,15 +468,21 @@ class ObstacleMemory:
         r2, paz, ptan = _polar(pts[:, 0] - float(self.sensor.mount_x_m), pts[:, 1],
                                pts[:, 2] - float(self.sensor.mount_height_m))
         pbin = self._bins(paz, ptan)
+        # the voxel's bin and the bins just above and below it: more of a frame's rays judge it (the
+        # pattern moves every frame), and one of them stopping short of it keeps it
+        n_az, n_bins = self._n_az, self._n_bins
+        near = np.stack((vbin, vbin - n_az, vbin + n_az))
+        near[(near < 0) | (near >= n_bins)] = n_bins  # "no bin": never wanted, always inf
         wanted, img = self._wanted, self._img
-        wanted[vbin] = True
+        wanted[near] = True
+        wanted[n_bins] = False
         sel = wanted[pbin]
-        wanted[vbin] = False
+        wanted[near] = False
         if not sel.any():
             return none, none
         hit_bins = pbin[sel]
         np.minimum.at(img, hit_bins, r2[sel])  # the shortest return of each bin (squared)
-        shortest2 = img[vbin]
+        shortest2 = img[near].min(axis=0)
         img[hit_bins] = np.inf
         margin = float(self.settings.clear_margin_m)
         beyond = (np.sqrt(d2) + margin) ** 2

@@ -330,3 +330,29 @@ def test_above_the_sensor_only_hidden_voxels_are_handed_on() -> None:
     m.update(0.2, ORIGIN, frame(along(head, 0.5)))
     xy = m.remembered_xy(ORIGIN)
     assert np.any(np.hypot(xy[:, 0] - 3.0, xy[:, 1]) < 1e-9)
+
+
+def test_the_trail_of_an_unregistered_moving_thing_is_cleared_by_rays() -> None:
+    """A person nobody tracks walks across 3 m ahead; the ground behind each place they left shows it free."""
+    from g2nav_safe.sim.lidar import Lidar, LidarSpec
+    from g2nav_safe.sim.shapes import DynamicShapes
+    from g2nav_safe.sim.world import World
+
+    lidar = Lidar(LidarSpec(range_noise_m=0.0, dropout_prob=0.0), np.random.default_rng(0))
+    world = World(())
+    m = memory()
+    start_y, speed = -3.0, 1.2
+    for i in range(60):
+        t = 0.1 * i
+        shapes = DynamicShapes(xy=np.array([[3.0, start_y + speed * t]]), radius_m=np.array([0.25]),
+                               z_m=np.array([[0.0, 1.75]]), velocity_xy=np.array([[0.0, speed]]),
+                               kind=("person",), label=("person",), owner=np.array([0]))
+        m.update(t, ORIGIN, lidar.scan(world, ORIGIN, shapes).points_xyz)  # no mask: unregistered
+    # the person is now at y = +4.1: where they walked (y in [-2.5, 2.5]), nothing below the sensor is left
+    xyz = m.voxels_xyz
+    trail = (np.abs(xyz[:, 0] - 3.0) < 0.5) & (np.abs(xyz[:, 1]) < 2.5) & (xyz[:, 2] < 0.45)
+    assert not trail.any(), xyz[trail]
+    # and the cycle is handed nothing of the trail
+    xy = m.remembered_xy(ORIGIN)
+    assert not ((np.abs(xy[:, 0] - 3.0) < 0.5) & (np.abs(xy[:, 1]) < 2.5)).any()
+    assert m.last_update is not None and m.last_update.n_voxels > 0  # the person itself is remembered
