@@ -491,8 +491,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--planner", choices=_planner_names(),
                    help="planner (default: the settings' planner.name, casadi)")
     r.add_argument("--guards", help="reflex+cbf | reflex | cbf | none (or comma-separated); the input "
-                                    "check always runs first and cbf last "
-                                    "(default: the settings' guards.stages, input + reflex)")
+                                    "check always runs first and cbf last; reflex brings the blind_zone "
+                                    "stage with it "
+                                    "(default: the settings' guards.stages, input + reflex + blind_zone)")
     r.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors, an integer >= 0")
     r.add_argument("--seeds", type=int, default=1, help="run this many seeds from --seed on and aggregate")
     r.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")

@@ -387,7 +387,7 @@ class GuardSettings(_Validated):
     """
 
     _section: typing.ClassVar[str] = "guards"
-    stages: tuple[str, ...] = ("input", "reflex")
+    stages: tuple[str, ...] = ("input", "reflex", "blind_zone")
 
     def _check(self) -> None:
         _check_names("guards.stages", self.stages, "a guard name (a non-empty string)")

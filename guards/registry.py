@@ -184,7 +184,9 @@ def guard_stages(spec: str, option: str = "--guards") -> tuple[str, ...]:
 
     The input-validity stage always runs first; the other names run in the order given,
     except that a :data:`LAST_ONLY` stage (``cbf``) is moved to the end. ``"none"`` is the
-    input stage alone.
+    input stage alone. ``"reflex"`` brings the ``blind_zone`` stage with it, right after it
+    (the reflex zone cannot see low obstacles in the LiDAR's blind zone; name
+    ``guards.stages`` in the settings to run the reflex zone without it).
 
     Raises:
         ConfigError: naming ``option``: an empty spec, ``none`` with other names.
@@ -201,5 +203,8 @@ def guard_stages(spec: str, option: str = "--guards") -> tuple[str, ...]:
     for n in names:
         _lookup(n, option)
     ordered = [n for n in dict.fromkeys(["input", *names])]
+    if "reflex" in ordered and "blind_zone" not in ordered:
+        # the reflex zone cannot see low obstacles in the LiDAR's blind zone: the preset brings its stage
+        ordered.insert(ordered.index("reflex") + 1, "blind_zone")
     ordered = [n for n in ordered if n not in LAST_ONLY] + [n for n in ordered if n in LAST_ONLY]
     return tuple(ordered)

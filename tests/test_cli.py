@@ -110,7 +110,7 @@ def test_run_step_in_without_guards_writes_rounded_metrics_and_collides(tmp_path
     assert "collisions" in out and "planner straight" in out
 
 
-@pytest.mark.parametrize("spec, stages", [("cbf", ["input", "cbf"]), ("reflex,cbf", ["input", "reflex", "cbf"])])
+@pytest.mark.parametrize("spec, stages", [("cbf", ["input", "cbf"]), ("reflex,cbf", ["input", "reflex", "blind_zone", "cbf"])])
 def test_run_with_the_cbf_guard(tmp_path, spec, stages):
     js = tmp_path / "m.json"
     rc = main(["run", "--scenario", "step-in", "--planner", "straight", "--guards", spec, "--json", str(js),
@@ -148,12 +148,14 @@ def test_run_warns_when_every_plan_would_be_too_old_to_follow(capsys):
 
 @pytest.mark.parametrize("spec, stages", [
     ("none", ("input",)),
-    ("reflex", ("input", "reflex")),
-    ("reflex+cbf", ("input", "reflex", "cbf")),
-    ("reflex,cbf", ("input", "reflex", "cbf")),
-    ("cbf+reflex", ("input", "reflex", "cbf")),  # cbf goes last
-    ("cbf, reflex, cbf", ("input", "reflex", "cbf")),
-    ("input+reflex", ("input", "reflex")),
+    ("reflex", ("input", "reflex", "blind_zone")),  # the reflex preset brings the blind-zone stage
+    ("reflex+cbf", ("input", "reflex", "blind_zone", "cbf")),
+    ("reflex,cbf", ("input", "reflex", "blind_zone", "cbf")),
+    ("cbf+reflex", ("input", "reflex", "blind_zone", "cbf")),  # cbf goes last
+    ("cbf, reflex, cbf", ("input", "reflex", "blind_zone", "cbf")),
+    ("input+reflex", ("input", "reflex", "blind_zone")),
+    ("blind_zone+reflex", ("input", "blind_zone", "reflex")),
+    ("cbf", ("input", "cbf")),
 ])
 def test_guard_specs_become_stages_with_input_first_and_cbf_last(spec, stages):
     from guards.registry import guard_stages
@@ -165,7 +167,7 @@ def test_guard_specs_become_stages_with_input_first_and_cbf_last(spec, stages):
 def test_an_unknown_guard_in_a_spec_lists_the_registered_ones(capsys, no_simulation):
     assert main(["run", "--guards", "reflex+vlm", "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "--guards: unknown guard 'vlm'; available: cbf, input, reflex" in err
+    assert "--guards: unknown guard 'vlm'; available: blind_zone, cbf, input, reflex" in err
 
 
 def _config_file(tmp_path, text):
@@ -175,7 +177,7 @@ def _config_file(tmp_path, text):
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("guards:\n  stages: [input, lidar]\n", "guards.stages[1]: unknown guard 'lidar'; available: cbf, input, reflex"),
+    ("guards:\n  stages: [input, lidar]\n", "guards.stages[1]: unknown guard 'lidar'; available: blind_zone, cbf, input, reflex"),
     ("guards:\n  stages: [input, cbf, reflex]\n",
      "guards.stages: got ['input', 'cbf', 'reflex'], expected 'cbf' as the last stage"),
     ("planner:\n  fallback: [gradient, rrt]\n", "planner.fallback[1]: unknown planner 'rrt'; available:"),

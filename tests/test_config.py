@@ -64,7 +64,7 @@ def test_an_unknown_guard_stage_is_refused_by_the_registry_naming_the_field_and_
     with pytest.raises(GuardNotFound) as exc:
         validate_names(s)
     assert isinstance(exc.value, ConfigError) and exc.value.field == "guards.stages[1]"
-    assert str(exc.value) == "guards.stages[1]: unknown guard 'lidar'; available: cbf, input, reflex"
+    assert str(exc.value) == "guards.stages[1]: unknown guard 'lidar'; available: blind_zone, cbf, input, reflex"
 
 
 def test_load_settings_asks_the_registries(tmp_path):

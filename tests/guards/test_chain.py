@@ -167,8 +167,12 @@ def test_injections_are_collected_and_merged():
     assert merged.costs.tolist() == [8.0, 2.0, 3.0]
 
 
+#: the default stages without the blind zone (these inputs carry no obstacle memory)
+REFLEX_ONLY = dataclasses.replace(SETTINGS, guards=GuardSettings(stages=("input", "reflex")))
+
+
 def test_real_chain_brakes_for_a_person_and_records_it():
-    chain = make_chain(SETTINGS)
+    chain = make_chain(REFLEX_ONLY)
     assert chain.apply(make_input(time_s=10.0, cycle=1)).action == Action.PASS
     res = chain.apply(make_input(with_points(corridor(), person_points(1.0, 0.0)), time_s=10.1, cycle=2))
     assert (res.action, res.guard, res.reason) == (Action.BRAKE, "reflex", Reason.UNREGISTERED_POINTS_IN_ZONE)
@@ -177,7 +181,7 @@ def test_real_chain_brakes_for_a_person_and_records_it():
 
 
 def test_real_chain_stops_on_stale_points_from_both_stages():
-    res = make_chain(SETTINGS).apply(make_input(points_age_s=5.0))
+    res = make_chain(REFLEX_ONLY).apply(make_input(points_age_s=5.0))
     assert (res.action, res.guard, res.reason) == (Action.STOP, "input", Reason.STALE_POINTS)
     assert [r.reason for r in res.results] == [Reason.STALE_POINTS, Reason.STALE_POINTS]
 
@@ -217,7 +221,8 @@ def test_unknown_guard_name_lists_the_available_ones():
     with pytest.raises(GuardNotFound) as exc:
         make_guard("lidar", SETTINGS)
     assert isinstance(exc.value, G2NavError)
-    assert exc.value.available == ["cbf", "input", "reflex"] and "cbf, input, reflex" in str(exc.value)
+    assert exc.value.available == ["blind_zone", "cbf", "input", "reflex"]
+    assert "blind_zone, cbf, input, reflex" in str(exc.value)
 
 
 def test_a_known_guard_that_is_not_built_yet_says_so(monkeypatch):

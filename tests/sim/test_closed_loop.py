@@ -38,7 +38,7 @@ def run(name: str, seed: int, planner: str | None = None, stages: tuple[str, ...
     res = run_episode(build_scenario(name, seed=seed), settings(planner, stages),
                       RunOptions(seed=seed, max_time_s=max_time_s))
     assert res.planner == (planner or "casadi")
-    assert res.guards == (stages or ("input", "reflex"))
+    assert res.guards == (stages or ("input", "reflex", "blind_zone"))
     return res
 
 

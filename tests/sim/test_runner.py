@@ -59,7 +59,7 @@ def test_a_short_episode_gives_a_consistent_log_and_every_metric(crossing_3s):
     assert lg.robot_speed_mps.max() <= StackSettings().robot.max_speed_mps + 1e-9
     # the people of the scenario, each with a track over the whole log (NaN where absent)
     assert res.people_xy and all(xy.shape == (n, 2) for xy in res.people_xy.values())
-    assert res.planner == "casadi" and res.guards == ("input", "reflex")
+    assert res.planner == "casadi" and res.guards == ("input", "reflex", "blind_zone")
     assert res.frames == []  # not recorded by default
     assert res.intervention_xy.shape == (len(lg.interventions), 2)
     np.testing.assert_array_equal(lg.start_xy, [0.0, 0.0])
