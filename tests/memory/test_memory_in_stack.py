@@ -121,3 +121,14 @@ def test_a_low_box_is_hit_without_memory_and_not_with_it(seed: int) -> None:
     with_memory = run_episode(low_box(seed), settings(True)).metrics
     assert with_memory["collisions"] == 0
     assert with_memory["termination"] != "error"
+
+
+def test_the_bench_has_the_memory_update_figure() -> None:
+    from g2nav_safe.bench import memory_case
+    from g2nav_safe.memory import MemoryUpdate
+
+    name, update, target, _, _ = memory_case(5)
+    assert "obstacle memory update" in name and target == 3e-3
+    ups = [update() for _ in range(3)]
+    assert all(isinstance(u, MemoryUpdate) for u in ups)
+    assert ups[-1].n_voxels > 100 and ups[-1].n_seen > 100  # the corridor's walls and people
