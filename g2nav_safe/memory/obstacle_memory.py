@@ -510,30 +510,32 @@ class ObstacleMemory:
         if not pts.shape[0]:
             return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)
         c, s = math.cos(pose.theta), math.sin(pose.theta)
-        xyz = np.empty_like(pts)
-        xyz[:, 0] = pose.x + c * pts[:, 0] - s * pts[:, 1]
-        xyz[:, 1] = pose.y + s * pts[:, 0] + c * pts[:, 1]
-        xyz[:, 2] = pts[:, 2]
-        ix, iy = self._cell(xyz[:, 0], xyz[:, 1])
+        px, py, pz = pts[:, 0], pts[:, 1], pts[:, 2]
+        x = pose.x + c * px - s * py
+        y = pose.y + s * px + c * py
+        ix, iy = self._cell(x, y)
         rx, ry = self._cell(np.array([pose.x]), np.array([pose.y]))
         inside = (np.abs(ix - rx[0]) <= self._half) & (np.abs(iy - ry[0]) <= self._half)  # the rolling window
+        index = np.arange(ix.size, dtype=np.int64)
+        z = pz
         if not inside.all():
-            xyz, drop, ix, iy = xyz[inside], drop[inside], ix[inside], iy[inside]
-            if not ix.size:
+            index = np.flatnonzero(inside).astype(np.int64)
+            if not index.size:
                 return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=bool)
-        iz = np.clip(np.floor((xyz[:, 2] - _Z_FLOOR_M) / self.height_step_m), 0, _Z_MAX).astype(np.int64)
+            ix, iy, z = ix[index], iy[index], pz[index]
+        iz = np.clip(np.floor((z - _Z_FLOOR_M) / self.height_step_m), 0, _Z_MAX).astype(np.int64)
         # one sort of (voxel within the window, point index) in one int64: voxels in order, and the
         # first point of each (the window is at most 2001 cells a side: 11 bits each, 8 for the height)
         ox, oy = rx[0] - self._half, ry[0] - self._half
         local = ((((ix - ox) << _WIN_BITS) | (iy - oy)) << _Z_BITS) | iz
-        packed = np.sort((local << _IDX_BITS) | np.arange(local.size, dtype=np.int64))
+        packed = np.sort((local << _IDX_BITS) | index)
         lkeys = packed >> _IDX_BITS
         head = np.concatenate(([True], lkeys[1:] != lkeys[:-1]))
         first = packed[head] & _IDX_MASK
         lk = lkeys[head]
         col = lk >> _Z_BITS
         ukeys = (_column_key((col >> _WIN_BITS) + ox, (col & _WIN_MASK) + oy) << _Z_BITS) | (lk & _Z_MAX)
-        return ukeys, xyz[first], drop[first]
+        return ukeys, np.column_stack((x[first], y[first], pz[first])), drop[first]
 
     def _insert(self, keys: NDArray[np.int64], xyz: NDArray[np.float64], drop: NDArray[np.bool_], t: float) -> None:
         """Merge new sorted ``keys`` (none held yet) into the sorted voxel arrays."""
