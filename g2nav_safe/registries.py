@@ -25,6 +25,8 @@ def validate_names(settings: StackSettings) -> None:
         guards.registry.GuardNotFound: an unknown ``guards.stages[i]`` (a ConfigError
             naming the field and listing the available guards).
         guards.registry.StageOrderError: ``cbf`` is not the last of ``guards.stages``.
+        g2nav_safe.errors.ConfigError: ``memory.enabled`` is false while ``guards.stages`` holds
+            ``blind_zone`` (which reads the obstacle memory).
         planners.UnknownPlanner: an unknown ``planner.name`` or ``planner.fallback[i]``
             (a ConfigError naming the field and listing the available planners).
         guards.cbf.backends.QpBackendNotFound: with a ``cbf`` stage, an unknown
@@ -34,6 +36,10 @@ def validate_names(settings: StackSettings) -> None:
     from planners import check_planner_names
 
     check_stages(settings.guards.stages, "guards.stages")
+    if "blind_zone" in settings.guards.stages:
+        from guards.blind_zone import check_memory_enabled
+
+        check_memory_enabled(settings)  # the stage reads the obstacle memory: memory.enabled must be true
     check_planner_names(settings.planner)
     if "cbf" in settings.guards.stages:
         from guards.cbf.backends import make_backend

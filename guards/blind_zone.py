@@ -66,7 +66,9 @@ from g2nav_safe.config import (
     ReflexZoneSettings,
     RobotSettings,
     SensorSettings,
+    StackSettings,
 )
+from g2nav_safe.errors import ConfigError
 from g2nav_safe.memory.blind_zone import FREE, OBSTACLE, UNKNOWN, BlindZone, CellMemory
 from g2nav_safe.types import ZERO_TWIST, CostInjection, Pose2D
 from guards.base import Action, GuardInput, GuardResult, Reason
@@ -75,9 +77,24 @@ from guards.reflex_zone import ZoneBox, _travel_frame, zone_bbox, zone_exact
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BlindZoneGuard", "PathCells", "start_free_disc", "stopping_travel_m"]
+__all__ = ["BlindZoneGuard", "PathCells", "check_memory_enabled", "start_free_disc", "stopping_travel_m"]
 
 _SQRT2 = math.sqrt(2.0)
+
+
+def check_memory_enabled(settings: StackSettings, building: bool = False) -> None:
+    """Refuse settings that run the stage (``guards.stages`` holds it, or ``building`` it) without the
+    obstacle memory it reads (it would only ever STOP).
+
+    Raises:
+        ConfigError: naming ``memory.enabled``.
+    """
+    memory = getattr(settings, "memory", None)
+    runs = building or "blind_zone" in settings.guards.stages
+    if runs and memory is not None and not memory.enabled:
+        raise ConfigError("memory.enabled", False,
+                          "true while guards.stages holds 'blind_zone' (the stage reads the obstacle memory; "
+                          "remove it from guards.stages to run without memory)")
 
 
 def stopping_travel_m(speed_mps: float, dt_s: float, decel_mps2: float) -> float:

@@ -43,13 +43,9 @@ _FACTORIES: dict[str, Callable[[StackSettings], Guard]] = {
 
 def _blind_zone_guard(s: StackSettings) -> Guard:
     """The blind-zone stage; refused without the obstacle memory it reads (it would only ever STOP)."""
-    from guards.blind_zone import BlindZoneGuard
+    from guards.blind_zone import BlindZoneGuard, check_memory_enabled
 
-    memory = getattr(s, "memory", None)
-    if memory is not None and not memory.enabled:
-        raise ConfigError("memory.enabled", False,
-                          "true while guards.stages holds 'blind_zone' (the stage reads the obstacle memory; "
-                          "remove it from guards.stages to run without memory)")
+    check_memory_enabled(s, building=True)
     return BlindZoneGuard(s.blind_zone, s.robot, s.reflex_zone, s.costmap, s.sensor, s.input_check,
                           1.0 / s.control_rate_hz)
 # Known names that cannot be built yet, with what they are.

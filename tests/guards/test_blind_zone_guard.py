@@ -273,3 +273,14 @@ def test_filling_isolated_cells_can_be_turned_off():
     assert strict.apply(make_input(memory=mem)).action == Action.BRAKE
     with pytest.raises(ConfigError, match="blind_zone.fill_isolated_cells"):
         dataclasses.replace(S.blind_zone, fill_isolated_cells="yes")
+
+
+def test_settings_with_the_stage_but_no_memory_are_refused_when_loaded(tmp_path):
+    from g2nav_safe.config import load_settings
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("memory:\n  enabled: false\n")
+    with pytest.raises(ConfigError, match=r"^memory\.enabled: .*remove it from guards\.stages"):
+        load_settings(cfg)
+    cfg.write_text("memory:\n  enabled: false\nguards:\n  stages: [input, reflex]\n")
+    assert load_settings(cfg).guards.stages == ("input", "reflex")
