@@ -223,7 +223,7 @@ class BlindZoneGuard:
         if memory is None:
             return self._stop(InputProblem(Reason.NO_MEMORY, "memory",
                                            "the blind-zone stage needs the obstacle memory"), inp)
-        if not isinstance(memory, CellMemory):
+        if not (hasattr(memory, "cell_state") and hasattr(memory, "resolution_m")):  # CellMemory, cheaply
             return self._stop(InputProblem(Reason.MALFORMED_INPUT, "memory", "not an obstacle memory",
                                            {"type": type(memory).__name__}), inp)
         res = memory.resolution_m
@@ -241,7 +241,7 @@ class BlindZoneGuard:
             evidence.update(cells_unobserved=0, cells_free=0, cells_remembered=0)
             return self._pass(inp, evidence)
         states = np.asarray(memory.cell_state(cells.xy))
-        if states.shape != (n,) or not np.isin(states, (UNKNOWN, FREE, OBSTACLE)).all():
+        if states.shape != (n,) or states.dtype.kind not in "iu" or states.min() < UNKNOWN or states.max() > OBSTACLE:
             return self._stop(InputProblem(Reason.MALFORMED_INPUT, "memory.cell_state",
                                            f"not ({n},) codes 0, 1 or 2", {"shape": str(states.shape)}), inp)
         unknown = states == UNKNOWN
