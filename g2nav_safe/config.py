@@ -468,10 +468,19 @@ class BlindZoneSettings(_Validated):
     max_inject_points: int = _int(32, 0, 10000, doc="unobserved cells in the path passed to the next costmap as "
                                   "cost (0: none)")
     fill_isolated_cells: bool = True  # an unknown cell whose 8 neighbours were all seen free counts as free
+    #: the ground under a person perception tracks in the cloud's frame counts as seen free (README)
+    people_vouch: bool = True
+    people_vouch_shrink_m: float = _num(0.05, 0.0, 1.0, doc="the disc taken free under a tracked person is their "
+                                        "radius (plus the clearance) less this (the tracker's position error)")
+    people_vouch_clearance_m: float = _num(0.2, 0.0, 1.0, doc="assumed: a walking person keeps this far from "
+                                           "any obstacle on the floor, so the disc grows by it (README)")
+    people_vouch_max_radius_m: float = _num(0.5, 0.0, 2.0, doc="the disc a tracked person vouches for has at "
+                                            "most this radius")
 
     def _check(self) -> None:
-        if not isinstance(self.fill_isolated_cells, bool):
-            raise ConfigError("blind_zone.fill_isolated_cells", self.fill_isolated_cells, "true or false")
+        for name in ("fill_isolated_cells", "people_vouch"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"blind_zone.{name}", getattr(self, name), "true or false")
 
 
 @dataclass(frozen=True)

@@ -200,6 +200,7 @@ class ControlStack:
                     if self.memory.time_s is None and pose.is_finite():
                         self._assume_start_free(pose, cloud.stamp_s)
                     self.memory.update(cloud.stamp_s, pose, cloud.points_xyz, cloud.registered)
+                    self._people_vouch(perception, pose, cloud.stamp_s)
                 except InputError as exc:  # a non-finite pose, a cloud older than the memory: not learnt
                     logger.warning("obstacle memory skipped a cloud: %s", exc)
             points = points.with_remembered(self.memory.remembered_xy(pose))
@@ -222,6 +223,26 @@ class ControlStack:
         centre, radius = start_free_disc(pose, s.sensor, s.costmap.min_height_m, s.blind_zone.start_free_margin_m)
         if math.isfinite(radius):
             self.memory.mark_free_disc(centre, radius, stamp_s)
+
+    def _people_vouch(self, perception: PerceptionResult, pose: Pose2D, stamp_s: float) -> None:
+        """The documented people assumption: the ground under each person tracked in this frame is free.
+
+        :func:`~g2nav_safe.memory.blind_zone.people_footprints` picks the tracks that vouch
+        (label ``person``, updated by this frame); their discs (radius + ``people_vouch_clearance_m``
+        - ``people_vouch_shrink_m``), moved to odom with ``pose``
+        (the pose the memory took the cloud with), are marked seen free at ``stamp_s``
+        (``blind_zone.people_vouch``; README, "Sensor assumptions and the blind zone").
+        """
+        s = self.settings.blind_zone
+        if self.memory is None or not s.people_vouch or not pose.is_finite():
+            return
+        from g2nav_safe.memory.blind_zone import people_footprints
+
+        centres, radii = people_footprints(perception.objects, perception.stamp_s, s.people_vouch_shrink_m,
+                                           s.people_vouch_max_radius_m, s.people_vouch_clearance_m)
+        c, sn = math.cos(pose.theta), math.sin(pose.theta)
+        for (px, py), r in zip(centres, radii, strict=True):
+            self.memory.mark_free_disc((pose.x + c * px - sn * py, pose.y + sn * px + c * py), float(r), stamp_s)
 
     def _memory_view(self, pose: Pose2D) -> MemoryView | None:
         """The obstacle memory seen from ``pose`` (``GuardInput.memory``); ``None`` without memory."""

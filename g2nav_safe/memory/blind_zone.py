@@ -51,6 +51,7 @@ __all__ = [
     "FREE",
     "NUMERIC_OPS",
     "OBSTACLE",
+    "PERSON_LABELS",
     "UNKNOWN",
     "BlindZone",
     "CellMemory",
@@ -58,6 +59,7 @@ __all__ = [
     "blind_radius",
     "blind_radius_above",
     "observable",
+    "people_footprints",
     "ray_clears",
     "top_edge_tan",
 ]
@@ -248,3 +250,50 @@ def _points(xy: Any) -> NDArray[np.float64]:
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise InputError("xy_robot", "a (K, 2) array of x, y [m]", f"shape {pts.shape}")
     return pts
+
+
+# --- what tracked people vouch for ----------------------------------------------------------------------------
+
+#: the tracked-object labels whose footprint vouches for the ground (a person does not walk through a box)
+PERSON_LABELS = frozenset({"person"})
+
+
+def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_m: float, clearance_m: float = 0.0
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(centres (K, 2), radii (K,))``: the discs of ground that the tracked people of one perception
+    result stand on, robot frame at ``stamp_s``; they count as seen free at ``stamp_s``.
+
+    The assumption (README, "Sensor assumptions and the blind zone"): a person's feet are on the
+    floor and a person does not stand inside a box, a stump or a hole, so the ground under a person
+    holds no obstacle at the time they stand there; and a walking person keeps ``clearance_m``
+    between their body and an obstacle on the floor (``blind_zone.people_vouch_clearance_m``).
+    Only objects that vouch are used:
+    the label is ``person`` (:data:`PERSON_LABELS`; bags and other objects never vouch), the
+    track was updated by this frame (``stamp_s`` equal to the result's; a coasting track
+    does not vouch), and the position and radius are finite with a radius > 0. The disc is the
+    person's radius plus ``clearance_m`` less ``shrink_m`` (the tracker's position error), at
+    most ``max_radius_m``; a disc of radius <= 0 vouches for nothing. Malformed objects are skipped.
+    """
+    centres: list[NDArray[np.float64]] = []
+    radii: list[float] = []
+    for obj in objects or ():
+        try:
+            if getattr(obj, "label", None) not in PERSON_LABELS:
+                continue
+            stamp = getattr(obj, "stamp_s", None)
+            if stamp is None or float(stamp) != float(stamp_s):  # NaN too
+                continue
+            p = np.asarray(obj.position, dtype=float).reshape(-1)
+            r = float(obj.radius_m)
+        except (TypeError, ValueError, AttributeError):
+            continue
+        if p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0:
+            continue
+        r = min(r + float(clearance_m) - float(shrink_m), float(max_radius_m))
+        if r <= 0.0:
+            continue
+        centres.append(p)
+        radii.append(r)
+    if not centres:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.vstack(centres), np.asarray(radii, dtype=float)

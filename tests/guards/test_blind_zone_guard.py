@@ -284,3 +284,65 @@ def test_settings_with_the_stage_but_no_memory_are_refused_when_loaded(tmp_path)
         load_settings(cfg)
     cfg.write_text("memory:\n  enabled: false\nguards:\n  stages: [input, reflex]\n")
     assert load_settings(cfg).guards.stages == ("input", "reflex")
+
+
+# --- the people assumption: the ground under a tracked person is free ------------------------------------
+
+def _stack_with_objects(objects, stages=("input", "reflex", "blind_zone"), **blind):
+    """One cycle of a stack at the origin with far ground returns and ``objects`` tracked in that frame."""
+    from g2nav_safe.perception.types import PerceptionResult
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+
+    s = dataclasses.replace(S, guards=dataclasses.replace(S.guards, stages=stages),
+                            planner=dataclasses.replace(S.planner, name="straight"),
+                            blind_zone=dataclasses.replace(S.blind_zone, **blind))
+    stack = ControlStack(s)
+    far = np.array([[x, y, 0.0] for x in np.arange(-15.0, 15.0, 1.0) for y in (-15.0, 15.0)])
+    pose = Pose2D(0.0, 0.0, math.pi / 2)
+    perceived = dataclasses.replace(PerceptionResult.of_points(far, 0.0, tuple(objects), None, None), stamp_s=0.0)
+    stack.step(CycleInput(time_s=0.0, pose=pose, measured=Twist2D(0.0, 0.0), odom_stamp_s=0.0,
+                          goal=Pose2D(0.0, 20.0, 0.0), perception=perceived))
+    return stack
+
+
+def _person(x, y, radius=0.25, label="person", stamp=0.0):
+    from g2nav_safe.types import TrackedObject
+
+    return TrackedObject(7, np.array([x, y]), np.zeros(2), radius, None, label, stamp_s=stamp)
+
+
+def test_the_ground_a_tracked_person_stands_on_is_seen_free_and_beside_them_is_not():
+    # robot at the origin facing +y (odom); the person 5 m ahead in the robot frame: odom (0, 5),
+    # outside the start disc (4.26 m), where no ground return landed
+    stack = _stack_with_objects([_person(5.0, 0.0)])
+    r = 0.25 + S.blind_zone.people_vouch_clearance_m - S.blind_zone.people_vouch_shrink_m
+    state = stack.memory.cell_state_odom(np.array([[0.0, 5.0], [r - 0.1, 5.0], [0.0, 5.0 - r + 0.1],
+                                                  [r + 0.15, 5.0], [0.0, 5.0 + r + 0.15], [0.0, 6.0]]))
+    assert state.tolist() == [FREE, FREE, FREE, UNKNOWN, UNKNOWN, UNKNOWN]
+
+
+@pytest.mark.parametrize("obj", [
+    _person(5.0, 0.0, label="bag"),               # a registered bag or any other object vouches for nothing
+    _person(5.0, 0.0, label="unknown"),
+    _person(5.0, 0.0, stamp=-0.5),                 # a coasting track, not updated by this frame
+    _person(5.0, 0.0, stamp=None),
+    _person(5.0, 0.0, radius=float("nan")),
+    _person(float("inf"), 0.0),
+])
+def test_objects_that_are_not_people_seen_in_this_frame_do_not_vouch(obj):
+    stack = _stack_with_objects([obj])
+    assert stack.memory.cell_state_odom(np.array([[0.0, 5.0]])).tolist() == [UNKNOWN]
+
+
+def test_the_people_assumption_can_be_turned_off_and_its_disc_is_capped():
+    off = _stack_with_objects([_person(5.0, 0.0)], people_vouch=False)
+    assert off.memory.cell_state_odom(np.array([[0.0, 5.0]])).tolist() == [UNKNOWN]
+    big = _stack_with_objects([_person(5.0, 0.0, radius=1.5)], people_vouch_max_radius_m=0.3)
+    assert big.memory.cell_state_odom(np.array([[0.0, 5.0], [0.45, 5.0]])).tolist() == [FREE, UNKNOWN]
+
+
+def test_the_people_settings_are_validated_with_the_field_named():
+    with pytest.raises(ConfigError, match="blind_zone.people_vouch"):
+        dataclasses.replace(S.blind_zone, people_vouch="yes")
+    with pytest.raises(ConfigError, match="people_vouch_clearance_m"):
+        dataclasses.replace(S.blind_zone, people_vouch_clearance_m=-0.1)

@@ -112,3 +112,23 @@ def test_blind_radius_works_on_symbolic_style_scalars_and_refuses_bad_heights():
         DEFAULT.observable(np.zeros((1, 2)), 0.5, 0.1)
     with pytest.raises(InputError, match="xy_robot"):
         DEFAULT.observable(np.zeros((3,)), 0.0, 0.1)
+
+
+# --- what tracked people vouch for ------------------------------------------------------------------------
+
+def test_people_footprints_keeps_only_people_of_this_frame_with_the_documented_disc():
+    from g2nav_safe.memory.blind_zone import people_footprints
+    from g2nav_safe.types import TrackedObject
+
+    def obj(label, stamp=1.0, pos=(2.0, 0.5), radius=0.25):
+        return TrackedObject(1, np.array(pos, dtype=float), np.zeros(2), radius, None, label, stamp_s=stamp)
+
+    objs = [obj("person"), obj("bag"), obj("person", stamp=0.9), obj("person", pos=(np.nan, 0.0)),
+            obj("person", radius=0.04), obj("person", pos=(-1.0, 3.0), radius=2.0), "not an object"]
+    centres, radii = people_footprints(objs, 1.0, shrink_m=0.05, max_radius_m=0.5, clearance_m=0.2)
+    assert centres.tolist() == [[2.0, 0.5], [2.0, 0.5], [-1.0, 3.0]]
+    assert radii == pytest.approx([0.4, 0.19, 0.5])  # radius + 0.2 - 0.05; the wide one capped
+    # without the clearance a 0.04 m "person" is narrower than the tracker's error: nothing
+    centres, radii = people_footprints([obj("person", radius=0.04)], 1.0, 0.05, 0.5)
+    assert centres.shape == (0, 2) and radii.shape == (0,)
+    assert people_footprints((), 1.0, 0.05, 0.5)[0].shape == (0, 2)
