@@ -48,6 +48,14 @@ The start assumption (documented for the operator): at the first cycle the robot
 have seen its own blind disc, so the stack takes the disc of radius ``blind radius +
 blind_zone.start_free_margin_m`` around the sensor as free (:func:`start_free_disc`,
 marked in the memory with ``mark_free_disc``). Beyond it the LiDAR sees the ground.
+
+The people assumption (documented in the README): the ground under each person perception
+tracks in a frame counts as seen free at that time, a disc of their radius +
+``blind_zone.people_vouch_clearance_m`` - ``people_vouch_shrink_m``
+(:func:`~g2nav_safe.memory.blind_zone.people_footprints`, marked by the stack after the
+memory takes the cloud). Without it a robot following a person is held for good: the floor
+the person hid while it was far enough to be seen is inside the blind disc once the robot
+is there. Bags and other objects never vouch; this stage only reads the memory's states.
 """
 
 from __future__ import annotations
