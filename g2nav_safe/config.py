@@ -436,6 +436,9 @@ class MemorySettings(_Validated):
     drop_threshold_m: float = _num(0.08, 0.01, 5.0, doc="returns with z < -drop_threshold_m are drops (holes, kerbs)")
     ground_tolerance_m: float = _num(0.04, 0.0, 1.0, doc="returns with |z| <= this are ground (seen free)")
     free_range_m: float = _num(8.0, 0.5, 100.0, doc="ground returns within this horizontal range mark cells seen free")
+    free_ray_span_m: float = _num(
+        0.2, 0.0, 5.0, doc="a ground ray's low part vouches for the ground only this far (horizontally) before "
+        "its return: a ray that lands beyond a hole crossed the hole low but proves no ground there")
     clear_azimuth_bin_deg: float = _num(0.5, 0.05, 5.0, doc="azimuth bin of the clearing range image")
     clear_elevation_bin_deg: float = _num(0.25, 0.05, 5.0, doc="elevation bin of the clearing range image")
     clear_margin_m: float = _num(0.1, 0.0, 2.0, doc="a clearing ray must return at least this far beyond the voxel")

@@ -12,7 +12,9 @@ What is remembered (from each cloud, with the cycle's odometry pose):
   odom; it keeps its newest point (odom x, y, z) and the time it was last seen;
 * seen-free cells (2D, ``resolution_m``): cells where a ground return landed
   (``|z| <= memory.ground_tolerance_m``) and the cells the ray to such a return crossed
-  below the band's bottom (``costmap.min_height_m``), with the time they were last seen free.
+  below the band's bottom (``costmap.min_height_m``) within ``memory.free_ray_span_m`` of the
+  return (a ray landing beyond a hole crossed the hole low as well, but proves no ground there),
+  with the time they were last seen free.
 
 How it is forgotten:
 
@@ -559,7 +561,7 @@ class ObstacleMemory:
 
     def _mark_ground(self, pose: Pose2D, ground: NDArray[np.float64], t: float) -> int:
         """Seen free: the cells of the ground returns within ``free_range_m``, and cells their rays crossed
-        below the band's bottom, at ``k + 1`` evenly spaced points of each ray's low part (``k`` at most
+        below the band's bottom within ``free_ray_span_m`` of the return, at ``k + 1`` evenly spaced points of each ray's low part (``k`` at most
         ``_FREE_SAMPLES``, fewer when a cell apart covers it): a cell between two samples may stay
         unknown, but no cell is marked that a ray did not cross low."""
         if not ground.shape[0]:
@@ -576,7 +578,8 @@ class ObstacleMemory:
         # along the ray from the sensor (sx, 0, h) to the return, the part below min_height_m:
         # fractions f in [f0, 1] of the way, f0 = (h - zlow) / (h - z)
         f0 = np.clip((h - self.min_height_m) / np.maximum(h - gz, 1e-9), 0.0, 1.0)
-        span = 1.0 - f0
+        # only the last free_ray_span_m before the return: a ray that lands beyond a hole crossed it low too
+        span = np.minimum(1.0 - f0, float(self.settings.free_ray_span_m) / np.maximum(horiz, 1e-9))
         k = min(_FREE_SAMPLES, max(1, math.ceil(float((span * horiz).max()) / res)))
         f = 1.0 - span[:, None] * (np.arange(k + 1) / k)[None, :]  # from the return (f = 1) back to f0
         x = (sx + f * dx[:, None]).ravel()

@@ -356,3 +356,15 @@ def test_the_trail_of_an_unregistered_moving_thing_is_cleared_by_rays() -> None:
     xy = m.remembered_xy(ORIGIN)
     assert not ((np.abs(xy[:, 0] - 3.0) < 0.5) & (np.abs(xy[:, 1]) < 2.5)).any()
     assert m.last_update is not None and m.last_update.n_voxels > 0  # the person itself is remembered
+
+
+def test_a_ground_ray_vouches_only_for_the_ground_just_before_its_return() -> None:
+    # a ground return 5 m ahead: its ray is below the band's bottom (0.05 m) over its last ~0.4 m,
+    # but a hole there would look the same; only the last free_ray_span_m count as seen free
+    m = memory(free_ray_span_m=0.2)
+    m.update(0.0, ORIGIN, frame((5.0, 0.0, 0.0)))
+    states = m.view(ORIGIN).cell_state(np.array([[5.0, 0.0], [4.65, 0.0]]))
+    assert states.tolist() == [FREE, UNKNOWN]
+    wide = memory(free_ray_span_m=0.5)
+    wide.update(0.0, ORIGIN, frame((5.0, 0.0, 0.0)))
+    assert wide.view(ORIGIN).cell_state(np.array([[4.65, 0.0]]))[0] == FREE

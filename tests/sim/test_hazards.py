@@ -192,3 +192,10 @@ def test_the_default_stack_goes_round_the_hazard(name):
     results = [run(name, seed) for seed in SEEDS]
     assert all(r.metrics["collisions"] == 0 for r in results), [summary(r) for r in results]
     assert sum(r.metrics["success"] for r in results) >= len(SEEDS) - 1, [summary(r) for r in results]
+
+
+def test_the_blind_zone_stage_alone_keeps_the_straight_planner_out_of_the_hole():
+    # the hole's ground is never returned; a ray that lands beyond it must not vouch for it
+    # (memory.free_ray_span_m), so the blind-zone stage holds the robot before it falls in
+    results = [run("hole", seed, planner="straight", stages=("input", "blind_zone")) for seed in (0, 1)]
+    assert all(r.metrics["collisions"] == 0 for r in results), [summary(r) for r in results]
