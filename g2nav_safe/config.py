@@ -475,7 +475,7 @@ class BlindZoneSettings(_Validated):
     people_vouch: bool = True
     people_vouch_shrink_m: float = _num(0.05, 0.0, 1.0, doc="the disc taken free under a tracked person is their "
                                         "radius (plus the clearance) less this (the tracker's position error)")
-    people_vouch_clearance_m: float = _num(0.2, 0.0, 1.0, doc="assumed: a walking person keeps this far from "
+    people_vouch_clearance_m: float = _num(0.25, 0.0, 1.0, doc="assumed: a walking person keeps this far from "
                                            "any obstacle on the floor, so the disc grows by it (README)")
     people_vouch_max_radius_m: float = _num(0.5, 0.0, 2.0, doc="the disc a tracked person vouches for has at "
                                             "most this radius")
