@@ -22,9 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from g2nav_safe.config import GuardSettings
 from g2nav_safe.errors import ConfigError
 
-#: the scenarios of the README table with the default stack (planner casadi, guards input + reflex)
+#: the scenarios of the README table with the default stack (planner casadi, the default guards.stages)
 DEFAULT_SCENARIOS = ("corridor", "crossing", "overtaking", "head-on-group", "doorway", "step-in",
                      "swinging-bag", "protruding-pipe", "car-park", "narrow-path")
 #: guard-efficacy rows: the straight planner ignores the costmap, so only the guards stand
@@ -40,7 +41,7 @@ class Row:
 
     scenario: str
     planner: str = "casadi"
-    guards: tuple[str, ...] = ("input", "reflex")
+    guards: tuple[str, ...] = GuardSettings().stages  # the default stack's
 
     @property
     def guards_label(self) -> str:
@@ -52,7 +53,7 @@ def default_rows() -> list[Row]:
     """The README's rows: every scenario on the default stack, then the guard-efficacy pairs."""
     rows = [Row(name) for name in DEFAULT_SCENARIOS]
     for name in EFFICACY_SCENARIOS:
-        rows += [Row(name, "straight", ("input",)), Row(name, "straight", ("input", "reflex"))]
+        rows += [Row(name, "straight", ("input",)), Row(name, "straight")]
     return rows
 
 
@@ -226,8 +227,9 @@ def caption(seeds: Sequence[int] | range) -> str:
     """What the table shows, and the command that made it."""
     seeds = list(seeds)
     span = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
+    stages = " + ".join(GuardSettings().stages)
     return (f"`g2nav-safe table --seeds {len(seeds)}` ({span}; default stack: planner `casadi`, guards "
-            f"input + reflex; guard-efficacy rows: planner `straight`, guards none or reflex). Success and "
+            f"{stages}; guard-efficacy rows: planner `straight`, guards none or the default's). Success and "
             f"at-fault collisions are counts of episodes; min clearance is the minimum over the episodes; "
             f"the other columns are means. \"not reached: why\" counts the episodes that did not reach the "
             f"goal by termination reason.")
