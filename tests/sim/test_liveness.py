@@ -237,12 +237,6 @@ def _rate(name: str, planner: str | None = None, stages: tuple[str, ...] | None 
     return ok, collisions, lines
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the blind_zone stage is on by default (9164266) the robot following the person is held "
-    "for ever with blind_zone: unobserved_cells_in_path (seed 0: from 8.4 s at x = 3.6 m, 5 unobserved "
-    "cells 0.7 m ahead inside the 3.26 m blind disc; 5/5 seeds blocked_by_guard): the floor the person "
-    "walked over was hidden by their body while it lay far enough to be seen and is in the blind zone "
-    "now, so it is never seen free; with guards.stages = (input, reflex) it arrived 5/5 (33.8 s mean)"))
 def test_follow_slow_the_default_stack_follows_the_person_and_arrives_in_4_of_5_seeds():
     ok, collisions, lines = _rate("follow-slow")
     assert ok >= 4 and collisions == 0, lines
