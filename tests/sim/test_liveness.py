@@ -252,11 +252,6 @@ def test_counterflow_with_the_cbf_stage_gets_through_in_4_of_5_seeds():
     assert ok >= 4 and collisions == 0, lines
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "3/5 with the default stack since the blind_zone stage is on by default (seed 2 blocked by blind_zone: "
-    "unobserved_cells_in_path 7.7 m from the goal, "
-    "seed 4 time_limit); with guards.stages = (input, reflex) it crossed 4/5 (seeds 0-3: 56.0, 50.3, "
-    "65.8, 44.6 s; seed 4 time_limit)"))
 def test_dense_crowd_the_default_stack_crosses_in_4_of_5_seeds():
     ok, collisions, lines = _rate("dense-crowd")
     assert ok >= 4 and collisions == 0, lines
