@@ -156,11 +156,11 @@ def test_certify_with_the_smallest_settings(tmp_path):
 
 
 def test_table_for_one_scenario(tmp_path):
-    # the step-in rows (default stack and the straight planner with guards none / reflex), two seeds
+    # the step-in rows (default stack and the straight planner with guards none / the default's), two seeds
     res = g2nav("table", "--seeds", "2", "--scenario", "step-in", "--out", "t.md", "--json", "t.json",
                 "--quiet", cwd=tmp_path)
     table = (tmp_path / "t.md").read_text()
     assert "| `step-in` | `straight` | none | 0/2 | 2/2 |" in table, table
-    assert "| `step-in` | `straight` | reflex | 2/2 | 0/2 |" in table, table
+    assert "| `step-in` | `straight` | reflex,blind_zone | 2/2 | 0/2 |" in table, table
     assert "g2nav-safe table --seeds 2" in res.stdout
     assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == 3
