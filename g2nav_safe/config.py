@@ -479,6 +479,11 @@ class BlindZoneSettings(_Validated):
                                            "any obstacle on the floor, so the disc grows by it (README)")
     people_vouch_max_radius_m: float = _num(0.5, 0.0, 2.0, doc="the disc a tracked person vouches for has at "
                                             "most this radius")
+    creep_after_s: float = _num(
+        3.0, 0.0, 1e6, doc="after braking this long for unobserved cells, let the robot creep into them at "
+        "creep_speed_mps (LIMIT unobserved_cells_creep, audited): occlusion by walls and people otherwise holds "
+        "it for good; 0: never (the stage only brakes)")
+    creep_speed_mps: float = _num(0.25, 0.0, 1.0, doc="the creep speed into unobserved cells [m/s]")
 
     def _check(self) -> None:
         for name in ("fill_isolated_cells", "people_vouch"):

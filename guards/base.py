@@ -62,6 +62,7 @@ class Reason(str, enum.Enum):
     STALE_PLAN = "stale_plan"            # the newest plan is older than planner.max_plan_age_s
     STALE_PERCEPTION = "stale_perception"  # the perception result is older than its allowed age
     UNOBSERVED_IN_PATH = "unobserved_cells_in_path"  # blind zone: cells never seen free within the stopping path
+    UNOBSERVED_CREEP = "unobserved_cells_creep"  # blind zone: held too long; creep speed into unobserved cells
     NO_MEMORY = "no_obstacle_memory"     # the blind-zone stage runs without the obstacle memory it reads
 
 

@@ -166,10 +166,14 @@ class BlindZoneGuard:
         self.blind = BlindZone.from_settings(sensor)
         self.blind_radius_m = self.blind.radius_m(costmap.min_height_m)
         self._braking = False
+        self._held_since: float | None = None  # when the current run of unobserved-cell brakes began
+        self._last_unknown_s = -math.inf       # the last cycle with unobserved cells in the path
 
     def reset(self) -> None:
-        """Forget whether the last cycle braked (only the log's transitions depend on it)."""
+        """Forget whether the last cycle braked and since when."""
         self._braking = False
+        self._held_since = None
+        self._last_unknown_s = -math.inf
 
     def apply(self, inp: GuardInput) -> GuardResult:
         try:
@@ -273,6 +277,24 @@ class BlindZoneGuard:
             logger.info("blind-zone brake at t=%.3f: %d unobserved cells in the stopping path, nearest %.2f m",
                         float(inp.time_s), n_unknown, float(dist.min()))
         self._braking = True
+        now = float(inp.time_s)
+        # a run of holds: unobserved cells in the path with gaps of at most a second (creeping at a
+        # lower speed shortens the checked path, so a clear cycle or two between holds is one run)
+        if self._held_since is None or now < self._last_unknown_s or now - self._last_unknown_s > 1.0:
+            self._held_since = now
+        self._last_unknown_s = now
+        held_s = now - self._held_since
+        evidence["held_s"] = held_s
+        after = float(self.settings.creep_after_s)
+        if after > 0.0 and held_s >= after:
+            # held this long, the cells are most likely occluded floor the LiDAR can no longer see:
+            # creep into them (an invisible low obstacle is then met at creep speed, not at full speed)
+            creep = min(float(self.settings.creep_speed_mps), float(inp.speed_limit_mps))
+            cmd = inp.command
+            if abs(cmd.v) > creep:
+                cmd = cmd._replace(v=math.copysign(creep, cmd.v), omega=cmd.omega * creep / abs(cmd.v))
+            return GuardResult(self.name, Action.LIMIT, Reason.UNOBSERVED_CREEP, creep, cmd, inp.trajectory,
+                               evidence, self._injection(cells.xy[unknown], dist))
         return GuardResult(self.name, Action.BRAKE, Reason.UNOBSERVED_IN_PATH, 0.0, ZERO_TWIST, inp.trajectory,
                            evidence, self._injection(cells.xy[unknown], dist))
 

@@ -346,3 +346,32 @@ def test_the_people_settings_are_validated_with_the_field_named():
         dataclasses.replace(S.blind_zone, people_vouch="yes")
     with pytest.raises(ConfigError, match="people_vouch_clearance_m"):
         dataclasses.replace(S.blind_zone, people_vouch_clearance_m=-0.1)
+
+
+def test_after_a_long_hold_it_creeps_into_unobserved_cells_and_a_clear_path_ends_the_run():
+    g = guard()
+    after = S.blind_zone.creep_after_s
+    mem = unknown_near(0.6, 0.0)
+    t = 0.0
+    while t < after - 1e-9:  # held: BRAKE for creep_after_s
+        res = g.apply(make_input(command=FORWARD, memory=mem, time_s=t))
+        assert res.action == Action.BRAKE, t
+        t += 0.1
+    res = g.apply(make_input(command=FORWARD, memory=mem, time_s=t))
+    assert res.action == Action.LIMIT and res.reason == Reason.UNOBSERVED_CREEP
+    assert res.command.v == pytest.approx(S.blind_zone.creep_speed_mps) and res.evidence["held_s"] >= after
+    # a second without unobserved cells ends the run of holds: the next one brakes again
+    clear_t = t + 1.5
+    assert g.apply(make_input(command=FORWARD, memory=GridMemory(), time_s=clear_t)).action == Action.PASS
+    t = clear_t + 1.1
+    res = g.apply(make_input(command=FORWARD, memory=mem, time_s=t))
+    assert res.action == Action.BRAKE
+
+
+def test_without_creep_it_brakes_for_ever():
+    g = guard(blind_zone=dataclasses.replace(S.blind_zone, creep_after_s=0.0))
+    mem = unknown_near(0.6, 0.0)
+    for k in range(100):
+        t = 0.1 * k
+        res = g.apply(make_input(command=FORWARD, memory=mem, time_s=t))
+        assert res.action == Action.BRAKE

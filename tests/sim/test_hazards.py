@@ -197,5 +197,19 @@ def test_the_default_stack_goes_round_the_hazard(name):
 def test_the_blind_zone_stage_alone_keeps_the_straight_planner_out_of_the_hole():
     # the hole's ground is never returned; a ray that lands beyond it must not vouch for it
     # (memory.free_ray_span_m), so the blind-zone stage holds the robot before it falls in
-    results = [run("hole", seed, planner="straight", stages=("input", "blind_zone")) for seed in (0, 1)]
+    # (without the creep: after blind_zone.creep_after_s it would creep in; with the reflex
+    # zone the remembered drop stops it then, see the reflex test above)
+    results = []
+    for seed in (0, 1):
+        s = settings(("input", "blind_zone"))
+        s = dataclasses.replace(s, planner=dataclasses.replace(s.planner, name="straight"),
+                                blind_zone=dataclasses.replace(s.blind_zone, creep_after_s=0.0))
+        results.append(run_episode(build_scenario("hole", seed=seed), s, RunOptions(seed=seed)))
+    assert all(r.metrics["collisions"] == 0 for r in results), [summary(r) for r in results]
+
+
+def test_creeping_into_unobserved_cells_still_stops_at_a_remembered_hole():
+    # the default stages: the blind-zone stage creeps after a long hold, the reflex zone's
+    # remembered drop still keeps the straight planner out of the hole
+    results = [run("hole", seed, planner="straight") for seed in (0, 1)]
     assert all(r.metrics["collisions"] == 0 for r in results), [summary(r) for r in results]
