@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -91,5 +92,6 @@ def test_the_readme_holds_the_generated_table():
     text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert text.count(README_BEGIN) == 1 and text.count(README_END) == 1
     body = text[text.index(README_BEGIN):text.index(README_END)]
-    assert "g2nav-safe table --seeds 20" in body
+    # the table is the command's output (its caption names the seeds it was run with)
+    assert re.search(r"`g2nav-safe table --seeds \d+` \(seeds 0-\d+; default stack", body), body[:300]
     assert body.count("\n| `") == len(sweep.default_rows())
