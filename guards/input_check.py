@@ -120,18 +120,24 @@ def check_speed_limit(limit: Any) -> InputProblem | None:
     return None
 
 
+def _check_finite_fields(value: Any, kind: type, names: tuple[str, ...], field: str,
+                         nonfinite: Reason) -> InputProblem | None:
+    """A ``kind`` whose attributes ``names`` are real, finite numbers (``nonfinite`` for NaN or inf)."""
+    if not isinstance(value, kind):
+        return InputProblem(Reason.MALFORMED_INPUT, field, f"not a {kind.__name__}", {"type": type(value).__name__})
+    for name in names:
+        item = getattr(value, name)
+        if not is_real(item):
+            return InputProblem(Reason.MALFORMED_INPUT, f"{field}.{name}", "not a number",
+                                {"type": type(item).__name__})
+        if not math.isfinite(float(item)):
+            return InputProblem(nonfinite, f"{field}.{name}", "not finite", {"value": float(item)})
+    return None
+
+
 def check_twist(twist: Any, field: str, nonfinite: Reason) -> InputProblem | None:
     """A :class:`Twist2D` with real, finite components."""
-    if not isinstance(twist, Twist2D):
-        return InputProblem(Reason.MALFORMED_INPUT, field, "not a Twist2D", {"type": type(twist).__name__})
-    for name in ("v", "omega", "vy"):
-        value = getattr(twist, name)
-        if not is_real(value):
-            return InputProblem(Reason.MALFORMED_INPUT, f"{field}.{name}", "not a number",
-                                {"type": type(value).__name__})
-        if not math.isfinite(float(value)):
-            return InputProblem(nonfinite, f"{field}.{name}", "not finite", {"value": float(value)})
-    return None
+    return _check_finite_fields(twist, Twist2D, ("v", "omega", "vy"), field, nonfinite)
 
 
 def check_stamp(time_s: float, stamp_s: Any, max_age_s: float, field: str, stale: Reason,
@@ -353,16 +359,7 @@ def check_object_count(objects: Any, max_objects: int) -> InputProblem | None:
 
 def check_pose(pose: Any, field: str, nonfinite: Reason) -> InputProblem | None:
     """A :class:`Pose2D` with real, finite ``x``, ``y``, ``theta`` (``nonfinite`` for NaN or inf)."""
-    if not isinstance(pose, Pose2D):
-        return InputProblem(Reason.MALFORMED_INPUT, field, "not a Pose2D", {"type": type(pose).__name__})
-    for name in ("x", "y", "theta"):
-        value = getattr(pose, name)
-        if not is_real(value):
-            return InputProblem(Reason.MALFORMED_INPUT, f"{field}.{name}", "not a number",
-                                {"type": type(value).__name__})
-        if not math.isfinite(float(value)):
-            return InputProblem(nonfinite, f"{field}.{name}", "not finite", {"value": float(value)})
-    return None
+    return _check_finite_fields(pose, Pose2D, ("x", "y", "theta"), field, nonfinite)
 
 
 def check_objects(objects: Any) -> InputProblem | None:
