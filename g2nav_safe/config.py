@@ -491,6 +491,149 @@ class BlindZoneSettings(_Validated):
                 raise ConfigError(f"blind_zone.{name}", getattr(self, name), "true or false")
 
 
+def _check_labels(field_name: str, value: Any) -> None:
+    if not isinstance(value, tuple) or not all(isinstance(v, str) and v for v in value):
+        raise ConfigError(field_name, value, "a list of non-empty label strings")
+
+
+@dataclass(frozen=True)
+class CameraSettings(_Validated):
+    """The camera as perception assumes it: a distortion-free pinhole in the robot frame.
+
+    The defaults are the simulator's camera (:class:`~g2nav_safe.sim.camera.CameraSpec`):
+    1280 x 720, 90 degrees across, 0.2 m ahead of the robot origin and 0.4 m above the
+    ground, looking along robot +x. ``kitti_calib`` (a KITTI ``calib/*.txt``; ``P2``,
+    ``R0_rect``, ``Tr_velo_to_cam``) replaces the intrinsics and the extrinsics (the robot
+    frame is then the Velodyne frame).
+    """
+
+    _section: typing.ClassVar[str] = "perception.camera"
+    enabled: bool = True
+    width_px: int = _int(1280, 1, 100_000)
+    height_px: int = _int(720, 1, 100_000)
+    fx: float = _num(640.0, 0.0, 1e6, lo_open=True, doc="focal length along image x [px]")
+    fy: float = _num(640.0, 0.0, 1e6, lo_open=True, doc="focal length along image y [px]")
+    cx: float = _num(640.0, -1e6, 1e6, doc="principal point x [px]")
+    cy: float = _num(360.0, -1e6, 1e6, doc="principal point y [px]")
+    x_m: float = _num(0.2, -10.0, 10.0, doc="optical centre ahead of the robot origin")
+    y_m: float = _num(0.0, -10.0, 10.0, doc="optical centre left of the robot origin")
+    z_m: float = _num(0.4, -10.0, 10.0, doc="optical centre above the ground")
+    roll_deg: float = _num(0.0, -180.0, 180.0, doc="rotation about the optical axis")
+    pitch_deg: float = _num(0.0, -89.0, 89.0, doc="downward tilt of the optical axis (positive: nose down)")
+    yaw_deg: float = _num(0.0, -180.0, 180.0, doc="optical axis left of robot +x")
+    kitti_calib: str = field(default="", metadata={"doc": "a KITTI calib file replacing the values above ('' none)"})
+
+    def _check(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ConfigError("perception.camera.enabled", self.enabled, "true or false")
+        if not isinstance(self.kitti_calib, str):
+            raise ConfigError("perception.camera.kitti_calib", self.kitti_calib, "a file path or ''")
+
+
+@dataclass(frozen=True)
+class RegistrationSettings(_Validated):
+    """Depth registration of 2D boxes in the LiDAR cloud (:mod:`g2nav_safe.perception.registration`)."""
+
+    _section: typing.ClassVar[str] = "perception.registration"
+    box_shrink: float = _num(0.1, 0.0, 0.45, doc="fraction of the box's width and height cut from each side "
+                             "before the frustum crop")
+    ground_z_m: float = _num(0.0, -10.0, 10.0, doc="the ground's height in the cloud's frame")
+    ground_clearance_m: float = _num(0.15, 0.0, 2.0, doc="points lower than this above the ground are ground, "
+                                     "not objects")
+    dbscan_eps_m: float = _num(0.3, 0.01, 5.0, doc="DBSCAN neighbourhood radius")
+    dbscan_min_points: int = _int(4, 1, 1000, doc="DBSCAN core point threshold")
+    min_points: int = _int(5, 1, 100_000, doc="a crop (or cluster) with fewer points falls back to the pinhole range")
+    max_range_m: float = _num(60.0, 0.5, 1000.0, doc="points farther than this are not registered")
+    exclude_radius_m: float = _num(0.5, 0.0, 10.0, doc="reregister drops the points within this radius of the "
+                                   "rejected cluster's centre")
+    default_height_m: float = _num(1.0, 0.05, 20.0, doc="prior height of a label without its own prior "
+                                   "(pinhole fallback)")
+
+
+@dataclass(frozen=True)
+class TrackingSettings(_Validated):
+    """The multi-object tracker (:mod:`g2nav_safe.perception.tracking`): constant-velocity Kalman
+    filters in the odom frame, chi-square gating, Hungarian assignment."""
+
+    _section: typing.ClassVar[str] = "perception.tracking"
+    confirm_hits: int = _int(3, 1, 1000, doc="a track is confirmed after this many hits")
+    delete_misses: int = _int(15, 1, 100_000, doc="a track is deleted after this many consecutive misses")
+    gate_probability: float = _num(0.99, 0.5, 1.0, hi_open=True, doc="chi-square gate (2 dof) on the "
+                                   "Mahalanobis distance of an observation to a track's prediction")
+    process_accel_std_mps2: float = _num(1.5, 0.0, 100.0, lo_open=True, doc="white-acceleration process noise")
+    measurement_std_m: float = _num(0.12, 0.001, 10.0, doc="position measurement noise (cluster median)")
+    fallback_measurement_std_m: float = _num(0.6, 0.001, 50.0, doc="measurement noise of a pinhole-fallback "
+                                             "position")
+    init_velocity_std_mps: float = _num(1.5, 0.01, 100.0, doc="velocity uncertainty of a new track")
+    iou_weight: float = _num(0.5, 0.0, 10.0, doc="weight of (1 - box IoU) in the assignment cost")
+    max_speed_mps: float = _num(4.0, 0.1, 100.0, doc="a track's speed is clipped to this")
+
+
+@dataclass(frozen=True)
+class LidarDetectorSettings(_Validated):
+    """The ``lidar`` detector (:mod:`g2nav_safe.perception.detectors.lidar`): clusters above the
+    ground, classified by size and shape."""
+
+    _section: typing.ClassVar[str] = "perception.lidar"
+    ground_z_m: float = _num(0.0, -10.0, 10.0, doc="the ground's height in the cloud's frame")
+    min_height_m: float = _num(0.15, 0.0, 5.0, doc="points lower than this above the ground are ground")
+    max_height_m: float = _num(2.3, 0.1, 20.0, doc="points higher than this above the ground are ignored")
+    max_range_m: float = _num(20.0, 0.5, 200.0, doc="horizontal range of the detector")
+    cluster_eps_m: float = _num(0.3, 0.01, 5.0, doc="DBSCAN neighbourhood radius (horizontal clustering)")
+    cluster_min_points: int = _int(4, 1, 1000, doc="DBSCAN core point threshold")
+    min_points: int = _int(5, 1, 100_000, doc="smaller clusters are not reported")
+    voxel_m: float = _num(0.05, 0.0, 1.0, doc="voxel downsampling before clustering (0: none)")
+
+
+@dataclass(frozen=True)
+class ModelDetectorSettings(_Validated):
+    """The neural open-set detectors (``grounding-dino``, ``owlv2``; extra ``models``)."""
+
+    _section: typing.ClassVar[str] = "perception.models"
+    grounding_dino_dir: str = field(default="", metadata={"doc": "local directory of a Grounding DINO model "
+                                                          "(transformers layout)"})
+    owlv2_dir: str = field(default="", metadata={"doc": "local directory of an OWLv2 model (transformers layout)"})
+    box_threshold: float = _num(0.3, 0.0, 1.0, doc="detections with a lower score are dropped")
+    text_threshold: float = _num(0.25, 0.0, 1.0, doc="Grounding DINO: a phrase needs this score to name a box")
+    device: str = _choice("cpu", ("cpu", "cuda"))
+
+    def _check(self) -> None:
+        for name in ("grounding_dino_dir", "owlv2_dir"):
+            if not isinstance(getattr(self, name), str):
+                raise ConfigError(f"perception.models.{name}", getattr(self, name), "a directory path or ''")
+
+
+@dataclass(frozen=True)
+class PerceptionSettings(_Validated):
+    """Perception (:mod:`g2nav_safe.perception`): which detector, and the settings of each part.
+
+    ``detector`` is checked against the detector registry when perception is built, not here.
+    """
+
+    _section: typing.ClassVar[str] = "perception"
+    detector: str = field(default="sim", metadata={"doc": "the detector (a name in the detector registry)"})
+    lidar_fill: bool = True  # LiDAR clusters no camera box explains (outside the view, missed) are observations too
+    #: labels whose cluster points are marked registered (the reflex zone ignores them); others stay obstacles
+    register_labels: tuple[str, ...] = ("person", "cyclist")
+    #: the open-set vocabulary: the default tagger's tags and the text prompt of open-set detectors
+    vocabulary: tuple[str, ...] = ("person", "cyclist", "bag", "stroller", "wheelchair", "dog", "pole", "car")
+    max_track_age_s: float = _num(0.5, 0.0, 60.0, lo_open=True, doc="a track not updated for this long is "
+                                  "not reported")
+    camera: CameraSettings = field(default_factory=CameraSettings)
+    registration: RegistrationSettings = field(default_factory=RegistrationSettings)
+    tracking: TrackingSettings = field(default_factory=TrackingSettings)
+    lidar: LidarDetectorSettings = field(default_factory=LidarDetectorSettings)
+    models: ModelDetectorSettings = field(default_factory=ModelDetectorSettings)
+
+    def _check(self) -> None:
+        if not isinstance(self.detector, str) or not self.detector:
+            raise ConfigError("perception.detector", self.detector, "a detector name (a non-empty string)")
+        if not isinstance(self.lidar_fill, bool):
+            raise ConfigError("perception.lidar_fill", self.lidar_fill, "true or false")
+        _check_labels("perception.register_labels", self.register_labels)
+        _check_labels("perception.vocabulary", self.vocabulary)
+
+
 @dataclass(frozen=True)
 class StackSettings(_Validated):
     """Everything one control stack needs."""
@@ -508,6 +651,7 @@ class StackSettings(_Validated):
     sensor: SensorSettings = field(default_factory=SensorSettings)
     blind_zone: BlindZoneSettings = field(default_factory=BlindZoneSettings)
     memory: MemorySettings = field(default_factory=MemorySettings)
+    perception: PerceptionSettings = field(default_factory=PerceptionSettings)
 
     def _check(self) -> None:
         # The box zone must contain the centre path of any |omega| < eps turn:

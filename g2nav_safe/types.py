@@ -164,6 +164,9 @@ class TrackedObject:
             costmap uses the default score.
         label: text tag from the detector.
         stamp_s: time of the track's last update [s] (``None``: not known).
+        box_xyxy: the object's last image box ``(x0, y0, x1, y1)`` [px], ``None`` if not seen by a camera.
+        velocity_cov: ``(2, 2)`` covariance of ``velocity`` [(m/s)^2] (robot frame), ``None`` if not known.
+        tags: free-form attributes (from the detector or a tagger).
     """
 
     object_id: int
@@ -173,10 +176,15 @@ class TrackedObject:
     score: float | None = None
     label: str = "person"
     stamp_s: float | None = None
+    box_xyxy: tuple[float, float, float, float] | None = None
+    velocity_cov: FloatArray | None = None
+    tags: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(2))
         object.__setattr__(self, "velocity", np.asarray(self.velocity, dtype=float).reshape(2))
+        if self.velocity_cov is not None:
+            object.__setattr__(self, "velocity_cov", np.asarray(self.velocity_cov, dtype=float).reshape(2, 2))
 
     def is_finite(self) -> bool:
         ok = bool(np.isfinite(self.position).all() and np.isfinite(self.velocity).all())

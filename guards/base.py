@@ -64,6 +64,7 @@ class Reason(str, enum.Enum):
     UNOBSERVED_IN_PATH = "unobserved_cells_in_path"  # blind zone: cells never seen free within the stopping path
     UNOBSERVED_CREEP = "unobserved_cells_creep"  # blind zone: held too long; creep speed into unobserved cells
     NO_MEMORY = "no_obstacle_memory"     # the blind-zone stage runs without the obstacle memory it reads
+    PERCEPTION_FAILED = "perception_failed"  # perception marked its result invalid (bad image, detector error, ...)
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,7 @@ class GuardInput:
         perception_stamp_s: stamp of the perception result the objects and the
             registered mask come from (``None``: no perception result; not checked).
         plan_stamp_s: stamp of the plan the command follows (``None``: no plan; not checked).
+        perception_error: why perception marked its result invalid (``None``: valid, or no result).
         obstacles: the cycle's shared obstacle-point preprocessing of ``points_xyz``
             (``None``: each guard derives what it needs from ``points_xyz``).
         memory: the stack's obstacle memory seen from this cycle's pose (``None``: no
@@ -111,6 +113,7 @@ class GuardInput:
     dt_s: float = 0.1
     perception_stamp_s: float | None = None
     plan_stamp_s: float | None = None
+    perception_error: str | None = None
     obstacles: Any = None
     memory: Any = None
 

@@ -414,6 +414,8 @@ class InputCheckGuard:
     odom_stamp_s              STALE_ODOMETRY (missing, too old or future)
     perception_stamp_s        STALE_PERCEPTION (too old or future; None is
                               not checked) / MALFORMED_INPUT (not finite)
+    perception_error          PERCEPTION_FAILED (perception marked its
+                              result invalid; the text is in the evidence)
     points_xyz                NO_POINTS / MALFORMED_INPUT (not (N, 3)) /
                               INPUT_TOO_LARGE / STALE_POINTS /
                               NONFINITE_POINTS
@@ -466,6 +468,9 @@ class InputCheckGuard:
             problem = check_stamp(inp.time_s, inp.odom_stamp_s, s.max_odom_age_s, "odom_stamp_s",
                                   Reason.STALE_ODOMETRY, Reason.STALE_ODOMETRY)
         problem = problem or check_perception(inp.time_s, inp.perception_stamp_s, s.max_perception_age_s)
+        if problem is None and inp.perception_error is not None:
+            problem = InputProblem(Reason.PERCEPTION_FAILED, "perception_error", "perception marked its result invalid",
+                                   {"perception_error": str(inp.perception_error)[:300]})
         pts = PointsCheck(None)
         if problem is None:
             pts = check_points(inp.points_xyz, inp.points_stamp_s, inp.time_s, s.max_points_age_s,

@@ -339,3 +339,20 @@ def test_the_bench_refusal_cases_are_refusals_and_the_limit_case_is_not():
         out = fn()
         refused = out.reason.startswith("input: input_too_large")
         assert refused == ("refusing" in name), (name, out.reason)
+
+
+def test_an_invalid_perception_result_stops_with_perception_failed_and_the_reason_in_the_audit():
+    sink = MemoryAuditSink()
+    stack = ControlStack(_settings(), planner="straight", audit=sink)
+    good = stack.step(cycle_input(1.0, measured=Twist2D(0.5, 0.0)))
+    assert good.command.v > 0.0  # the same input, valid, drives
+    bad_inp = cycle_input(1.1, measured=Twist2D(0.5, 0.0))
+    bad = dataclasses.replace(bad_inp, perception=dataclasses.replace(
+        bad_inp.perception, error="detector 'hog' raised ValueError: image of shape (4, 4)"))
+    out = stack.step(bad)
+    _stopped_with(out, sink, Reason.PERCEPTION_FAILED, "perception_error")
+    rec = [r for r in sink.records if r["reason"] == Reason.PERCEPTION_FAILED.value][-1]
+    assert "hog" in rec["evidence"]["perception_error"]
+    # and it drives again once perception is valid
+    again = stack.step(cycle_input(1.2, measured=Twist2D(0.0, 0.0)))
+    assert again.guard.reason != Reason.PERCEPTION_FAILED

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import TrackedObject, TraversableMask
 
-__all__ = ["Detection", "PerceptionResult", "RegisteredCloud"]
+__all__ = ["Detection", "Observation", "PerceptionResult", "RegisteredCloud"]
 
 
 def _finite(value: object) -> bool:
@@ -57,6 +57,52 @@ class Detection:
             raise InputError("detection.tags", "a tuple of strings", repr(self.tags))
         object.__setattr__(self, "box_xyxy", tuple(float(v) for v in box))
         object.__setattr__(self, "tags", tags)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One object seen in one frame, placed in the robot frame: what the tracker takes in.
+
+    Made by depth registration (a camera box registered in the cloud), by the ``lidar``
+    detector (a cluster), or by the pinhole fallback (a box without enough points).
+
+    Attributes:
+        position: ``(2,)`` centre ``x, y`` in the robot frame [m] (a cluster's median).
+        radius_m: footprint radius [m] (from the cluster's horizontal extent, or the label's prior).
+        label: semantic label.
+        confidence: the detector's confidence in ``[0, 1]``.
+        source: ``"cluster"`` (a box registered in the cloud), ``"lidar"`` (a LiDAR cluster
+            with no box from a camera detector), or ``"pinhole"`` (range from the box
+            height and the label's prior height: no points; flagged, its position is coarse).
+        box_xyxy: the image box [px] (a camera detection's, or a cluster's projection), ``None`` without.
+        point_indices: ``(K,)`` indices into the frame's cloud of the cluster's points (empty for ``pinhole``).
+        height_m: the cluster's height above the ground [m], ``None`` if not measured.
+        detection_index: index of the camera detection it came from, ``-1`` for none.
+        tags: free-form attributes.
+    """
+
+    position: NDArray[np.float64]
+    radius_m: float
+    label: str
+    confidence: float = 1.0
+    source: str = "cluster"
+    box_xyxy: tuple[float, float, float, float] | None = None
+    point_indices: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    height_m: float | None = None
+    detection_index: int = -1
+    tags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.position, dtype=float).reshape(-1)
+        if pos.shape != (2,) or not np.isfinite(pos).all():
+            raise InputError("observation.position", "a finite (x, y) [m]", repr(self.position))
+        if not _finite(self.radius_m) or self.radius_m < 0.0:
+            raise InputError("observation.radius_m", "a finite radius >= 0 [m]", repr(self.radius_m))
+        if self.source not in ("cluster", "lidar", "pinhole"):
+            raise InputError("observation.source", "one of cluster, lidar, pinhole", repr(self.source))
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "point_indices", np.asarray(self.point_indices, dtype=np.intp).reshape(-1))
+        object.__setattr__(self, "radius_m", float(self.radius_m))
 
 
 @dataclass(frozen=True)
@@ -106,12 +152,26 @@ class PerceptionResult:
         cloud: the LiDAR cloud with its registered mask (``None``: no cloud).
         objects: tracked objects, robot frame at ``stamp_s``, each with the stamp of its last update.
         traversable: traversable-ground mask (robot frame), ``None`` if not known.
+        error: why this result is invalid (perception failed on the frame: bad image, a
+            detector that raised, ...), ``None`` when valid. The input check STOPs on an
+            invalid result with reason ``perception_failed`` and this text in its evidence.
     """
 
     stamp_s: float
     cloud: RegisteredCloud | None
     objects: tuple[TrackedObject, ...] = ()
     traversable: TraversableMask | None = None
+    error: str | None = None
+
+    @property
+    def valid(self) -> bool:
+        """False when perception failed on the frame (see ``error``)."""
+        return self.error is None
+
+    @classmethod
+    def invalid(cls, stamp_s: float, error: str, cloud: RegisteredCloud | None = None) -> PerceptionResult:
+        """A result marking the frame as failed (the guards STOP with ``perception_failed``)."""
+        return cls(stamp_s, cloud, (), None, str(error))
 
     @classmethod
     def of_points(cls, points_xyz: NDArray[np.float64] | None, stamp_s: float,

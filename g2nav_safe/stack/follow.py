@@ -137,6 +137,7 @@ class FollowStage:
             registered_mask=cloud.registered if cloud is not None else None,
             last_sent=last, dt_s=self.dt_s,
             perception_stamp_s=perception.stamp_s if perception is not None else None,
+            perception_error=perception.error if perception is not None else None,
             plan_stamp_s=plan.stamp_s if traj is not None and plan is not None else None,
             obstacles=obstacles, memory=memory)
         chain = self.guards.apply(ginp)
