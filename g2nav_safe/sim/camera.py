@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.perception.camera_model import CameraModel
 from g2nav_safe.perception.types import Detection
 from g2nav_safe.sim.checks import check_number
 from g2nav_safe.sim.lidar import HIT_NONE, cast_rays, shape_arrays
@@ -130,6 +131,12 @@ class CameraSpec:
     def position_robot(self) -> FloatArray:
         """``(3,)`` optical centre in the robot frame [m]."""
         return np.array([self.mount_x_m, 0.0, self.mount_height_m])
+
+    def model(self) -> CameraModel:
+        """The perception-side :class:`~g2nav_safe.perception.camera_model.CameraModel` of this camera
+        (same intrinsics, pose and image size: it projects exactly like :meth:`Camera.project`)."""
+        rot = self.rotation
+        return CameraModel(self.K, rot, -rot @ self.position_robot, self.width_px, self.height_px)
 
 
 @dataclass(frozen=True)
