@@ -10,6 +10,9 @@ their sources and the choices made are in ``docs/metrics.md``:
   (:func:`intimate_s`, :func:`personal_s`), path irregularity (as its README
   defines it after SEAN 2.0; HuNavSim leaves the function unimplemented), and the
   jerk, where we do not follow its "avg robot jerk" (see :func:`mean_abs_jerk`).
+- CLEAR MOT (Bernardin and Stiefelhagen, 2008): tracking quality of a perception
+  that is not the ground truth (:func:`tracking_metrics`, from the per-frame
+  :class:`TrackingFrame` records in ``EpisodeLog.tracking``).
 
 Time convention: row ``k`` is the state after step ``k``, so with a uniform step
 ``dt_s`` the episode starts at ``t_s[0] - dt_s`` (the robot at ``start_xy``) and
@@ -49,10 +52,14 @@ TERMINATION_REASONS = ("goal_reached", "error", "goal_unreachable", "blocked_by_
 METRIC_KEYS = ("termination", "termination_detail", "success", "collisions", "svt_s", "time_s", "distance_m",
                "min_clearance_m", "intimate_s", "personal_s", "path_irregularity", "mean_abs_jerk",
                "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard", "collisions_by_kind",
-               "intervention_cycles_by_reason")
+               "intervention_cycles_by_reason", "mota", "id_switches", "track_position_rmse_m",
+               "track_velocity_rmse_mps", "wrong_depth_observations", "wrong_depth_misregistered")
+#: keys of :func:`tracking_metrics` (the last of :data:`METRIC_KEYS`; ``None`` with ground-truth perception)
+TRACKING_KEYS = ("mota", "id_switches", "track_position_rmse_m", "track_velocity_rmse_mps",
+                 "wrong_depth_observations", "wrong_depth_misregistered")
 #: scalar numeric keys of :func:`compute_metrics` that :func:`aggregate` summarises
 NUMERIC_KEYS = ("collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
-                "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles")
+                "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles", *TRACKING_KEYS)
 #: keys of :func:`compute_metrics` holding counts by name, summed by :func:`aggregate`
 COUNT_KEYS = ("collisions_by_kind", "intervention_cycles_by_guard", "intervention_cycles_by_reason")
 #: unit of each metric, as shown by :func:`format_metrics_table`
@@ -62,13 +69,77 @@ UNITS: dict[str, str] = {
     "intimate_s": "s", "personal_s": "s", "path_irregularity": "rad", "mean_abs_jerk": "m/s^3",
     "off_traversable_s": "s", "intervention_cycles": "cycles", "intervention_cycles_by_guard": "cycles",
     "intervention_cycles_by_reason": "cycles", "collisions_by_kind": "count", "termination": "runs",
+    "mota": "-", "id_switches": "count", "track_position_rmse_m": "m", "track_velocity_rmse_mps": "m/s",
+    "wrong_depth_observations": "count", "wrong_depth_misregistered": "count",
 }
+#: CLEAR MOT: a ground-truth person and a track further apart than this are never matched [m]
+MOT_MATCH_M = 1.0
+#: an observation from a wrong-depth camera box placed further than this from its true shape is a
+#: registration error [m]
+WRONG_DEPTH_ERROR_M = 1.0
 
 # relative and absolute tolerance of the uniform time step check
 _DT_RTOL = 1e-6
 _DT_ATOL_S = 1e-9
 # slack when comparing an elapsed time with the time limit [s] (t_s - t_s[0] + dt_s rounds)
 _TIME_EPS_S = 1e-9
+
+
+@dataclass(frozen=True)
+class TrackingFrame:
+    """What the perception reported about the people of one frame, and the truth (robot frame).
+
+    One per control cycle, made by the simulator runner when the perception is not the
+    ground truth. Positions and velocities are in the robot frame of the frame's time
+    (velocities: the world velocity expressed in that frame, as perception reports it).
+
+    Attributes:
+        gt_ids: ``(G,)`` int, the people the LiDAR saw (the ground-truth stand-in's rule:
+            at least 5 points, within 15 m), by their stable owner id.
+        gt_xy: ``(G, 2)`` their true centres [m].
+        gt_velocity: ``(G, 2)`` their true velocities [m/s].
+        track_ids: ``(T,)`` int, the perception's person tracks handed to the stack.
+        track_xy: ``(T, 2)`` their centres [m].
+        track_velocity: ``(T, 2)`` their velocities [m/s].
+        wrong_depth_observations: observations registered this frame from a camera box whose depth
+            was the background's (``CameraBox.wrong_depth``) [count].
+        wrong_depth_misregistered: of those, the ones placed more than :data:`WRONG_DEPTH_ERROR_M`
+            from the centre of the shape the box showed [count].
+
+    Raises:
+        InputError: a shape does not match (the field is named).
+    """
+
+    gt_ids: NDArray[np.int64]
+    gt_xy: FloatArray
+    gt_velocity: FloatArray
+    track_ids: NDArray[np.int64]
+    track_xy: FloatArray
+    track_velocity: FloatArray
+    wrong_depth_observations: int = 0
+    wrong_depth_misregistered: int = 0
+
+    def __post_init__(self) -> None:
+        for ids, xy, vel, who in (("gt_ids", "gt_xy", "gt_velocity", "ground truth"),
+                                  ("track_ids", "track_xy", "track_velocity", "tracks")):
+            i = np.asarray(getattr(self, ids)).reshape(-1)
+            if i.size and not np.issubdtype(i.dtype, np.integer):
+                raise InputError(f"tracking.{ids}", f"integer ids of the {who}", f"dtype {i.dtype}")
+            object.__setattr__(self, ids, i.astype(np.int64))
+            for name in (xy, vel):
+                a = np.asarray(getattr(self, name), dtype=np.float64)
+                if a.size == 0:
+                    a = a.reshape(0, 2)
+                if a.shape != (i.size, 2) or not np.isfinite(a).all():
+                    raise InputError(f"tracking.{name}", f"a finite ({i.size}, 2) array", f"shape {a.shape}")
+                object.__setattr__(self, name, a)
+        for name in ("wrong_depth_observations", "wrong_depth_misregistered"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InputError(f"tracking.{name}", "a count >= 0", repr(v))
+        if self.wrong_depth_misregistered > self.wrong_depth_observations:
+            raise InputError("tracking.wrong_depth_misregistered", "at most wrong_depth_observations",
+                             f"{self.wrong_depth_misregistered} > {self.wrong_depth_observations}")
 
 
 @dataclass(kw_only=True)
@@ -110,6 +181,9 @@ class EpisodeLog:
             fall), ``inf`` if there is none; ``None``: the world has no drops (all ``inf``).
             Falls count as contacts of kind ``fell``; they do not enter the clearance
             metrics (``min_clearance_m``, ``svt_s``), which are about bodies.
+        tracking: one :class:`TrackingFrame` per control cycle when the perception was not the
+            ground truth (the tracking metrics, :func:`tracking_metrics`); ``None``: ground-truth
+            perception (the tracking metrics are ``None``).
     """
 
     dt_s: float
@@ -130,6 +204,7 @@ class EpisodeLog:
     start_xy: FloatArray
     termination: tuple[str, str] | None = None
     clearance_drops_m: FloatArray | None = None
+    tracking: Sequence[TrackingFrame] | None = None
 
     def validate(self) -> None:
         """Check shapes, values and the time axis.
@@ -642,6 +717,93 @@ def termination(log: EpisodeLog) -> tuple[str, str]:
     return _termination(_checked(log))
 
 
+def _mot_matches(frame: TrackingFrame, previous: dict[int, int], match_m: float) -> list[tuple[int, int, float]]:
+    """``(gt row, track row, distance)`` of one frame's CLEAR MOT correspondences.
+
+    A correspondence of the previous frame (``previous``: gt id -> track id) is kept while both
+    are present and within ``match_m``; the rest are assigned by the Hungarian method on the
+    centre distance, pairs further apart than ``match_m`` left unmatched.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    g, t = frame.gt_ids.size, frame.track_ids.size
+    if g == 0 or t == 0:
+        return []
+    d = np.hypot(frame.gt_xy[:, None, 0] - frame.track_xy[None, :, 0],
+                 frame.gt_xy[:, None, 1] - frame.track_xy[None, :, 1])
+    track_row = {int(tid): j for j, tid in enumerate(frame.track_ids)}
+    out: list[tuple[int, int, float]] = []
+    free_g, free_t = np.ones(g, dtype=bool), np.ones(t, dtype=bool)
+    for i, gid in enumerate(frame.gt_ids):
+        kept = previous.get(int(gid))
+        j = track_row.get(kept, -1) if kept is not None else -1
+        if j >= 0 and free_t[j] and d[i, j] <= match_m:
+            out.append((i, j, float(d[i, j])))
+            free_g[i] = free_t[j] = False
+    gi, tj = np.flatnonzero(free_g), np.flatnonzero(free_t)
+    if gi.size and tj.size:
+        sub = d[np.ix_(gi, tj)]
+        rows, cols = linear_sum_assignment(np.where(sub <= match_m, sub, 1e6))
+        out += [(int(gi[r]), int(tj[c]), float(sub[r, c])) for r, c in zip(rows, cols) if sub[r, c] <= match_m]
+    return out
+
+
+def tracking_metrics(frames: Sequence[TrackingFrame] | None, match_m: float = MOT_MATCH_M) -> dict[str, Any]:
+    """CLEAR MOT tracking quality over an episode's frames (Bernardin and Stiefelhagen, 2008).
+
+    Per frame the true people are matched to the person tracks (:func:`_mot_matches`: the
+    previous frame's correspondences kept while within ``match_m``, then the Hungarian method on
+    the centre distance, pairs further than ``match_m`` = 1.0 m apart never matched). An
+    unmatched true person is a miss (FN), an unmatched track a false positive (FP), and a true
+    person matched to another track than the one it was last matched to an id switch (IDSW: a
+    swap of two people's tracks is one switch for each of them).
+
+    ``mota = 1 - (FN + FP + IDSW) / GT`` (GT: true people summed over the frames; ``None`` when
+    there were none); ``track_position_rmse_m`` and ``track_velocity_rmse_mps``: the root mean
+    square of the Euclidean position and velocity errors over the matches (``None`` without any);
+    ``wrong_depth_observations`` and ``wrong_depth_misregistered``: summed over the frames.
+
+    Args:
+        frames: the per-frame records, ``None`` for ground-truth perception (every value ``None``).
+        match_m: the matching distance [m].
+
+    Returns:
+        The values of :data:`TRACKING_KEYS`.
+    """
+    if frames is None:
+        return dict.fromkeys(TRACKING_KEYS)
+    total = fn = fp = idsw = wrong = misplaced = 0
+    pos_sq: list[float] = []
+    vel_sq: list[float] = []
+    previous: dict[int, int] = {}
+    last: dict[int, int] = {}
+    for k, f in enumerate(frames):
+        if not isinstance(f, TrackingFrame):
+            raise InputError(f"tracking[{k}]", "a TrackingFrame", f"got {type(f).__name__}")
+        matches = _mot_matches(f, previous, match_m)
+        previous = {}
+        for i, j, dist in matches:
+            gid, tid = int(f.gt_ids[i]), int(f.track_ids[j])
+            if gid in last and last[gid] != tid:
+                idsw += 1
+            last[gid] = previous[gid] = tid
+            pos_sq.append(dist * dist)
+            vel_sq.append(float(np.sum((f.gt_velocity[i] - f.track_velocity[j]) ** 2)))
+        total += f.gt_ids.size
+        fn += f.gt_ids.size - len(matches)
+        fp += f.track_ids.size - len(matches)
+        wrong += f.wrong_depth_observations
+        misplaced += f.wrong_depth_misregistered
+    return {
+        "mota": 1.0 - (fn + fp + idsw) / total if total else None,
+        "id_switches": idsw,
+        "track_position_rmse_m": math.sqrt(float(np.mean(pos_sq))) if pos_sq else None,
+        "track_velocity_rmse_mps": math.sqrt(float(np.mean(vel_sq))) if vel_sq else None,
+        "wrong_depth_observations": wrong,
+        "wrong_depth_misregistered": misplaced,
+    }
+
+
 def _json_float(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -657,7 +819,9 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
     ``intervention_cycles_by_reason`` (named apart from the audit summary's intervention
     *stretches*, a different count). A metric that is not defined is ``None``:
     ``min_clearance_m`` when the world held nothing (clearance ``inf``), and
-    ``mean_abs_jerk`` with fewer than four position samples.
+    ``mean_abs_jerk`` with fewer than four position samples. The tracking keys
+    (:data:`TRACKING_KEYS`, :func:`tracking_metrics` of ``log.tracking``) are ``None`` when the
+    episode ran on ground-truth perception.
 
     Args:
         log: the episode.
@@ -694,6 +858,7 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
         "intervention_cycles_by_guard": by_guard,
         "collisions_by_kind": by_kind,
         "intervention_cycles_by_reason": by_reason,
+        **tracking_metrics(log.tracking),
     }
 
 

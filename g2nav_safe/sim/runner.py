@@ -4,10 +4,28 @@
 sensor data each control period: a :class:`~g2nav_safe.perception.SensorFrame` (LiDAR
 points, odometry, camera detections, each stamped) whose ``truth`` is a :class:`SimTruth`
 (true pose, shapes, LiDAR hit ids, camera boxes with their ground truth). The run's
-perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`;
-``"ground-truth"``, :class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`, is the
-stand-in until real perception exists) turns each frame into tracked objects, the
-registered cloud and the ground mask. :func:`run_episode` wires both to a :class:`~g2nav_safe.pipeline.ControlStack`
+perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`)
+turns each frame into tracked objects, the registered cloud and the ground mask:
+
+* ``"stack"`` (the default; :class:`~g2nav_safe.perception.stack.StackPerception`): the
+  detector ``RunOptions.detector`` (default ``settings.perception.detector``, ``"sim"``: the
+  simulated camera's boxes), depth registration in the LiDAR cloud and Kalman tracking. With
+  the ``sim`` detector the simulated camera is on, with the geometry of
+  ``settings.perception.camera`` (:func:`camera_spec_from_settings`) unless
+  ``RunOptions.camera`` gives one, and perception is handed that camera's model, so the
+  boxes and their registration agree. The stack has no traversability stage until the
+  social-context stage supplies the region: in the simulator the world's traversable mask
+  (what the ground-truth stand-in gives) is attached to its results as that stand-in.
+  It runs at its own rate (:class:`PerceptionSchedule`: ``perception_rate_hz``,
+  ``perception_latency_s``); on the frames between, its ``carry`` predicts the tracks to the
+  frame and masks the current cloud, and the guards run on every LiDAR frame.
+* ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`):
+  tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
+
+With a perception other than the ground truth the episode's metrics include its tracking
+quality against the truth (:func:`~g2nav_safe.sim.metrics.tracking_metrics`: MOTA, id
+switches, position and velocity RMSE, wrong-depth registration errors).
+:func:`run_episode` wires both to a :class:`~g2nav_safe.pipeline.ControlStack`
 and records an :class:`~g2nav_safe.sim.metrics.EpisodeLog`.
 
 Clocks: one control period ``dt = 1 / control_rate_hz`` (10 Hz by default, the
@@ -30,6 +48,7 @@ robot (noisy measured twist and pose) without the goal wandering away.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -38,15 +57,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from g2nav_safe.config import StackSettings
+from g2nav_safe.config import CameraSettings, StackSettings
 from g2nav_safe.errors import ConfigError
 from g2nav_safe.perception import SensorFrame, make_perception
-from g2nav_safe.perception.ground_truth import TrackNoise
+from g2nav_safe.perception.ground_truth import GroundTruthPerception, TrackNoise
+from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.pipeline import AuditSink, ControlStack, CycleInput, CycleOutput
 from g2nav_safe.sim.camera import Camera, CameraBox, CameraSpec
 from g2nav_safe.sim.crowd import Crowd
 from g2nav_safe.sim.lidar import Lidar, LidarFrame, LidarSpec
-from g2nav_safe.sim.metrics import EpisodeLog, compute_metrics
+from g2nav_safe.sim.metrics import WRONG_DEPTH_ERROR_M, EpisodeLog, TrackingFrame, compute_metrics
 from g2nav_safe.sim.robot import OdometryNoise, SimRobot
 from g2nav_safe.sim.scenarios import ROBOT_HEIGHT_M, Scenario
 from g2nav_safe.sim.shapes import DynamicShapes
@@ -55,10 +75,13 @@ from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "END_WINDOW_S", "CrowdLike", "CycleStatus", "EpisodeResult",
-           "PlanSchedule", "RunOptions", "SensorFrame", "SimTruth", "Simulation", "TrackNoise", "check_plan_timing",
-           "decide_termination",
+__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_S", "CrowdLike", "CycleStatus",
+           "EpisodeResult", "PerceptionSchedule", "PlanSchedule", "RunOptions", "SensorFrame", "SimTruth", "Simulation",
+           "TrackNoise", "camera_spec_from_settings", "check_detector", "check_plan_timing", "decide_termination",
            "run_episode"]
+
+#: the perception of an episode when ``RunOptions.perception`` is not given
+DEFAULT_PERCEPTION = "ground-truth"
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
 END_WINDOW_S = 5.0
@@ -113,12 +136,16 @@ class RunOptions:
     Attributes:
         seed: seeds the sensors, the odometry and the perception stand-in.
         lidar: LiDAR model.
-        camera: camera model, or ``None`` to skip the camera (boxes are not used by
-            the stack until the perception stage lands; off by default for speed).
+        camera: camera model, or ``None``: with a perception that reads the simulated camera's
+            boxes (``stack`` with the ``sim`` detector) the camera of ``settings.perception.camera``
+            (:func:`camera_spec_from_settings`), else no camera.
         odometry_noise: odometry noise, or ``None`` for perfect odometry.
         track_noise: noise of the ground-truth perception.
         perception: which perception turns the sensor frames into tracks (a name of
-            :func:`~g2nav_safe.perception.available_perception`; only ``"ground-truth"`` so far).
+            :func:`~g2nav_safe.perception.available_perception`: ``"stack"``, ``"ground-truth"``;
+            default :data:`DEFAULT_PERCEPTION`).
+        detector: the ``stack`` perception's detector (a name of the detector registry);
+            ``None``: ``settings.perception.detector`` (``"sim"``).
         snapshot_time_s: when to keep a costmap for the picture [s].
         record_frames: keep per-step state for an animation.
         progress: show a progress bar.
@@ -128,6 +155,10 @@ class RunOptions:
         plan_rate_hz: run the planning stage at this rate (``None``: every cycle).
         plan_latency_s: a plan reaches the follow stage this long after the data it was
             made from [s] (simulated time; 0: at once).
+        perception_rate_hz: run perception (not the ground truth, which runs every frame) at this
+            rate (``None``: on every LiDAR frame); the frames between get its ``carry``.
+        perception_latency_s: a perception run's result is used this long after the frame it
+            started on [s] (simulated time; 0: at once).
     """
 
     seed: int = 0
@@ -135,7 +166,8 @@ class RunOptions:
     camera: CameraSpec | None = None
     odometry_noise: OdometryNoise | None = field(default_factory=OdometryNoise)
     track_noise: TrackNoise = field(default_factory=TrackNoise)
-    perception: str = "ground-truth"
+    perception: str = DEFAULT_PERCEPTION
+    detector: str | None = None
     snapshot_time_s: float | None = None
     record_frames: bool = False
     progress: bool = False
@@ -143,9 +175,25 @@ class RunOptions:
     max_time_s: float | None = None
     plan_rate_hz: float | None = None
     plan_latency_s: float = 0.0
+    perception_rate_hz: float | None = None
+    perception_latency_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_plan_timing(self.plan_rate_hz, self.plan_latency_s)
+        check_plan_timing(self.perception_rate_hz, self.perception_latency_s, "perception_rate_hz",
+                          "perception_latency_s")
+        if not isinstance(self.perception, str) or not self.perception:
+            raise ConfigError("RunOptions.perception", self.perception, "a perception name (a non-empty string)")
+        if self.detector is not None and (not isinstance(self.detector, str) or not self.detector):
+            raise ConfigError("RunOptions.detector", self.detector, "a detector name, or None for the settings'")
+
+    def detector_name(self, settings: StackSettings) -> str:
+        """The detector of the run: ``detector``, else ``settings.perception.detector``."""
+        return self.detector if self.detector is not None else settings.perception.detector
+
+    def needs_camera(self, settings: StackSettings) -> bool:
+        """Whether the run's perception reads the simulated camera's boxes (``stack`` with ``sim``)."""
+        return self.perception != "ground-truth" and self.detector_name(settings) == "sim"
 
 
 def check_plan_timing(rate_hz: Any, latency_s: Any, rate_field: str = "plan_rate_hz",
@@ -190,6 +238,98 @@ class PlanSchedule:
             period = self.period_s or 0.0
             self._next_s = inp.time_s + period if self._next_s == -math.inf else self._next_s + period
         return stack.follow(inp)
+
+
+def camera_spec_from_settings(camera: CameraSettings, base: CameraSpec | None = None) -> CameraSpec:
+    """The simulated camera with the geometry perception assumes (``settings.perception.camera``).
+
+    Width, height, ``fx``, ``fy``, ``cx``, ``cy``, the mount ``x_m`` / ``z_m`` and ``pitch_deg``
+    are taken over; the detection limits and noise come from ``base`` (default
+    :class:`~g2nav_safe.sim.camera.CameraSpec`'s). ``CameraSpec.model()`` of the result is the
+    camera model of these settings.
+
+    Raises:
+        ConfigError: settings the simulated camera cannot model (it looks along robot +x from
+            ``y = 0``, upright: ``y_m``, ``roll_deg`` and ``yaw_deg`` must be 0; no
+            ``kitti_calib``; the optical centre above the ground, ``z_m`` > 0), naming the field.
+    """
+    for name in ("y_m", "roll_deg", "yaw_deg"):
+        if getattr(camera, name) != 0.0:
+            raise ConfigError(f"perception.camera.{name}", getattr(camera, name),
+                              "0 in the simulator (its camera sits on the robot's centre line, looking along "
+                              "robot +x, upright)")
+    if camera.kitti_calib:
+        raise ConfigError("perception.camera.kitti_calib", camera.kitti_calib,
+                          "'' in the simulator (a KITTI calibration describes another robot's camera)")
+    if camera.z_m <= 0.0:
+        raise ConfigError("perception.camera.z_m", camera.z_m, "a height above the ground > 0 in the simulator")
+    return dataclasses.replace(base or CameraSpec(), width_px=int(camera.width_px), height_px=int(camera.height_px),
+                               fx=float(camera.fx), fy=float(camera.fy), cx=float(camera.cx), cy=float(camera.cy),
+                               mount_x_m=float(camera.x_m), mount_height_m=float(camera.z_m),
+                               pitch_rad=math.radians(camera.pitch_deg))
+
+
+def check_detector(name: str, settings: StackSettings | None = None, field: str = "perception.detector") -> None:
+    """Refuse a detector name the detector registry cannot build here (before any episode runs).
+
+    Raises:
+        ConfigError: the registry's ``DetectorNotFound`` (it lists the available detectors and
+            names the extra of a known one that is not installed), naming ``field``.
+    """
+    from g2nav_safe.perception.detectors import available_detectors, make_detector
+
+    if name not in available_detectors():
+        make_detector(name, settings, field=field)  # raises, with the registry's message
+        raise ConfigError(field, name, "one of " + ", ".join(available_detectors()))
+
+
+class PerceptionSchedule:
+    """When perception runs in simulated time (deterministic), like :class:`PlanSchedule`.
+
+    Synchronous (``rate_hz=None``, ``latency_s=0``), or a perception without ``carry`` (the
+    ground truth): ``perceive`` on every frame. Otherwise a run starts at ``rate_hz`` (every
+    frame when None) on the frame of that cycle, and its result arrives ``latency_s`` later:
+    ``perceive`` is called on the stored frame when its result is due (so the tracks of the
+    frames between are those of the runs that had arrived), and the stack gets
+    ``carry(frame)`` of the current frame: the arrived tracks predicted to it, with the
+    current cloud's registered mask. A result that arrives at once (latency 0) is used as
+    it is; an invalid one is passed on as invalid (the guards STOP), with the current cloud.
+    """
+
+    def __init__(self, rate_hz: float | None, latency_s: float) -> None:
+        self.period_s = None if rate_hz is None else 1.0 / rate_hz
+        self.latency_s = latency_s
+        self._next_s = -math.inf
+        self._pending: list[tuple[float, SensorFrame]] = []
+
+    @property
+    def synchronous(self) -> bool:
+        return self.period_s is None and self.latency_s == 0.0
+
+    def step(self, perception: Any, frame: SensorFrame
+             ) -> tuple[PerceptionResult, list[tuple[SensorFrame, tuple[Any, ...]]]]:
+        """The result for ``frame``'s cycle, and each ``(frame, last_observations)`` perceived in it."""
+        if self.synchronous or not hasattr(perception, "carry"):
+            res = perception.perceive(frame)
+            return res, [(frame, tuple(getattr(perception, "last_observations", ())))]
+        t = frame.time_s
+        if t >= self._next_s - 1e-9:
+            self._pending.append((t + self.latency_s, frame))
+            period = self.period_s or 0.0
+            self._next_s = t + period if self._next_s == -math.inf else self._next_s + period
+        ran: list[tuple[SensorFrame, tuple[Any, ...]]] = []
+        arrived: PerceptionResult | None = None
+        while self._pending and self._pending[0][0] <= t + 1e-9:
+            _, old = self._pending.pop(0)
+            arrived = perception.perceive(old)
+            ran.append((old, tuple(getattr(perception, "last_observations", ()))))
+        if arrived is not None and ran[-1][0] is frame:
+            return arrived, ran
+        carried: PerceptionResult = perception.carry(frame)
+        if arrived is not None and not arrived.valid:
+            return PerceptionResult.invalid(t, f"perception of the frame at {ran[-1][0].time_s:.2f} s: "
+                                               f"{arrived.error}", cloud=carried.cloud), ran
+        return carried, ran
 
 
 def _make_crowd(sc: Scenario, rng: np.random.Generator) -> CrowdLike:
@@ -252,9 +392,9 @@ class Simulation:
         self.crowd = _make_crowd(scenario, r_crowd)
         self.lidar = Lidar(options.lidar, r_lidar)
         spec = options.camera
+        if spec is None and options.needs_camera(settings) and settings.perception.camera.enabled:
+            spec = camera_spec_from_settings(settings.perception.camera)
         if spec is not None and scenario.camera_wrong_depth_prob > 0.0 and spec.wrong_depth_prob == 0.0:
-            import dataclasses
-
             spec = dataclasses.replace(spec, wrong_depth_prob=scenario.camera_wrong_depth_prob)
         self.camera = Camera(spec, r_cam) if spec is not None else None
         self.track_rng = r_track
@@ -340,6 +480,9 @@ class EpisodeResult:
         cycle_ms: per-cycle wall time of the control stack [ms].
         planner: planner the stack was built with.
         guards: guard stages that ran.
+        intervention_xy: ``(M, 2)`` robot position (world) at each intervention cycle [m].
+        perception: the perception the episode ran on.
+        detector: its detector (``None`` for the ground truth).
     """
 
     scenario: Scenario
@@ -354,6 +497,8 @@ class EpisodeResult:
     planner: str
     guards: tuple[str, ...]
     intervention_xy: np.ndarray
+    perception: str = DEFAULT_PERCEPTION
+    detector: str | None = None
 
     @property
     def realtime_factor(self) -> float:
@@ -434,6 +579,66 @@ def decide_termination(statuses: list[CycleStatus], *, goal_reached: bool, sim_e
     return "time_limit", f"goal not reached within {limit_s:g} s, {to_goal:.1f} m from the goal"
 
 
+def _perception_options(options: RunOptions, settings: StackSettings, sim: Simulation) -> dict[str, Any]:
+    """The keyword options of :func:`~g2nav_safe.perception.make_perception` for the run's perception."""
+    if options.perception == "ground-truth":
+        return {"noise": options.track_noise, "rng": sim.track_rng}
+    if options.perception == "stack":
+        camera = sim.camera.spec.model() if sim.camera is not None else None
+        return {"detector": options.detector_name(settings), "camera": camera}
+    return {}
+
+
+#: the people the tracking metrics hold a perception to: those the ground-truth stand-in tracks
+_TRUTH_RULE = TrackNoise()
+
+
+def _true_people(truth: SimTruth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(ids, xy, velocity)`` (robot frame) of the people the LiDAR saw: at least ``min_points``
+    points on them and their centre within ``max_range_m`` (the ground-truth stand-in's rule)."""
+    shapes, pose = truth.shapes, truth.pose
+    n = len(shapes)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2))
+    hit = np.asarray(truth.hit)
+    counts = np.bincount(hit[(hit >= 0) & (hit < n)], minlength=n)
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    rot = np.array([[c, s], [-s, c]])  # world -> robot
+    rel = (shapes.xy - pose.xy) @ rot.T
+    person = np.array([k == "person" for k in shapes.kind], dtype=bool)
+    seen = person & (counts >= _TRUTH_RULE.min_points) & (np.hypot(rel[:, 0], rel[:, 1]) <= _TRUTH_RULE.max_range_m)
+    return shapes.owner[seen].astype(np.int64), rel[seen], shapes.velocity_xy[seen] @ rot.T
+
+
+def _wrong_depth_errors(truth: SimTruth, observations: tuple[Any, ...]) -> tuple[int, int]:
+    """``(observations from a wrong-depth camera box, those placed > WRONG_DEPTH_ERROR_M from the shape)``."""
+    total = bad = 0
+    c, s = math.cos(truth.pose.theta), math.sin(truth.pose.theta)
+    rot = np.array([[c, s], [-s, c]])
+    for obs in observations:
+        i = int(getattr(obs, "detection_index", -1))
+        if not 0 <= i < len(truth.boxes) or not truth.boxes[i].wrong_depth:
+            continue
+        total += 1
+        true_xy = rot @ (truth.shapes.xy[truth.boxes[i].shape_index] - truth.pose.xy)
+        bad += int(float(np.hypot(*(np.asarray(obs.position) - true_xy))) > WRONG_DEPTH_ERROR_M)
+    return total, bad
+
+
+def _tracking_frame(truth: SimTruth, perceived: PerceptionResult,
+                    ran: list[tuple[SensorFrame, tuple[Any, ...]]]) -> TrackingFrame:
+    """One frame's record for the tracking metrics: the true people vs the person tracks the stack got."""
+    ids, xy, vel = _true_people(truth)
+    people = [o for o in perceived.objects if o.label == "person"]
+    wrong = bad = 0
+    for old, observations in ran:
+        w, b = _wrong_depth_errors(old.truth, observations)
+        wrong, bad = wrong + w, bad + b
+    return TrackingFrame(ids, xy, vel, np.array([o.object_id for o in people], dtype=np.int64),
+                         np.array([o.position for o in people]).reshape(-1, 2),
+                         np.array([o.velocity for o in people]).reshape(-1, 2), wrong, bad)
+
+
 def _drop_clearance(world: Any, xy: np.ndarray, radius: float) -> float:
     """Gap from the footprint to the nearest drop deeper than a step [m] (negative: it fell), ``inf`` if none."""
     return float(world.drop_clearance(xy.reshape(1, 2), radius)[0]) if world.drops else math.inf
@@ -486,9 +691,13 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     wall0 = time.perf_counter()
     sim = Simulation(scenario, settings, options)
     perception = make_perception(options.perception, settings, field="RunOptions.perception",
-                                 noise=options.track_noise, rng=sim.track_rng)
+                                 **_perception_options(options, settings, sim))
+    # the stand-in for the social stage's traversable region (see the module docstring)
+    attach_ground = not isinstance(perception, GroundTruthPerception)
+    tracking: list[TrackingFrame] | None = None if isinstance(perception, GroundTruthPerception) else []
     stack = ControlStack(settings, audit=audit)
     schedule = PlanSchedule(options.plan_rate_hz, options.plan_latency_s)
+    perception_schedule = PerceptionSchedule(options.perception_rate_hz, options.perception_latency_s)
     dt = stack.dt_s
     limit = scenario.time_limit_s if options.max_time_s is None else min(options.max_time_s, scenario.time_limit_s)
     steps = math.ceil(limit / dt - 1e-9)
@@ -537,7 +746,12 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             t = sim.time_s
             frame = sim.sense(timings)
             t0 = time.perf_counter()
-            perceived = perception.perceive(frame)
+            perceived, ran = perception_schedule.step(perception, frame)
+            if attach_ground and perceived.valid and perceived.traversable is None:
+                perceived = dataclasses.replace(perceived, traversable=frame.truth.traversable_mask(
+                    cm.size_m, cm.resolution_m))
+            if tracking is not None:
+                tracking.append(_tracking_frame(frame.truth, perceived, ran))
             goal_odom = sim.robot.world_to_odom(goal_xy)
             t1 = time.perf_counter()
             inp = CycleInput(time_s=t, pose=frame.pose, measured=frame.measured, odom_stamp_s=frame.odom_stamp_s,
@@ -604,6 +818,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         clearance_objects_m=np.array(rows["co"]), centre_dist_people_m=np.array(rows["cc"]),
         clearance_drops_m=np.array(rows["cd"]) if scenario.world.drops else None,
         off_traversable=np.array(rows["off"], dtype=bool), goal_xy=goal_xy, goal_tolerance_m=0.5,
+        tracking=None if tracking is None else tracking[:len(rows["t"])],
         time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy,
         termination=decide_termination(
             statuses, goal_reached=reached, sim_error=sim_error, end_xy=np.asarray(rows["xy"][-1]),
@@ -621,4 +836,5 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     wall = time.perf_counter() - wall0
     return EpisodeResult(scenario, metrics, ep, people_xy, snapshot, frames, timings, wall,
                          np.array(cycle_ms), settings.planner.name, tuple(settings.guards.stages),
-                         np.array(iv_xy).reshape(-1, 2))
+                         np.array(iv_xy).reshape(-1, 2), options.perception,
+                         options.detector_name(settings) if options.perception != "ground-truth" else None)

@@ -406,8 +406,12 @@ def test_compute_metrics_keys_types_and_json() -> None:
     assert list(m) == ["termination", "termination_detail", "success", "collisions", "svt_s", "time_s",
                        "distance_m", "min_clearance_m", "intimate_s", "personal_s", "path_irregularity",
                        "mean_abs_jerk", "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard",
-                       "collisions_by_kind", "intervention_cycles_by_reason"]
+                       "collisions_by_kind", "intervention_cycles_by_reason", "mota", "id_switches",
+                       "track_position_rmse_m", "track_velocity_rmse_mps", "wrong_depth_observations",
+                       "wrong_depth_misregistered"]
     assert list(m) == list(M.METRIC_KEYS)
+    # no tracking record (ground-truth perception): the tracking metrics are not defined
+    assert all(m[key] is None for key in M.TRACKING_KEYS)
     assert type(m["success"]) is bool and type(m["collisions"]) is int and type(m["intervention_cycles"]) is int
     for key in ("svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
                 "path_irregularity", "mean_abs_jerk", "off_traversable_s"):
