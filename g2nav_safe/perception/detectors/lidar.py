@@ -1,0 +1,373 @@
+"""The ``lidar`` detector: objects from the point cloud alone, classified by size and shape.
+
+No camera and no model weights: the embedded default on a real robot. One frame:
+
+1. keep the points between ``ground_z_m + min_height_m`` and ``ground_z_m + max_height_m``
+   and within ``max_range_m`` horizontally of the cloud's origin (the sensor);
+2. optionally downsample on an ``voxel_m`` grid in ``x, y`` (``numpy.unique`` on the voxel
+   keys, with the inverse map kept, so every result refers to the INPUT points);
+3. cluster the ``x, y`` of the kept points with DBSCAN (open3d ``cluster_dbscan``, eps
+   ``cluster_eps_m``, ``cluster_min_points``) with ``z = 0``: a person's head, torso and legs
+   fall into one cluster, whatever the height of the rings that hit them;
+4. describe each cluster by its footprint (PCA of its ``x, y``: the extents along the major and
+   the minor axis), its height (its highest point above the ground) and its point count, and
+   classify it (first match, extents [m], heights above the ground [m]):
+
+   ========== ========================================================================
+   class      rule
+   ========== ========================================================================
+   structure  long and thin (major > 1.5, minor < 0.3; a car's side excepted, below) or larger
+              than a car (major > 6 or minor > 2.5): walls, hedges, parked rows. NOT reported
+   car        major 2.5-6 and minor 1.2-2.5, or a car seen side-on: major 2.5-6, minor < 0.3,
+              top 1.0-2.0 (a wall reaches the band's top)
+   pole       major < 0.2 and top > 1.5, or major < 0.3 and top > 2.1 (taller than a person)
+   bag        top < 0.9 and major < 0.6 (a small object)
+   person     major 0.2-1.0, minor >= 0.1 (0.03 for a flat cloud), top 1.0-2.1
+   ========== ========================================================================
+
+   A cluster that fits no class (a table, a bench) is not reported: its points stay in the
+   cloud, where the guards see them as obstacles.
+
+Flat clouds: when every kept point lies at one height (a LaserScan turned into points at the
+scan's height) the height is unknown. Classes are then told by the footprint alone: a person is
+two legs (each 0.1-0.15 m across, 0.1-0.6 m apart, merged into one cluster at eps 0.3) or one leg
+hiding the other, so major 0.1-1.0; anything longer than a car or long and thin is structure;
+everything else (a pole, a bag, a table leg) looks like a leg and is reported as a person with a
+lower confidence. Heights are then ``None``.
+
+Position: for a round object (person, pole, bag) the points lie on its near side, so the
+centre is placed behind the nearest point along the sensor ray by the smaller of the half width
+across the ray and the visible depth along it (both robust percentiles); this is the true centre
+for a full cylinder and for its visible half. A car's centre is its PCA box centre, pushed away
+from the sensor along the minor axis when only one side (less than 1.8 m) is seen.
+
+Confidence: a size-fit score in ``(0, 1]``: each measured feature scores ``1`` at the middle of
+its class range falling linearly to ``0.5`` at the range's edges (features with open ranges
+score 1), times ``min(1, n / (2 min_points))`` for sparse clusters, times 0.7 for a flat cloud.
+
+Speed: about ``bench_lidar_case`` (20k points, a corridor and six people) in a few ms; the
+voxel grid bounds the DBSCAN input (dense clouds would otherwise dominate it).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.config import LidarDetectorSettings, StackSettings
+from g2nav_safe.errors import InputError
+from g2nav_safe.perception.types import Detection, Observation
+
+__all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster"]
+
+logger = logging.getLogger(__name__)
+
+#: kept points spanning less than this in z make a flat cloud (a scan plane) [m]
+FLAT_TOLERANCE_M = 0.01
+#: a car seen from one side is assumed this wide [m]
+_CAR_WIDTH_M = 1.8
+#: confidence factor of a flat-cloud classification (footprint only)
+_FLAT_CONFIDENCE = 0.7
+#: smallest footprint radius reported [m]
+_MIN_RADIUS_M = 0.05
+
+
+@dataclass(frozen=True)
+class ClusterShape:
+    """What the classifier knows about one cluster.
+
+    Attributes:
+        major_m: extent along the footprint's principal axis [m].
+        minor_m: extent across it [m].
+        top_m: highest point above the ground [m], ``None`` for a flat cloud (height unknown).
+        n_points: number of input points in the cluster.
+    """
+
+    major_m: float
+    minor_m: float
+    top_m: float | None
+    n_points: int
+
+
+def _fit(value: float, lo: float, hi: float) -> float:
+    """1 at the middle of ``[lo, hi]``, 0.5 at its edges (linear), clipped at 0.1 outside."""
+    half = 0.5 * (hi - lo)
+    if half <= 0.0:
+        return 1.0
+    return max(0.1, 1.0 - 0.5 * abs(value - 0.5 * (lo + hi)) / half)
+
+
+def classify_cluster(shape: ClusterShape, min_points: int = 5) -> tuple[str | None, float]:
+    """``(label, confidence)`` of a cluster by the rules of the module docstring.
+
+    Args:
+        shape: the cluster's footprint extents, height and point count.
+        min_points: the detector's ``min_points`` (sparse clusters get a lower confidence).
+
+    Returns:
+        ``(None, 0.0)`` for structure and for a cluster that fits no class.
+    """
+    major, minor, top = shape.major_m, shape.minor_m, shape.top_m
+    count = min(1.0, shape.n_points / (2.0 * max(1, min_points)))
+    if major > 6.0 or minor > 2.5:
+        return None, 0.0
+    long_thin = major > 1.5 and minor < 0.3
+    if top is None:  # flat cloud: footprint only
+        if long_thin or major > 1.0:
+            return None, 0.0
+        if major >= 0.1 and minor >= 0.03:
+            return "person", _FLAT_CONFIDENCE * _fit(major, 0.1, 1.0) * count
+        return "person", 0.5 * _FLAT_CONFIDENCE * count  # a thin leg, a pole or a table leg: cannot tell
+    if 2.5 <= major <= 6.0 and (1.2 <= minor <= 2.5 or (minor < 0.3 and 1.0 <= top <= 2.0)):
+        score = _fit(major, 2.5, 6.0) * (_fit(minor, 1.2, 2.5) if minor >= 1.2 else 0.75)
+        return "car", score * _fit(top, 1.0, 2.0) * count
+    if long_thin:
+        return None, 0.0
+    if (major < 0.2 and top > 1.5) or (major < 0.3 and top > 2.1):
+        return "pole", _fit(major, 0.0, 0.3) * count
+    if top < 0.9 and major < 0.6:
+        return "bag", _fit(major, 0.0, 0.6) * _fit(top, 0.0, 0.9) * count
+    if 0.2 <= major <= 1.0 and minor >= 0.1 and 1.0 <= top <= 2.1:
+        return "person", _fit(major, 0.2, 1.0) * _fit(top, 1.0, 2.1) * count
+    return None, 0.0
+
+
+def _check_points(points_xyz: Any) -> NDArray[np.float64]:
+    pts = np.asarray(points_xyz, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError("points_xyz", "an (N, 3) array [m]", f"shape {pts.shape}")
+    if not np.isfinite(pts).all():
+        bad = int((~np.isfinite(pts).all(axis=1)).sum())
+        raise InputError("points_xyz", "finite points [m]", f"{bad} of {len(pts)} rows hold NaN or inf")
+    return pts
+
+
+def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
+    """``(label, rows)`` for each distinct value of ``labels``, in increasing label order."""
+    order = np.argsort(labels, kind="stable")
+    ordered = labels[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(order) else np.zeros(0, int)
+    ends = np.r_[starts[1:], len(order)]
+    return [(int(ordered[a]), order[a:b]) for a, b in zip(starts, ends)]
+
+
+def _robust_extent(values: NDArray[np.float64]) -> float:
+    if len(values) < 20:
+        return float(values.max() - values.min())
+    lo, hi = np.percentile(values, (2.0, 98.0))
+    return float(hi - lo)
+
+
+class LidarDetector:
+    """Clusters above the ground, classified by size and shape (see the module docstring).
+
+    Args:
+        settings: the stack's settings (``perception.lidar`` and ``perception.camera`` are read),
+            or a :class:`~g2nav_safe.config.LidarDetectorSettings` alone, ``None`` for the defaults.
+        camera: a camera model (``project``, ``in_image``; see
+            :class:`~g2nav_safe.perception.camera_model.CameraModel`); when given, each
+            observation carries the image box of its points (and their ground footprint) if in view.
+
+    Attributes:
+        name: ``"lidar"``.
+        needs_image: False (it reads the cloud, not the image).
+        uses_points: True: call :meth:`detect_points` with the frame's cloud.
+        settings: the detector's settings.
+        camera: the camera model, or ``None``.
+    """
+
+    name = "lidar"
+    needs_image = False
+    uses_points = True
+
+    def __init__(self, settings: StackSettings | LidarDetectorSettings | None = None, *,
+                 camera: Any = None) -> None:
+        if settings is None:
+            settings = LidarDetectorSettings()
+        elif isinstance(settings, StackSettings):
+            settings = settings.perception.lidar
+        if not isinstance(settings, LidarDetectorSettings):
+            raise InputError("settings", "StackSettings, LidarDetectorSettings or None",
+                             f"got {type(settings).__name__}")
+        import open3d  # the perception extra; imported here so the module imports without it
+
+        self._o3d = open3d
+        self.settings = settings
+        self.camera = camera
+
+    def detect(self, image: Any, stamp_s: float) -> tuple[Detection, ...]:
+        """No image detections: this detector reads the cloud (:meth:`detect_points`). Returns ``()``."""
+        return ()
+
+    def detect_points(self, points_xyz: NDArray[np.float64], stamp_s: float) -> tuple[Observation, ...]:
+        """The objects in one cloud, nearest first.
+
+        Args:
+            points_xyz: ``(N, 3)`` points [m], robot (sensor) frame; ``N = 0`` is allowed.
+            stamp_s: acquisition time of the points [s] (kept for the protocol; not used).
+
+        Returns:
+            One :class:`~g2nav_safe.perception.types.Observation` (source ``"lidar"``) per
+            classified cluster; ``point_indices`` index ``points_xyz``.
+
+        Raises:
+            InputError: ``points_xyz`` is not ``(N, 3)`` or holds a non-finite value.
+        """
+        pts = _check_points(points_xyz)
+        s = self.settings
+        if len(pts) == 0:
+            return ()
+        z = pts[:, 2] - s.ground_z_m
+        r2 = pts[:, 0] ** 2 + pts[:, 1] ** 2
+        keep = np.flatnonzero((z >= s.min_height_m) & (z <= s.max_height_m) & (r2 <= s.max_range_m ** 2))
+        if len(keep) < s.min_points:
+            return ()
+        kz = z[keep]
+        flat = float(kz.max() - kz.min()) < FLAT_TOLERANCE_M
+        centres, inverse = self._voxels(pts[keep, :2])
+        vlabels = self._dbscan(centres)
+        if vlabels.max(initial=-1) < 0:
+            return ()
+        labels = vlabels[inverse]
+        groups = _groups(labels)
+        vgroups = dict(_groups(vlabels))
+        out = []
+        for label, members in groups:
+            if label < 0 or len(members) < s.min_points:
+                continue
+            obs = self._observation(centres[vgroups[label]], len(members), None if flat else float(kz[members].max()),
+                                    keep[members], pts)
+            if obs is not None:
+                out.append(obs)
+        out.sort(key=lambda o: float(np.hypot(*o.position)))
+        return tuple(out)
+
+    def _voxels(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """``(centres, inverse)``: the centroids of the occupied ``voxel_m`` cells of ``xy`` and each
+        row's cell (``xy`` itself and the identity when ``voxel_m = 0``)."""
+        s = self.settings
+        if s.voxel_m <= 0.0:
+            return xy, np.arange(len(xy), dtype=np.intp)
+        keys = np.floor(xy / s.voxel_m).astype(np.int64)
+        keys -= keys.min(axis=0)
+        code = keys[:, 0] * (int(keys[:, 1].max()) + 1) + keys[:, 1]
+        _, inverse, counts = np.unique(code, return_inverse=True, return_counts=True)
+        centres = np.column_stack([np.bincount(inverse, xy[:, 0]), np.bincount(inverse, xy[:, 1])])
+        return centres / counts[:, None], inverse.astype(np.intp)
+
+    def _dbscan(self, xy: NDArray[np.float64]) -> NDArray[np.intp]:
+        """DBSCAN label per row of ``xy`` (-1: noise), clustered in the plane (z = 0)."""
+        s = self.settings
+        cloud = self._o3d.geometry.PointCloud(
+            self._o3d.utility.Vector3dVector(np.column_stack([xy, np.zeros(len(xy))])))
+        return np.asarray(cloud.cluster_dbscan(s.cluster_eps_m, s.cluster_min_points, False), dtype=np.intp)
+
+    def _observation(self, xy: NDArray[np.float64], n_points: int, top: float | None,
+                     indices: NDArray[np.intp], pts: NDArray[np.float64]) -> Observation | None:
+        """The observation of one cluster, ``None`` if it is not reported.
+
+        Args:
+            xy: its voxel centroids (its points without voxels) [m]: the shape is measured on these.
+            n_points: its number of input points.
+            top: its highest point above the ground [m], ``None`` for a flat cloud.
+            indices: its rows in ``pts``.
+            pts: the input cloud.
+        """
+        s = self.settings
+        centre = np.median(xy, axis=0)
+        d = xy - centre
+        cov = d.T @ d / max(1, len(d) - 1)
+        _, vecs = np.linalg.eigh(cov)
+        major_axis, minor_axis = vecs[:, 1], vecs[:, 0]
+        along, across = d @ major_axis, d @ minor_axis
+        major, minor = _robust_extent(along), _robust_extent(across)
+        label, confidence = classify_cluster(ClusterShape(major, minor, top, n_points), s.min_points)
+        if label is None:
+            return None
+        if label == "car":
+            position = centre + major_axis * 0.5 * (along.max() + along.min()) \
+                + minor_axis * 0.5 * (across.max() + across.min())
+            missing = max(0.0, _CAR_WIDTH_M - minor)
+            away = 1.0 if float(minor_axis @ position) >= 0.0 else -1.0
+            position = position + away * minor_axis * 0.5 * missing
+            radius = 0.5 * math.hypot(major, max(minor, _CAR_WIDTH_M))
+        else:
+            position, radius = self._round_centre(xy, centre, top is None)
+        box = self._box(pts[indices]) if self.camera is not None else None
+        return Observation(position, max(radius, _MIN_RADIUS_M), label, float(min(1.0, max(0.0, confidence))),
+                           "lidar", box, indices, top, -1, ())
+
+    @staticmethod
+    def _round_centre(xy: NDArray[np.float64], centre: NDArray[np.float64],
+                      flat: bool) -> tuple[NDArray[np.float64], float]:
+        """Centre and radius of a round object whose near side the points are (module docstring)."""
+        dist = float(np.hypot(*centre))
+        if dist < 1e-6:
+            return centre, 0.5 * _robust_extent(xy[:, 0])
+        ray = centre / dist
+        perp = np.array([-ray[1], ray[0]])
+        depth = xy @ ray
+        half_width = 0.5 * _robust_extent(xy @ perp)
+        if flat:  # legs: the person stands between them, just behind the arcs
+            return centre, max(half_width, 0.1)
+        lo = float(np.percentile(depth, 2.0)) if len(depth) >= 20 else float(depth.min())
+        visible = _robust_extent(depth)
+        along = lo + min(half_width, visible)
+        across = float(np.median(xy @ perp))
+        return ray * along + perp * across, max(half_width, 0.5 * visible)
+
+    def _box(self, cluster_xyz: NDArray[np.float64]) -> tuple[float, float, float, float] | None:
+        """Image box of the cluster's points and their ground footprint, ``None`` if none is in view."""
+        ground = cluster_xyz.copy()
+        ground[:, 2] = self.settings.ground_z_m
+        uv, depth = self.camera.project(np.vstack([cluster_xyz, ground]))
+        seen = np.asarray(self.camera.in_image(uv, depth), dtype=bool)
+        if not seen.any():
+            return None
+        inside = uv[seen]
+        w, h = float(self.camera.width_px), float(self.camera.height_px)
+        x0, y0 = inside.min(axis=0)
+        x1, y1 = inside.max(axis=0)
+        return (float(np.clip(x0, 0, w)), float(np.clip(y0, 0, h)), float(np.clip(x1, 0, w)),
+                float(np.clip(y1, 0, h)))
+
+
+def person_points(x: float, y: float, rng: np.random.Generator, *, n: int = 300, radius_m: float = 0.25,
+                  height_m: float = 1.75, visible_only: bool = True) -> NDArray[np.float64]:
+    """A person as an upright cylinder of surface points [m], seen from the origin when ``visible_only``.
+
+    Args:
+        x, y: centre of the cylinder [m].
+        rng: random generator.
+        n: number of points.
+        radius_m: the cylinder's radius [m].
+        height_m: its height above z = 0 [m].
+        visible_only: keep only the half facing the origin (what a LiDAR there sees).
+    """
+    facing = math.atan2(-y, -x)
+    span = math.pi / 2.0 if visible_only else math.pi
+    ang = facing + rng.uniform(-span, span, n)
+    return np.column_stack([x + radius_m * np.cos(ang), y + radius_m * np.sin(ang),
+                            rng.uniform(0.0, height_m, n)])
+
+
+def bench_lidar_case(n_points: int = 20000, seed: int = 0) -> NDArray[np.float64]:
+    """The ``lidar`` detector's benchmark frame: ``n_points`` points [m].
+
+    :func:`g2nav_safe.bench.mid360_like_cloud` (a corridor: ground, walls at ``y = +-2`` m,
+    ceiling) with six people (300 points each) standing in it, replacing as many corridor
+    points, so the frame holds exactly ``n_points``.
+    """
+    from g2nav_safe.bench import mid360_like_cloud
+
+    rng = np.random.default_rng(seed)
+    people = [(2.0, 0.5), (3.5, -1.0), (5.0, 1.2), (-2.5, 0.0), (-4.0, -1.3), (7.0, 0.3)]
+    crowd = np.vstack([person_points(px, py, rng) for px, py in people])
+    base = mid360_like_cloud(max(0, n_points - len(crowd)), rng)
+    pts = np.vstack([base, crowd])[:n_points]
+    return pts[rng.permutation(len(pts))]
