@@ -8,6 +8,7 @@ Sub-commands:
     table     every scenario over many seeds -> rates and the README's scenario table
     audit     summarise an audit log, or ``--verify`` its hash chain
     config    print the settings as YAML (``--check``: only validate them, names included)
+    perception-check  register the labelled boxes of KITTI / nuScenes frames: error per label (calibration check)
 
 ``demo`` and ``scenes`` (a kinematic loop over four planner-contract scenes) were retired:
 ``run`` is the main job; naming them prints one line that says what to use instead.
@@ -429,6 +430,30 @@ def _cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_perception_check(args: argparse.Namespace) -> int:
+    from g2nav_safe.config import load_settings
+    from g2nav_safe.perception import datasets
+    from g2nav_safe.perception.check import format_report, registration_check
+
+    check_output_path("--json", args.json)
+    settings = load_settings(args.config, check_names=False)
+    if args.kitti:
+        root = datasets.kitti_root(args.kitti)
+        ids = datasets.kitti_frame_ids(root)
+        samples: Any = datasets.load_kitti(root, ids)
+        total = len(ids)
+    else:
+        samples = datasets.load_nuscenes(args.nuscenes, args.camera)
+        total = None
+    report = registration_check(samples, settings, lidar=not args.no_detectors, hog=not args.no_detectors,
+                                progress=sys.stderr.isatty(), total=total)
+    print(format_report(report))
+    if args.json:
+        write_json_file(args.json, report.to_json())
+        print(f"results written to {args.json}")
+    return 0
+
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Keeps the description's paragraphs; every option's help ends with its default.
 
@@ -585,6 +610,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only validate (ranges, and the guard and planner names against their registries); "
                         "print one line")
     c.set_defaults(func=_cmd_config)
+
+    pc = command("perception-check", "register the labelled 2D boxes of KITTI or nuScenes frames in their "
+                                     "LiDAR cloud and print the error to the labelled 3D centres per label "
+                                     "(checks a calibration)")
+    where = pc.add_mutually_exclusive_group(required=True)
+    where.add_argument("--kitti", metavar="DIR", help="a KITTI object folder (DIR/training/{image_2,velodyne,"
+                                                      "calib,label_2}, or the training folder itself)")
+    where.add_argument("--nuscenes", metavar="DIR", help="a folder holding info.derived.json (the mmdetection3d "
+                                                         "info file as JSON) and the files it names")
+    pc.add_argument("--camera", default="CAM_FRONT", help="with --nuscenes: the camera whose 2D boxes are registered")
+    pc.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
+    pc.add_argument("--json", metavar="FILE", help="write the statistics as JSON (default: not written)")
+    pc.add_argument("--no-detectors", action="store_true",
+                    help="only the registration check (skip the lidar and hog detectors)")
+    pc.set_defaults(func=_cmd_perception_check)
     return p
 
 
