@@ -22,18 +22,20 @@ No camera and no model weights: the embedded default on a real robot. One frame:
               top 1.0-2.0 (a wall reaches the band's top)
    pole       major < 0.2 and top > 1.5, or major < 0.3 and top > 2.1 (taller than a person)
    bag        top < 0.9 and major < 0.6 (a small object)
-   person     major 0.2-1.0, minor >= 0.1 (0.03 for a flat cloud), top 1.0-2.1
+   person     major 0.2-1.0, minor >= 0.1, top 1.0-2.1
    ========== ========================================================================
 
    A cluster that fits no class (a table, a bench) is not reported: its points stay in the
    cloud, where the guards see them as obstacles.
 
 Flat clouds: when every kept point lies at one height (a LaserScan turned into points at the
-scan's height) the height is unknown. Classes are then told by the footprint alone: a person is
-two legs (each 0.1-0.15 m across, 0.1-0.6 m apart, merged into one cluster at eps 0.3) or one leg
-hiding the other, so major 0.1-1.0; anything longer than a car or long and thin is structure;
-everything else (a pole, a bag, a table leg) looks like a leg and is reported as a person with a
-lower confidence. Heights are then ``None``.
+scan's height) the height is unknown, and classes are told by the footprint alone. A person is
+two legs (each 0.1-0.15 m across, apart by up to a stride, merged into one cluster at eps 0.3)
+or one leg hiding the other: major 0.05-0.6 (:data:`FLAT_PERSON_MAJOR_M`; on the leg_tracker
+bag 99 % of the walkers' clusters span less than 0.5 m). A longer cluster, a thinner one (a
+chair or table leg), or a straight piece (major >= 0.35 with minor < 8 % of it: legs are arcs,
+walls are lines) is not reported. A pole or a bag of leg size cannot be told from a leg and is
+reported as a person. Heights are then ``None``, and the confidence is lower (below).
 
 Position: for a round object (person, pole, bag) the points lie on its near side, so the
 centre is placed behind the nearest point along the sensor ray by the smaller of the half width
@@ -69,6 +71,12 @@ logger = logging.getLogger(__name__)
 
 #: kept points spanning less than this in z make a flat cloud (a scan plane) [m]
 FLAT_TOLERANCE_M = 0.01
+#: footprint span of a person in a flat cloud (one leg's arc to two legs apart) [m]
+FLAT_PERSON_MAJOR_M = (0.05, 0.6)
+#: in a flat cloud, a cluster at least this long whose minor extent is under _STRAIGHT_RATIO of it is a
+#: straight piece of wall, not legs (legs are arcs) [m]
+_STRAIGHT_MAJOR_M = 0.35
+_STRAIGHT_RATIO = 0.08
 #: a car seen from one side is assumed this wide [m]
 _CAR_WIDTH_M = 1.8
 #: confidence factor of a flat-cloud classification (footprint only)
@@ -118,11 +126,10 @@ def classify_cluster(shape: ClusterShape, min_points: int = 5) -> tuple[str | No
         return None, 0.0
     long_thin = major > 1.5 and minor < 0.3
     if top is None:  # flat cloud: footprint only
-        if long_thin or major > 1.0:
+        lo, hi = FLAT_PERSON_MAJOR_M
+        if not lo <= major <= hi or (major >= _STRAIGHT_MAJOR_M and minor < _STRAIGHT_RATIO * major):
             return None, 0.0
-        if major >= 0.1 and minor >= 0.03:
-            return "person", _FLAT_CONFIDENCE * _fit(major, 0.1, 1.0) * count
-        return "person", 0.5 * _FLAT_CONFIDENCE * count  # a thin leg, a pole or a table leg: cannot tell
+        return "person", _FLAT_CONFIDENCE * _fit(major, lo, hi) * count
     if 2.5 <= major <= 6.0 and (1.2 <= minor <= 2.5 or (minor < 0.3 and 1.0 <= top <= 2.0)):
         score = _fit(major, 2.5, 6.0) * (_fit(minor, 1.2, 2.5) if minor >= 1.2 else 0.75)
         return "car", score * _fit(top, 1.0, 2.0) * count
