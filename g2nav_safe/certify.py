@@ -28,6 +28,7 @@ left out (``--skip-tests``, ``--skip-proofs``) is named in the report as skipped
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import subprocess
@@ -240,7 +241,8 @@ def run_proofs() -> list[Check]:
     return out
 
 
-def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
+def _episode(job: tuple[str, str, int], perception: str | None = None, detector: str | None = None
+             ) -> dict[str, Any]:
     scenario, guard_set, seed = job
     from g2nav_safe.config import StackSettings
     from g2nav_safe.sim.runner import RunOptions, run_episode
@@ -255,7 +257,8 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
                             guards=dataclasses.replace(s.guards, stages=guard_stages(GUARD_SETS[guard_set])))
     timing = {"plan_rate_hz": LATENCY_RATE_HZ, "plan_latency_s": LATENCY_S} if late else {}
     try:
-        res = run_episode(build_scenario(name, seed), s, RunOptions(seed=seed, **timing))
+        chosen = {"perception": perception} if perception is not None else {}
+        res = run_episode(build_scenario(name, seed), s, RunOptions(seed=seed, detector=detector, **chosen, **timing))
     except Exception as exc:  # noqa: BLE001 - a crashed episode is an error cell, never a pass
         return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "error": f"{type(exc).__name__}: {exc}"}
     m = res.metrics
@@ -268,8 +271,12 @@ def _episode(job: tuple[str, str, int]) -> dict[str, Any]:
 def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
               scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None,
               latency_scenarios: tuple[str, ...] = LATENCY_SCENARIOS,
-              hazard_scenarios: tuple[str, ...] = HAZARD_SCENARIOS) -> dict[tuple[str, str], SweepCell]:
+              hazard_scenarios: tuple[str, ...] = HAZARD_SCENARIOS, perception: str | None = None,
+              detector: str | None = None) -> dict[tuple[str, str], SweepCell]:
     """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
+
+    Every episode runs on ``perception`` with ``detector`` (``None``: the runner's default
+    perception, the settings' detector).
 
     ``scenarios`` run with every guard set, planning every cycle; ``latency_scenarios`` run
     again as latency cases (:func:`latency_case`) with the guard sets ``LATENCY_GUARD_SETS``;
@@ -296,7 +303,9 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
                 if g2 == g:
                     cells[(sc, g)].error = str(exc)
     work = [(sc, g, seed) for sc, g in cases if g in runnable for seed in range(seeds)]
-    results = map_episodes(_episode, work, jobs, Progress(len(work), progress, "certify: sweep", bar))
+    episode = _episode if perception is None and detector is None else \
+        functools.partial(_episode, perception=perception, detector=detector)
+    results = map_episodes(episode, work, jobs, Progress(len(work), progress, "certify: sweep", bar))
     for r in results:
         cell = cells[(r["scenario"], r["guard_set"])]
         if "error" in r:
@@ -404,8 +413,12 @@ def _say(progress: bool, text: str) -> None:
 
 def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: bool = False,
             skip_tests: bool = False, skip_proofs: bool = False, tests: Path | str | None = None,
-            bar: bool | None = None) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
+            bar: bool | None = None, perception: str | None = None,
+            detector: str | None = None) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
     """Run every part and write the report; returns (passed, checks, report paths).
+
+    The closed-loop checks (the efficacy sweep) run on ``perception`` with ``detector``
+    (``None``: the runner's default perception and the settings' detector).
 
     :func:`preflight` runs first: a part that cannot run (no tests, no z3) raises
     :class:`CertifyError` before anything else runs. ``progress`` prints a line per
@@ -429,7 +442,8 @@ def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: b
     _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds, and "
                    f"{len(LATENCY_SCENARIOS)} latency cases ({LATENCY_LABEL}) x {len(LATENCY_GUARD_SETS)} guard sets, "
                    f"{len(HAZARD_SCENARIOS)} low-obstacle cases x {len(HAZARD_GUARD_SETS)} guard sets ...")
-    cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar)
+    chosen = {k: v for k, v in (("perception", perception), ("detector", detector)) if v is not None}
+    cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar, **chosen)
     checks += sweep_checks(cells)
     skipped = tuple(p for p, skip in (("property tests", skip_tests), ("proofs", skip_proofs)) if skip)
     paths = write_report(checks, cells, out_dir, time.perf_counter() - t0, skipped)

@@ -171,6 +171,35 @@ def _plan_timing(args: argparse.Namespace, settings: Any) -> tuple[Any, dict[str
     return settings, {"plan_rate_hz": rate, "plan_latency_s": latency}
 
 
+def _perception_choice(args: argparse.Namespace, settings: Any, timing: bool = True) -> dict[str, Any]:
+    """The run's perception options (RunOptions keywords) from ``--perception``, ``--detector`` and,
+    with ``timing``, ``--perception-rate-hz`` / ``--perception-latency-s``; the detector is checked
+    against the detector registry here, before any episode runs.
+
+    Raises:
+        ConfigError: an unknown detector (listing the available ones), a rate or latency out of range.
+    """
+    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION, check_detector, check_plan_timing
+
+    out: dict[str, Any] = {"perception": args.perception or DEFAULT_PERCEPTION, "detector": args.detector}
+    if out["perception"] != "ground-truth":
+        check_detector(args.detector or settings.perception.detector, settings,
+                       "--detector" if args.detector else "perception.detector")
+    if timing:
+        check_plan_timing(args.perception_rate_hz, args.perception_latency_s, "--perception-rate-hz",
+                          "--perception-latency-s")
+        out.update(perception_rate_hz=args.perception_rate_hz, perception_latency_s=args.perception_latency_s)
+    return out
+
+
+def _perception_label(options: dict[str, Any], settings: Any) -> str:
+    """``perception stack (detector sim)`` or ``perception ground-truth``, for the printed title."""
+    name = options["perception"]
+    if name == "ground-truth":
+        return f"perception {name}"
+    return f"perception {name} (detector {options['detector'] or settings.perception.detector})"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -219,17 +248,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = build(args.seed)
     settings, timing = _plan_timing(args, settings)
+    perception = _perception_choice(args, settings)
+    timing.update(perception)
     render = args.render or ""
     progress = sys.stderr.isatty() and not args.quiet
-    header = f"planner {settings.planner.name}, guards {','.join(settings.guards.stages)}"
+    header = (f"planner {settings.planner.name}, guards {','.join(settings.guards.stages)}, "
+              f"{_perception_label(perception, settings)}")
+    described = {"perception": perception["perception"],
+                 "detector": None if perception["perception"] == "ground-truth"
+                 else perception["detector"] or settings.perception.detector}
     if args.seeds > 1:
         from tqdm import tqdm
 
         seeds = list(range(args.seed, args.seed + args.seeds))
         runs, wall, sim_t = [], 0.0, 0.0
         for seed in tqdm(seeds, desc=scenario.name, unit="episode", disable=not progress):
-            res = run_episode(build(seed), settings,
-                              RunOptions(seed=seed, perception=args.perception, **timing))
+            res = run_episode(build(seed), settings, RunOptions(seed=seed, **timing))
             runs.append(res.metrics)
             wall += res.wall_time_s
             sim_t += float(res.log.t_s[-1])
@@ -238,12 +272,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"simulated {sim_t:.1f} s in {wall:.1f} s wall ({sim_t / wall:.1f}x real time)")
         if args.json:
             write_json_file(args.json, {"scenario": scenario.name, "seeds": seeds, "planner": settings.planner.name,
-                                        "guards": list(settings.guards.stages), "aggregate": agg, "runs": runs})
+                                        "guards": list(settings.guards.stages), **described, "aggregate": agg,
+                                        "runs": runs})
             print(f"metrics written to {args.json}")
         return 0
     options = RunOptions(seed=args.seed, record_frames=render.lower().endswith(".gif"),
-                         snapshot_time_s=args.snapshot_s, progress=progress, perception=args.perception,
-                         **timing)
+                         snapshot_time_s=args.snapshot_s, progress=progress, **timing)
     audit = AuditLog(args.audit, key=audit_key) if args.audit else None  # a device, a bad log: refused here
     audit_error: str | None = None
     try:
@@ -259,7 +293,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"simulated {res.log.t_s[-1]:.1f} s in {res.wall_time_s:.1f} s wall ({res.realtime_factor:.1f}x real time)")
     if args.json:
         write_json_file(args.json, {"scenario": scenario.name, "seed": args.seed, "planner": settings.planner.name,
-                                    "guards": list(settings.guards.stages), **m})
+                                    "guards": list(settings.guards.stages), **described, **m})
         print(f"metrics written to {args.json}")
     if render:
         from g2nav_safe.sim.render import render as draw
@@ -287,9 +321,12 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     # a part that cannot run (no tests, no z3) stops here, before the sweep, with one line
+    from g2nav_safe.config import StackSettings
+
+    _perception_choice(args, StackSettings(), timing=False)  # an unknown detector: refused before any work
     ok, checks, (md, js, png) = certify(Path(args.out), seeds=args.seeds, jobs=args.jobs, progress=True,
                                         skip_tests=args.skip_tests, skip_proofs=args.skip_proofs,
-                                        tests=args.tests)
+                                        tests=args.tests, perception=args.perception, detector=args.detector)
     parts: dict[str, list] = {}
     for c in checks:
         parts.setdefault(c.part, []).append(c)
@@ -360,7 +397,10 @@ def _cmd_table(args: argparse.Namespace) -> int:
         check_count("--jobs", args.jobs, 1)
     check_output_path("--json", args.json)
     check_output_path("--out", args.out, (".md",))
-    rows = sweep.default_rows()
+    from g2nav_safe.config import StackSettings
+
+    _perception_choice(args, StackSettings(), timing=False)  # an unknown detector: refused before the sweep
+    rows = sweep.default_rows(args.perception, args.detector)
     if args.scenario:
         known = {r.scenario for r in rows}
         for name in args.scenario:
@@ -372,7 +412,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     seeds = range(args.seed, args.seed + args.seeds)
     results = sweep.run_sweep(rows, seeds, jobs=args.jobs, progress=not args.quiet, label="table")
     table = sweep.markdown_table(results)
-    caption = sweep.caption(seeds)
+    caption = sweep.caption(seeds, args.perception, args.detector)
     print(caption + "\n\n" + table)
     if args.out:
         Path(args.out).write_text(caption + "\n\n" + table + "\n")
@@ -545,10 +585,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="follow plans up to A s old, then brake (stale_plan) (default: the settings' "
                         "planner.max_plan_age_s, 0.5)")
     from g2nav_safe.perception import available_perception
+    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION
 
-    r.add_argument("--perception", choices=available_perception(), default="ground-truth",
-                   help="what turns each sensor frame into tracks, the registered cloud and the ground mask; "
-                        "only the simulator's ground truth until real perception lands (default: ground-truth)")
+    def perception_flags(parser: argparse.ArgumentParser, timing: bool = True) -> None:
+        parser.add_argument("--perception", choices=available_perception(),
+                            help="what turns each sensor frame into tracks, the registered cloud and the ground "
+                                 "mask: stack (detection, depth registration, tracking) or the simulator's "
+                                 f"ground-truth (default: {DEFAULT_PERCEPTION})")
+        parser.add_argument("--detector", metavar="NAME",
+                            help="the stack perception's detector: sim (the simulated camera's boxes), lidar, "
+                                 "hog, ... (default: the settings' perception.detector, sim)")
+        if timing:
+            parser.add_argument("--perception-rate-hz", type=float, metavar="R",
+                                help="run perception at R Hz; the frames between carry its tracks forward and "
+                                     "the guards still run every LiDAR frame (default: every frame)")
+            parser.add_argument("--perception-latency-s", type=float, default=0.0, metavar="L",
+                                help="each perception result is used L s after its frame, in simulated time "
+                                     "(default: 0)")
+
+    perception_flags(r)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
@@ -564,6 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="skip the property tests: no pytest, hypothesis or tests/ needed (default: run them)")
     ce.add_argument("--skip-proofs", action="store_true",
                     help="skip the z3 proofs: z3 not needed (default: run them)")
+    perception_flags(ce, timing=False)
     ce.set_defaults(func=_cmd_certify)
 
     sc = command("scenarios", "list the scenarios (and the replayable ETH/UCY scenes)")
@@ -592,6 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                     "of this Markdown file, e.g. README.md (default: not written)")
     t.add_argument("--quiet", action="store_true", help="no progress (default: a bar on a terminal, "
                                                         "else a line every tenth of the episodes)")
+    perception_flags(t, timing=False)
     t.set_defaults(func=_cmd_table)
 
     a = command("audit", "summarise or verify an audit log")

@@ -37,11 +37,17 @@ README_END = "<!-- scenario-table:end -->"
 
 @dataclass(frozen=True)
 class Row:
-    """One line of the table: a scenario run with one planner and one set of guard stages."""
+    """One line of the table: a scenario run with one planner, one set of guard stages and one perception.
+
+    ``perception`` ``None``: the runner's default (:data:`~g2nav_safe.sim.runner.DEFAULT_PERCEPTION`);
+    ``detector`` ``None``: the settings' ``perception.detector``.
+    """
 
     scenario: str
     planner: str = "casadi"
     guards: tuple[str, ...] = GuardSettings().stages  # the default stack's
+    perception: str | None = None
+    detector: str | None = None
 
     @property
     def guards_label(self) -> str:
@@ -49,11 +55,13 @@ class Row:
         return ",".join(shown) if shown else "none"
 
 
-def default_rows() -> list[Row]:
-    """The README's rows: every scenario on the default stack, then the guard-efficacy pairs."""
-    rows = [Row(name) for name in DEFAULT_SCENARIOS]
+def default_rows(perception: str | None = None, detector: str | None = None) -> list[Row]:
+    """The README's rows: every scenario on the default stack, then the guard-efficacy pairs,
+    all on ``perception`` (``None``: the runner's default) with ``detector``."""
+    rows = [Row(name, perception=perception, detector=detector) for name in DEFAULT_SCENARIOS]
     for name in EFFICACY_SCENARIOS:
-        rows += [Row(name, "straight", ("input",)), Row(name, "straight")]
+        rows += [Row(name, "straight", ("input",), perception, detector),
+                 Row(name, "straight", perception=perception, detector=detector)]
     return rows
 
 
@@ -75,7 +83,9 @@ def run_one(row: Row, seed: int) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     try:
-        res = run_episode(build_scenario(row.scenario, seed=seed), _settings(row), RunOptions(seed=seed))
+        options = RunOptions(seed=seed, detector=row.detector,
+                             **({"perception": row.perception} if row.perception is not None else {}))
+        res = run_episode(build_scenario(row.scenario, seed=seed), _settings(row), options)
     except Exception as exc:  # noqa: BLE001 - a crashed episode is recorded as such, never as a pass
         return {"seed": seed, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
     return {"seed": seed, **res.metrics, "sim_s": float(res.log.t_s[-1]), "wall_s": time.perf_counter() - t0}
@@ -177,8 +187,10 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     ``successes``/``episodes``; ``colliding_episodes`` (at least one at-fault collision)
     and ``collisions`` (all of them); the means of :data:`MEAN_KEYS`; the minimum
     ``min_clearance_m``; ``terminations``: episodes per termination reason;
-    ``failed_seeds``: the seeds that did not succeed (or crashed); ``errors``. A crashed
-    episode counts in ``episodes`` and ``errors`` only.
+    ``failed_seeds``: the seeds that did not succeed (or crashed); ``errors``; the tracking
+    quality (``None`` on ground-truth perception): mean ``mota``, ``track_position_rmse_m``,
+    ``track_velocity_rmse_mps``, and ``id_switches``, ``wrong_depth_observations``,
+    ``wrong_depth_misregistered`` summed. A crashed episode counts in ``episodes`` and ``errors`` only.
     """
     from g2nav_safe.sim.metrics import aggregate
 
@@ -196,6 +208,11 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
     for key in MEAN_KEYS:
         out[key] = agg[key]["mean"] if agg else None
+    # tracking quality (None on ground-truth perception): the mean MOTA and RMSE, the counts summed
+    for key in ("mota", "track_position_rmse_m", "track_velocity_rmse_mps"):
+        out[key] = agg[key]["mean"] if agg and agg[key]["n"] else None
+    for key in ("id_switches", "wrong_depth_observations", "wrong_depth_misregistered"):
+        out[key] = round(agg[key]["mean"] * agg[key]["n"]) if agg and agg[key]["n"] else None
     return out
 
 
@@ -223,13 +240,26 @@ def markdown_table(results: dict[Row, list[dict[str, Any]]]) -> str:
     return "\n".join(lines)
 
 
-def caption(seeds: Sequence[int] | range) -> str:
-    """What the table shows, and the command that made it."""
+def perception_label(perception: str | None = None, detector: str | None = None) -> str:
+    """``perception `stack` (detector `sim`)`` or ``perception `ground-truth```, for the caption."""
+    from g2nav_safe.config import PerceptionSettings
+    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION
+
+    name = perception or DEFAULT_PERCEPTION
+    if name == "ground-truth":
+        return f"perception `{name}`"
+    return f"perception `{name}` (detector `{detector or PerceptionSettings().detector}`)"
+
+
+def caption(seeds: Sequence[int] | range, perception: str | None = None, detector: str | None = None) -> str:
+    """What the table shows, and the command that made it (the perception: ``None`` the default)."""
     seeds = list(seeds)
     span = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
     stages = " + ".join(GuardSettings().stages)
-    return (f"`g2nav-safe table --seeds {len(seeds)}` ({span}; default stack: planner `casadi`, guards "
-            f"{stages}; guard-efficacy rows: planner `straight`, guards none or the default's). Success and "
+    flags = (f" --perception {perception}" if perception else "") + (f" --detector {detector}" if detector else "")
+    return (f"`g2nav-safe table --seeds {len(seeds)}{flags}` ({span}; default stack: planner `casadi`, guards "
+            f"{stages}; {perception_label(perception, detector)}; "
+            f"guard-efficacy rows: planner `straight`, guards none or the default's). Success and "
             f"at-fault collisions are counts of episodes; min clearance is the minimum over the episodes; "
             f"the other columns are means. \"not reached: why\" counts the episodes that did not reach the "
             f"goal by termination reason.")
@@ -253,5 +283,6 @@ def to_json(results: dict[Row, list[dict[str, Any]]], seeds: Sequence[int]) -> d
     """Every episode's metrics and every row's summary, as one JSON-ready document
     (``g2nav-safe table --json`` writes it with the CLI's rounding of floats)."""
     return {"seeds": list(seeds), "rows": [
-        {"scenario": r.scenario, "planner": r.planner, "guards": list(r.guards), "summary": summarise(eps),
+        {"scenario": r.scenario, "planner": r.planner, "guards": list(r.guards), "perception": r.perception,
+         "detector": r.detector, "summary": summarise(eps),
          "episodes": eps} for r, eps in results.items()]}
