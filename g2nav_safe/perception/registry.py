@@ -20,6 +20,7 @@ __all__ = ["PerceptionNotFound", "available_perception", "make_perception"]
 
 _REGISTRY: dict[str, LazyClass] = {
     "ground-truth": LazyClass("g2nav_safe.perception.ground_truth", "GroundTruthPerception", "core", "numpy"),
+    "stack": LazyClass("g2nav_safe.perception.stack", "StackPerception", "perception", "open3d"),
 }
 
 
@@ -28,7 +29,7 @@ class PerceptionNotFound(ConfigError, KeyError):
 
     A :class:`~g2nav_safe.errors.ConfigError`: ``field`` names where the name came from
     (``perception`` by default, ``--perception`` from the command line), ``value`` is the name.
-    Message: ``"<field>: unknown perception 'x'; available: ground-truth"``.
+    Message: ``"<field>: unknown perception 'x'; available: ground-truth, stack"``.
 
     Attributes:
         name: the requested name.
@@ -64,7 +65,8 @@ def make_perception(name: str, settings: StackSettings | None = None, *, field: 
         name: a name of :func:`available_perception`.
         settings: the stack's settings (e.g. the costmap's size for the traversable mask).
         field: where ``name`` came from, for the error message.
-        **options: the implementation's own options (ground-truth: ``noise``, ``rng``).
+        **options: the implementation's own options (ground-truth: ``noise``, ``rng``; stack:
+            ``detector``, ``camera``, ``rng`` (ignored)).
 
     Raises:
         PerceptionNotFound: unknown name (the message lists what is available).

@@ -1,0 +1,549 @@
+"""The perception stage ``stack``: detection, depth registration, tracking and the registered mask.
+
+:class:`StackPerception` composes the parts of :mod:`g2nav_safe.perception` into one
+:class:`~g2nav_safe.perception.base.Perception` (the paper's perception module, section 3.1):
+
+1. **detect**: the detector's 2D boxes (:func:`~g2nav_safe.perception.detectors.detect_frame`;
+   the ``sim`` detector returns the simulated camera's boxes), checked and clipped to the
+   image (:func:`~g2nav_safe.perception.detectors.check_detections`);
+2. **register**: the cloud is projected once
+   (:meth:`~g2nav_safe.perception.registration.Registrar.project`) and every box is placed
+   on its LiDAR cluster (``source="cluster"``), or by the pinhole range from the box height
+   when its crop holds too few points (``source="pinhole"``: no points);
+3. **lidar** (``perception.lidar_fill``, or the ``lidar`` detector): clusters of the
+   :class:`~g2nav_safe.perception.detectors.LidarDetector` that no camera observation
+   explains are observations too (``source="lidar"``). A cluster is explained by a camera
+   observation when they share a point, or when their centres are closer than
+   ``max(r_camera + r_cluster, 0.5 m)``. A cluster that shares points with a camera
+   observation and has its label adds its points to it (the box's crop is shrunk by
+   ``registration.box_shrink``, so the crop's cluster misses the object's rim, head and
+   feet; the LiDAR cluster holds them), and when it is the only such cluster its centre (the
+   crop's median lies on the object's near surface; the LiDAR detector places a round
+   object's centre behind it). The front camera sees 90 degrees, the LiDAR 360:
+   people beside and behind the robot are tracked from the LiDAR alone. A pinhole
+   observation (no points, a coarse range) explains a cluster only by that centre rule;
+   otherwise both are observed (the tracker may then hold two tracks for one object: the
+   pinhole's registers no point, so this costs no safety);
+4. **track**: :meth:`~g2nav_safe.perception.tracking.Tracker.update` in the odom frame;
+5. **mask**: the registered mask of the cloud (what the reflex zone ignores because the
+   costmap's object layer carries it).
+
+Safety first, the registered mask marks ONLY the points of an observation that was
+assigned THIS frame to a CONFIRMED track, when both the track's label and the
+observation's label are in ``perception.register_labels`` (default person, cyclist).
+Never from a tentative track, never from a pinhole observation (it has no points), never
+for another label (a bag, a pole, a car, a wall stay obstacles the reflex zone sees).
+
+A frame perception cannot use (an empty cloud or one without a finite point, an image a
+detector cannot read, a detector that raises, a box wholly outside the image) gives
+:meth:`PerceptionResult.invalid <g2nav_safe.perception.types.PerceptionResult.invalid>`
+naming the field and what was wrong, with the frame's cloud and no point registered: the
+input check then STOPs with ``perception_failed``. The tracker is not touched on such a
+frame (no update, no miss; the next valid frame predicts over the gap). Non-finite rows of
+an otherwise usable cloud are left out of perception; the cloud goes to the guards as it
+came (their input check decides about those rows) with the mask index-aligned to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.config import StackSettings
+from g2nav_safe.errors import ConfigError, InputError
+from g2nav_safe.geometry import to_robot_frame
+from g2nav_safe.perception.base import SensorFrame
+from g2nav_safe.perception.camera_model import CameraModel
+from g2nav_safe.perception.detectors import VocabularyTagger, check_detections, detect_frame, make_detector
+from g2nav_safe.perception.detectors.lidar import LidarDetector
+from g2nav_safe.perception.registration import Registrar
+from g2nav_safe.perception.tracking import Tracker
+from g2nav_safe.perception.types import Detection, Observation, PerceptionResult, RegisteredCloud
+from g2nav_safe.types import Pose2D, TrackedObject
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["CARRY_MARGIN_M", "CARRY_MAX_AGE_S", "EXPLAIN_MIN_DISTANCE_M", "StackPerception"]
+
+#: a LiDAR cluster whose centre is closer than ``max(radius sum, this)`` to a camera observation is that object [m]
+EXPLAIN_MIN_DISTANCE_M = 0.5
+#: :meth:`StackPerception.carry` marks points within a track's radius plus this of its predicted centre [m]
+CARRY_MARGIN_M = 0.15
+#: :meth:`StackPerception.carry` marks only around tracks updated at most this long ago [s]
+CARRY_MAX_AGE_S = 0.5
+
+_TIMING_KEYS = ("detect", "register", "lidar", "track", "mask", "total")
+
+
+@dataclass
+class _LastFrame:
+    """What :meth:`StackPerception.reregister` needs from the last perceived frame."""
+
+    pose: Pose2D
+    stamp_s: float
+    projected: Any = None                               # the Registrar's ProjectedCloud of the finite points
+    finite_index: NDArray[np.intp] | None = None        # finite row -> row of the frame's cloud (None: all finite)
+    detections: tuple[Detection, ...] = ()
+    observations: tuple[Observation, ...] = ()
+    assigned: dict[int, int] = field(default_factory=dict)   # track id -> index into observations
+
+
+class StackPerception:
+    """Perception from the robot's own sensors: detector boxes registered in the LiDAR cloud, tracked.
+
+    See the module docstring for the stages and the registered-mask rule.
+
+    Args:
+        settings: the stack's settings (``settings.perception``; default: the defaults).
+        detector: a detector name (built with :func:`~g2nav_safe.perception.detectors.make_detector`),
+            a detector object (used as is), or ``None`` for ``settings.perception.detector``.
+        camera: the camera model, or ``None`` for ``CameraModel.from_settings(settings.perception.camera)``
+            when ``settings.perception.camera.enabled`` (no camera otherwise).
+        rng: accepted and ignored (the runner offers it to every perception; this one draws no
+            random numbers).
+        **options: anything else is refused.
+
+    Raises:
+        InputError: an unknown option, or a detector object without ``name`` and ``detect``.
+        ConfigError: an unknown detector name (the available ones are listed), or a detector that
+            gives image boxes with no camera model to register them.
+    """
+
+    name = "stack"
+
+    def __init__(self, settings: StackSettings | None = None, *, detector: Any = None,
+                 camera: CameraModel | None = None, rng: Any = None, **options: Any) -> None:
+        del rng  # documented: ignored
+        if options:
+            raise InputError(f"options.{min(options)}", "no option other than detector, camera and rng "
+                             "(the stack perception takes its settings from settings.perception)",
+                             f"got {', '.join(sorted(options))}")
+        settings = settings if settings is not None else StackSettings()
+        if not isinstance(settings, StackSettings):
+            raise InputError("settings", "a StackSettings", f"got {type(settings).__name__}")
+        self.settings = settings
+        ps = settings.perception
+        if camera is None and ps.camera.enabled:
+            camera = CameraModel.from_settings(ps.camera)
+        if camera is not None and not isinstance(camera, CameraModel):
+            raise InputError("camera", "a CameraModel or None", f"got {type(camera).__name__}")
+        self.camera = camera
+        if detector is None or isinstance(detector, str):
+            detector = make_detector(ps.detector if detector is None else detector, settings, camera=camera,
+                                     field="perception.detector")
+        elif not (isinstance(getattr(detector, "name", None), str) and callable(getattr(detector, "detect", None))):
+            raise InputError("detector", "a detector name or an object with name and detect(image, stamp_s)",
+                             f"got {type(detector).__name__}")
+        self.detector = detector
+        self._points_detector = bool(getattr(detector, "uses_points", False)) and callable(
+            getattr(detector, "detect_points", None))
+        if camera is None and not self._points_detector:
+            raise ConfigError("perception.camera.enabled", False, f"true: detector {detector.name!r} gives image "
+                              "boxes, which need a camera model to be registered in the cloud")
+        self.registrar = Registrar(camera, ps.registration) if camera is not None else None
+        if self._points_detector:
+            self.lidar: Any = detector
+        elif ps.lidar_fill:
+            self.lidar = LidarDetector(settings, camera=camera)
+        else:
+            self.lidar = None
+        self.tracker = Tracker(ps.tracking)
+        self.tagger = VocabularyTagger(ps.vocabulary)
+        self.register_labels = frozenset(ps.register_labels)
+        self.max_track_age_s = float(ps.max_track_age_s)
+        self.timings_ms: dict[str, float] = dict.fromkeys(_TIMING_KEYS, 0.0)
+        self._last: _LastFrame | None = None
+        self._registered_ids: frozenset[int] = frozenset()
+        self._tags: dict[int, tuple[str, ...]] = {}
+        self._failing: str | None = None
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget every track and the last frame (the state right after construction)."""
+        self.tracker.reset()
+        reset = getattr(self.detector, "reset", None)
+        if callable(reset):
+            reset()
+        self._last = None
+        self._registered_ids = frozenset()
+        self._tags = {}
+        self._failing = None
+        self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
+
+    @property
+    def last_observations(self) -> tuple[Observation, ...]:
+        """The last perceived frame's observations (``point_indices`` into its cloud, ``detection_index``
+        into its detections); ``()`` after an invalid frame."""
+        return self._last.observations if self._last is not None else ()
+
+    @property
+    def last_assignments(self) -> dict[int, Observation]:
+        """Which observation each track was given in the last perceived frame: track id -> observation
+        (tracks missed in that frame are absent); ``{}`` after an invalid frame."""
+        if self._last is None:
+            return {}
+        return {tid: self._last.observations[j] for tid, j in self._last.assigned.items()}
+
+    @property
+    def last_detections(self) -> tuple[Detection, ...]:
+        """The last perceived frame's checked (clipped) detections; ``()`` after an invalid frame."""
+        return self._last.detections if self._last is not None else ()
+
+    # ------------------------------------------------------------------ perceive
+
+    def perceive(self, frame: SensorFrame) -> PerceptionResult:
+        """Detect, register, track and mask one frame.
+
+        Args:
+            frame: the sensor frame (points in the robot frame at ``frame.pose``).
+
+        Returns:
+            The result: the frame's cloud with its registered mask, the confirmed tracks
+            (robot frame at ``frame.time_s``), ``traversable=None``; or an invalid result
+            naming the field and what was wrong (see the module docstring). Never raises
+            for the frame's content.
+
+        Raises:
+            InputError: ``frame`` is not a :class:`SensorFrame` (a programming error).
+        """
+        if not isinstance(frame, SensorFrame):
+            raise InputError("frame", "a perception SensorFrame", f"got {type(frame).__name__}")
+        t_start = time.perf_counter()
+        timings = dict.fromkeys(_TIMING_KEYS, 0.0)
+        self.timings_ms = timings
+        pts = frame.points_xyz
+        blank = RegisteredCloud(pts, np.zeros(len(pts), dtype=bool), frame.points_stamp_s)
+        stage = "frame.points_xyz"
+        try:
+            usable = self._usable_points(pts)
+            if isinstance(usable, str):
+                return self._invalid(frame, usable, blank)
+            work, finite_index = usable
+            stage = "detect"
+            t0 = time.perf_counter()
+            dets = self._detect(frame)
+            if isinstance(dets, str):
+                return self._invalid(frame, dets, blank)
+            t1 = time.perf_counter()
+            stage = "register"
+            projected, camera_obs = self._register(work, dets, finite_index)
+            t2 = time.perf_counter()
+            stage = "lidar"
+            camera_obs, lidar_obs = self._lidar(work, frame.time_s, finite_index, camera_obs)
+            observations = tuple(self._tagged(o, dets) for o in camera_obs + lidar_obs)
+            t3 = time.perf_counter()
+            stage = "track"
+            tracks = self.tracker.update(observations, frame.pose, frame.time_s)
+            assigned = _assignments(tracks, observations, frame.time_s)
+            t4 = time.perf_counter()
+            stage = "mask"
+            registered, reg_ids = self._mask(len(pts), tracks, observations, assigned)
+            for tr in tracks:
+                j = assigned.get(tr.track_id)
+                if j is not None:
+                    self._tags[tr.track_id] = _merge(self._tags.get(tr.track_id, ()), observations[j].tags)
+            live = {tr.track_id for tr in tracks}
+            self._tags = {k: v for k, v in self._tags.items() if k in live}
+            objects = self._objects(frame.pose, frame.time_s)
+            t5 = time.perf_counter()
+        except Exception as exc:  # fail closed: a stage that raises makes the frame invalid, never the loop crash
+            logger.warning("perception stage %s raised on the frame at %.3f s", stage, frame.time_s, exc_info=True)
+            return self._invalid(frame, f"perception.{stage}: {type(exc).__name__}: {exc}", blank)
+        self._registered_ids = reg_ids
+        self._last = _LastFrame(frame.pose, frame.time_s, projected, finite_index, dets, observations, assigned)
+        if self._failing is not None:
+            logger.info("perception valid again at %.3f s (was: %s)", frame.time_s, self._failing)
+            self._failing = None
+        timings.update(detect=(t1 - t0) * 1e3, register=(t2 - t1) * 1e3, lidar=(t3 - t2) * 1e3,
+                       track=(t4 - t3) * 1e3, mask=(t5 - t4) * 1e3, total=(time.perf_counter() - t_start) * 1e3)
+        cloud = RegisteredCloud(pts, registered, frame.points_stamp_s)
+        return PerceptionResult(frame.time_s, cloud, objects, None)
+
+    def _invalid(self, frame: SensorFrame, error: str, blank: RegisteredCloud) -> PerceptionResult:
+        self._last = None
+        self._registered_ids = frozenset()
+        if self._failing is None:
+            logger.warning("perception invalid at %.3f s: %s", frame.time_s, error)
+        self._failing = error
+        return PerceptionResult.invalid(frame.time_s, error, cloud=blank)
+
+    @staticmethod
+    def _usable_points(pts: NDArray[np.float64]) -> str | tuple[NDArray[np.float64], NDArray[np.intp] | None]:
+        """The finite rows and their indices in the cloud (``None``: all), or why there are none."""
+        n = len(pts)
+        if n == 0:
+            return "frame.points_xyz: expected a cloud with finite points (got an empty cloud: no LiDAR return)"
+        finite = np.isfinite(pts).all(axis=1)
+        if finite.all():
+            return pts, None
+        if not finite.any():
+            return f"frame.points_xyz: expected a cloud with finite points (all {n} points are non-finite)"
+        return pts[finite], np.flatnonzero(finite).astype(np.intp)
+
+    def _detect(self, frame: SensorFrame) -> tuple[Detection, ...] | str:
+        """The frame's checked detections, or the error text of a detector or an input that failed."""
+        if self._points_detector:
+            return ()
+        try:
+            dets = tuple(detect_frame(self.detector, frame))
+            if self.camera is not None:
+                dets = tuple(check_detections(dets, self.camera.width_px, self.camera.height_px))
+        except InputError as exc:
+            return str(exc)
+        except Exception as exc:  # noqa: BLE001 - a detector is third-party code: its failure is the frame's
+            return f"perception.detector: detector {self.detector.name!r} raised {type(exc).__name__}: {exc}"
+        return dets
+
+    def _register(self, work: NDArray[np.float64], dets: tuple[Detection, ...],
+                  finite_index: NDArray[np.intp] | None) -> tuple[Any, list[Observation]]:
+        if self.registrar is None:
+            return None, []
+        projected = self.registrar.project(work)
+        if not dets:
+            return projected, []
+        regs = self.registrar.register(work, dets, projected)
+        out = []
+        for i, reg in enumerate(regs):
+            if reg.observation is not None:
+                out.append(_in_cloud(dataclasses.replace(reg.observation, detection_index=i), finite_index))
+        return projected, out
+
+    def _lidar(self, work: NDArray[np.float64], stamp_s: float, finite_index: NDArray[np.intp] | None,
+               camera_obs: list[Observation]) -> tuple[list[Observation], list[Observation]]:
+        """The camera observations (each grown by the same-label clusters it explains) and the LiDAR
+        clusters no camera observation explains (all of them for the ``lidar`` detector)."""
+        if self.lidar is None:
+            return camera_obs, []
+        clusters = self.lidar.detect_points(work, stamp_s)
+        if not clusters:
+            return camera_obs, []
+        owner = np.full(len(work), -1, dtype=np.intp)   # finite row -> camera observation holding it
+        for k, o in enumerate(camera_obs):
+            owner[_to_work(o.point_indices, finite_index)] = k
+        cam_xy = np.array([o.position for o in camera_obs]).reshape(-1, 2)
+        cam_r = np.array([o.radius_m for o in camera_obs])
+        grown: dict[int, list[Observation]] = {}
+        out = []
+        for c in clusters:
+            holders = np.unique(owner[c.point_indices])
+            holders = holders[holders >= 0]
+            if len(holders):
+                # the box's crop is shrunk: the cluster holds the rest of the object; take its points
+                # only when it agrees on the label (a cluster classed otherwise may be more than the object)
+                for k in holders.tolist():
+                    if c.label == camera_obs[k].label:
+                        grown.setdefault(k, []).append(c)
+                continue
+            if len(cam_xy):
+                d = np.hypot(*(cam_xy - c.position).T)
+                if (d < np.maximum(cam_r + c.radius_m, EXPLAIN_MIN_DISTANCE_M)).any():
+                    continue
+            out.append(_in_cloud(dataclasses.replace(c, source="lidar", detection_index=-1), finite_index))
+        if grown:
+            camera_obs = list(camera_obs)
+            for k, parts in grown.items():
+                o = camera_obs[k]
+                idx = np.union1d(_to_work(o.point_indices, finite_index),
+                                 np.concatenate([c.point_indices for c in parts])).astype(np.intp)
+                change: dict[str, Any] = {"point_indices": idx}
+                if len(parts) == 1:   # one cluster: the LiDAR detector's centre (behind the near side) is better
+                    change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))
+                camera_obs[k] = _in_cloud(dataclasses.replace(o, **change), finite_index)
+        return camera_obs, out
+
+    def _tagged(self, obs: Observation, dets: tuple[Detection, ...]) -> Observation:
+        """``obs`` with the default tagger's tags merged with its detection's (and its own)."""
+        if 0 <= obs.detection_index < len(dets):
+            det = dets[obs.detection_index]
+        else:
+            det = Detection(obs.box_xyxy or (0.0, 0.0, 0.0, 0.0), obs.label, obs.confidence)
+        tags = _merge(tuple(self.tagger.tags(det)), det.tags, obs.tags)
+        return dataclasses.replace(obs, tags=tags)
+
+    def _mask(self, n: int, tracks: Any, observations: tuple[Observation, ...], assigned: Mapping[int, int]
+              ) -> tuple[NDArray[np.bool_], frozenset[int]]:
+        """The registered mask (see the module docstring) and the ids of the tracks it marks."""
+        registered = np.zeros(n, dtype=bool)
+        ids = set()
+        for tr in tracks:
+            j = assigned.get(tr.track_id)
+            if j is None or not tr.confirmed or tr.label not in self.register_labels:
+                continue
+            obs = observations[j]
+            if obs.source == "pinhole" or obs.label not in self.register_labels or not len(obs.point_indices):
+                continue
+            registered[obs.point_indices] = True
+            ids.add(tr.track_id)
+        return registered, frozenset(ids)
+
+    def _objects(self, pose: Pose2D, stamp_s: float) -> tuple[TrackedObject, ...]:
+        objs = self.tracker.scene(pose, stamp_s, self.max_track_age_s)
+        return tuple(dataclasses.replace(o, tags=_merge(o.tags, self._tags.get(o.object_id, ()))) for o in objs)
+
+    # ------------------------------------------------------------------ between runs
+
+    def carry(self, frame: SensorFrame) -> PerceptionResult:
+        """A result for a frame between perception runs, from the tracks alone.
+
+        The tracks are predicted to ``frame.time_s`` (no update: nothing is detected). The
+        registered mask of the frame's CURRENT cloud marks the points within
+        ``radius + CARRY_MARGIN_M`` (horizontally; above ``registration.ground_z_m +
+        ground_clearance_m``, as registration: the ground stays ground) of the predicted centre of each confirmed
+        ``register_labels`` track that the last perceived frame registered and that was
+        updated at most ``CARRY_MAX_AGE_S`` before ``frame.time_s``. This is weaker than a
+        fresh registration (a prediction, not a cluster: whatever stands within the disc is
+        ignored by the reflex zone too), which is why the default perception rate is every
+        frame.
+
+        Returns:
+            The carried result, or an invalid one for an empty cloud or one without a finite point.
+
+        Raises:
+            InputError: ``frame`` is not a :class:`SensorFrame`.
+        """
+        if not isinstance(frame, SensorFrame):
+            raise InputError("frame", "a perception SensorFrame", f"got {type(frame).__name__}")
+        t0 = time.perf_counter()
+        pts = frame.points_xyz
+        blank = RegisteredCloud(pts, np.zeros(len(pts), dtype=bool), frame.points_stamp_s)
+        usable = self._usable_points(pts)
+        if isinstance(usable, str):
+            return self._invalid(frame, usable, blank)
+        try:
+            objects = self._objects(frame.pose, frame.time_s)
+        except Exception as exc:  # fail closed, as perceive
+            logger.warning("perception carry raised on the frame at %.3f s", frame.time_s, exc_info=True)
+            return self._invalid(frame, f"perception.carry: {type(exc).__name__}: {exc}", blank)
+        registered = np.zeros(len(pts), dtype=bool)
+        reg = self.settings.perception.registration
+        with np.errstate(invalid="ignore"):
+            above = pts[:, 2] >= reg.ground_z_m + reg.ground_clearance_m   # as registration: ground stays ground
+            for o in objects:
+                if (o.object_id not in self._registered_ids or o.label not in self.register_labels
+                        or o.stamp_s is None or frame.time_s - o.stamp_s > CARRY_MAX_AGE_S):
+                    continue
+                d = np.hypot(pts[:, 0] - o.position[0], pts[:, 1] - o.position[1])
+                registered |= above & (d <= o.radius_m + CARRY_MARGIN_M)
+        self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
+        self.timings_ms.update(mask=(time.perf_counter() - t0) * 1e3, total=(time.perf_counter() - t0) * 1e3)
+        return PerceptionResult(frame.time_s, RegisteredCloud(pts, registered, frame.points_stamp_s), objects, None)
+
+    # ------------------------------------------------------------------ upstream verification
+
+    def reregister(self, track_id: int) -> Observation | None:
+        """Register a track's last camera detection again, without the cluster it was given.
+
+        The paper's upstream verification calls this when a track's depth does not match
+        (e.g. a camera box attached to the background). The track's camera detection of the
+        last perceived frame is registered again in that frame's projected cloud, with the
+        points within ``registration.exclude_radius_m`` of the rejected cluster (the
+        observation's and the track's current position) left out, and the track is
+        re-initialised there (:meth:`~g2nav_safe.perception.tracking.Tracker.reinitialise`:
+        position reset, velocity uncertainty reset). The registered mask already returned
+        for that frame is not changed; the next frame registers the moved track.
+
+        Args:
+            track_id: a live track's id.
+
+        Returns:
+            The new observation (``point_indices`` into the last frame's cloud), or ``None``
+            (the track is left as is) when the last frame gave the track no camera detection,
+            when the track is not live, or when no other cluster is there (the new
+            registration is a pinhole fallback or nothing).
+
+        Raises:
+            InputError: ``track_id`` is not an integer.
+        """
+        if not isinstance(track_id, (int, np.integer)) or isinstance(track_id, bool):
+            raise InputError("track_id", "a track id (an integer)", repr(track_id))
+        last = self._last
+        if last is None or self.registrar is None or last.projected is None:
+            return None
+        j = last.assigned.get(int(track_id))
+        if j is None:
+            return None
+        rejected = last.observations[j]
+        i = rejected.detection_index
+        if not 0 <= i < len(last.detections):
+            return None
+        track = next((t for t in self.tracker.tracks if t.track_id == int(track_id)), None)
+        if track is None:
+            return None
+        exclude = [np.asarray(rejected.position, dtype=float),
+                   np.asarray(to_robot_frame(last.pose, np.asarray(track.position, dtype=float)), dtype=float)]
+        reg = self.registrar.register_one(last.projected, last.detections[i], i, exclude_xy=exclude)
+        obs = reg.observation
+        if obs is None or obs.source == "pinhole" or not len(obs.point_indices):
+            return None
+        obs = self._tagged(_in_cloud(dataclasses.replace(obs, detection_index=i), last.finite_index),
+                           last.detections)
+        self.tracker.reinitialise(int(track_id), obs, last.pose, last.stamp_s)
+        observations = list(last.observations)
+        observations[j] = obs
+        last.observations = tuple(observations)
+        return obs
+
+
+def _merge(*groups: tuple[str, ...]) -> tuple[str, ...]:
+    """The tags of ``groups`` in order, each once."""
+    return tuple(dict.fromkeys(t for g in groups for t in g))
+
+
+def _in_cloud(obs: Observation, finite_index: NDArray[np.intp] | None) -> Observation:
+    """``obs`` with its point indices over the finite rows mapped to the frame's cloud."""
+    if finite_index is None or not len(obs.point_indices):
+        return obs
+    return dataclasses.replace(obs, point_indices=finite_index[obs.point_indices])
+
+
+def _to_work(indices: NDArray[np.intp], finite_index: NDArray[np.intp] | None) -> NDArray[np.intp]:
+    """Cloud row indices back to indices over the finite rows (all of them are finite rows)."""
+    if finite_index is None or not len(indices):
+        return indices
+    return np.searchsorted(finite_index, indices).astype(np.intp)
+
+
+def _assignments(tracks: Any, observations: tuple[Observation, ...], stamp_s: float) -> dict[int, int]:
+    """Which observation each track was given this frame: track id -> observation index.
+
+    A track updated this frame carries that observation's ``point_indices`` (the same
+    array); a pinhole observation (no points) is recognised by its box.
+    """
+    by_key: dict[tuple[int, int, int], list[int]] = {}
+    pinhole: list[int] = []
+    for j, o in enumerate(observations):
+        if len(o.point_indices):
+            by_key.setdefault((len(o.point_indices), int(o.point_indices[0]), int(o.point_indices[-1])),
+                              []).append(j)
+        else:
+            pinhole.append(j)
+    out: dict[int, int] = {}
+    taken: set[int] = set()
+    for tr in tracks:
+        idx = np.asarray(tr.point_indices, dtype=np.intp)
+        last = tr.last_update_s
+        if last is None or not math.isclose(float(last), float(stamp_s), abs_tol=1e-9):
+            continue
+        if len(idx):
+            for j in by_key.get((len(idx), int(idx[0]), int(idx[-1])), ()):
+                if j not in taken and np.array_equal(observations[j].point_indices, idx):
+                    out[tr.track_id] = j
+                    taken.add(j)
+                    break
+        elif tr.box_xyxy is not None:
+            for j in pinhole:
+                box = observations[j].box_xyxy
+                if j not in taken and box is not None and np.allclose(box, tr.box_xyxy):
+                    out[tr.track_id] = j
+                    taken.add(j)
+                    break
+    return out

@@ -1,0 +1,270 @@
+"""The perception stage ``stack`` on simulated frames: people tracked from the camera and from the
+LiDAR, their points registered, everything else (walls, boxes, bags) left to the reflex zone."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+pytest.importorskip("open3d")
+
+from g2nav_safe.config import StackSettings, from_mapping
+from g2nav_safe.errors import ConfigError, InputError
+from g2nav_safe.perception import SensorFrame, make_perception
+from g2nav_safe.perception.stack import CARRY_MAX_AGE_S, StackPerception
+from g2nav_safe.sim.camera import Camera, CameraSpec
+from g2nav_safe.sim.lidar import HIT_STATIC, Lidar, LidarSpec
+from g2nav_safe.sim.shapes import DynamicShapes
+from g2nav_safe.sim.world import Post, Segment, World
+from g2nav_safe.types import Pose2D, Twist2D
+
+DT_S = 0.1
+ORIGIN = Pose2D(0.0, 0.0, 0.0)  # the robot stands at the odom origin: robot frame == odom frame
+WALL = Segment((8.0, -4.0), (8.0, 4.0), 0.0, 2.5, "wall")
+BOX = Post((3.0, -2.0), 0.3, 0.0, 0.6, "box")   # static: the world's, not a shape, so no camera box
+WALL_AND_BOX = World((WALL,), (BOX,))
+
+
+@dataclass(frozen=True)
+class Mover:
+    """A shape moving at a constant velocity (odom frame)."""
+
+    start_xy: tuple[float, float]
+    velocity_xy: tuple[float, float] = (0.0, 0.0)
+    radius_m: float = 0.25
+    z_m: tuple[float, float] = (0.0, 1.75)
+    kind: str = "person"
+    label: str = "person"
+
+    def xy(self, t_s: float) -> np.ndarray:
+        return np.asarray(self.start_xy) + t_s * np.asarray(self.velocity_xy)
+
+
+BAG = Mover((4.0, -1.0), radius_m=0.15, z_m=(0.1, 0.55), kind="bag", label="bag")
+
+
+class Scene:
+    """Frames of a static robot at the origin watching ``movers`` in ``world`` with the simulator's sensors."""
+
+    def __init__(self, movers: list[Mover], world: World = WALL_AND_BOX, *, seed: int = 0,
+                 camera: CameraSpec | None = None, lidar: LidarSpec | None = None) -> None:
+        rl, rc = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        self.movers = movers
+        self.world = world
+        self.camera_spec = camera or CameraSpec()
+        self.lidar = Lidar(lidar or LidarSpec(), rl)
+        self.camera = Camera(self.camera_spec, rc)
+
+    def shapes(self, t_s: float) -> DynamicShapes:
+        m = self.movers
+        return DynamicShapes(np.array([a.xy(t_s) for a in m]).reshape(-1, 2), np.array([a.radius_m for a in m]),
+                             np.array([a.z_m for a in m]).reshape(-1, 2),
+                             np.array([a.velocity_xy for a in m], dtype=float).reshape(-1, 2),
+                             tuple(a.kind for a in m), tuple(a.label for a in m), np.arange(len(m)))
+
+    def frame(self, k: int) -> tuple[SensorFrame, np.ndarray, tuple]:
+        """Frame ``k`` (at ``k * DT_S``), the LiDAR hit ids of its points and the camera boxes."""
+        t = k * DT_S
+        shapes = self.shapes(t)
+        scan = self.lidar.scan(self.world, ORIGIN, shapes)
+        boxes = self.camera.observe(self.world, ORIGIN, shapes)
+        frame = SensorFrame(t, scan.points_xyz, t, ORIGIN, Twist2D(0.0, 0.0), t, image_stamp_s=t,
+                            detections=tuple(b.detection for b in boxes))
+        return frame, scan.hit, boxes
+
+
+def _stack(scene: Scene, **perception) -> StackPerception:
+    settings = from_mapping(StackSettings, {"perception": perception}) if perception else StackSettings()
+    return StackPerception(settings, detector="sim", camera=scene.camera_spec.model())
+
+
+def _near(objects, xy, tol_m: float, label: str | None = None):
+    best = [o for o in objects if np.hypot(*(o.position - xy)) <= tol_m and (label is None or o.label == label)]
+    return min(best, key=lambda o: np.hypot(*(o.position - xy))) if best else None
+
+
+def _body(frame: SensorFrame, hit: np.ndarray, shape: int) -> np.ndarray:
+    """The shape's points above the ground clearance (what registration and the LiDAR detector see)."""
+    return (hit == shape) & (frame.points_xyz[:, 2] >= 0.15)
+
+
+def _static(frame: SensorFrame, hit: np.ndarray, near_xy, within_m: float) -> np.ndarray:
+    p = frame.points_xyz
+    return (hit == HIT_STATIC) & (np.hypot(p[:, 0] - near_xy[0], p[:, 1] - near_xy[1]) <= within_m)
+
+
+def test_a_person_walking_toward_the_robot_is_tracked_and_registered_but_the_wall_and_a_box_are_not():
+    walker = Mover((6.0, 0.3), (-1.0, 0.0))
+    scene = Scene([walker])
+    stack = _stack(scene)
+    for k in range(11):
+        frame, hit, boxes = scene.frame(k)
+        assert len(boxes) == 1 and boxes[0].label == "person"   # the camera sees them
+        res = stack.perceive(frame)
+        assert res.valid and res.traversable is None and res.stamp_s == frame.time_s
+        assert res.cloud.points_xyz is frame.points_xyz or np.array_equal(res.cloud.points_xyz, frame.points_xyz)
+        person = _near(res.objects, walker.xy(frame.time_s), 0.2, "person")
+        if k < 2:
+            assert person is None                       # tentative until the third hit
+            assert not res.cloud.registered.any()       # and a tentative track registers nothing
+            continue
+        assert person is not None, (k, [(o.label, o.position) for o in res.objects])
+        reg = res.cloud.registered
+        body = _body(frame, hit, 0)
+        assert reg[body].mean() >= 0.9, reg[body].mean()
+        assert not reg[hit != 0].any()                  # only the person: no wall, box or ground point
+        assert _static(frame, hit, (8.0, 0.0), 4.5).any() and _static(frame, hit, BOX.centre, 0.5).any()
+    assert person.velocity[0] < -0.5 and abs(person.velocity[1]) < 0.4, person.velocity
+    assert person.box_xyxy is not None and "person" in person.tags
+    # what the stage remembers of the frame: the camera observation and which detection it came from
+    cams = [o for o in stack.last_observations if o.detection_index == 0]
+    assert len(cams) == 1 and cams[0].source == "cluster"
+    assert set(stack.timings_ms) == {"detect", "register", "lidar", "track", "mask", "total"}
+    assert stack.timings_ms["total"] >= stack.timings_ms["register"] > 0.0
+
+
+@pytest.mark.parametrize("lidar_fill", [True, False])
+def test_a_person_beside_the_robot_is_tracked_from_the_lidar_only_with_lidar_fill(lidar_fill):
+    beside = Mover((0.5, 2.0), (0.3, 0.0))    # 80 degrees left: outside the camera's 90 degrees
+    scene = Scene([beside])
+    stack = _stack(scene, lidar_fill=lidar_fill)
+    for k in range(6):
+        frame, hit, boxes = scene.frame(k)
+        assert boxes == ()
+        res = stack.perceive(frame)
+    person = _near(res.objects, beside.xy(frame.time_s), 0.2, "person")
+    body = _body(frame, hit, 0)
+    if lidar_fill:
+        assert person is not None and person.box_xyxy is None
+        assert res.cloud.registered[body].mean() >= 0.9
+        assert not res.cloud.registered[hit != 0].any()
+        assert {o.source for o in stack.last_observations} == {"lidar"}
+    else:
+        assert person is None and res.objects == ()
+        assert not res.cloud.registered.any()
+
+
+def test_a_bag_is_tracked_but_its_points_stay_obstacles():
+    scene = Scene([BAG])
+    stack = _stack(scene)
+    for k in range(5):
+        frame, hit, boxes = scene.frame(k)
+        assert [b.label for b in boxes] == ["bag"]
+        res = stack.perceive(frame)
+    bag = _near(res.objects, BAG.xy(0.0), 0.3)
+    assert bag is not None and bag.label == "bag"
+    assert (hit == 0).sum() >= 5 and not res.cloud.registered.any()
+
+
+def test_a_wrong_depth_box_registers_the_background_and_reregister_moves_the_track_to_the_person():
+    # a LiDAR above the camera sees the wall over the person's head inside the person's box; the camera
+    # attaches every box to the background's depth (the wall's)
+    standing = Mover((4.0, 0.0))
+    scene = Scene([standing], World((WALL,)), camera=CameraSpec(wrong_depth_prob=1.0),
+                  lidar=LidarSpec(mount_height_m=1.2, vfov_deg=(-30.0, 52.0)))
+    stack = _stack(scene)
+    for k in range(4):
+        frame, _, boxes = scene.frame(k)
+        assert boxes[0].wrong_depth and boxes[0].depth_m > 7.0
+        res = stack.perceive(frame)
+    assert res.valid
+    cam = {tid: o for tid, o in stack.last_assignments.items() if o.detection_index == 0}
+    assert len(cam) == 1
+    (tid, obs), = cam.items()
+    assert obs.source == "cluster" and abs(obs.position[0] - 8.0) < 0.6   # the wall, not the person
+    moved = stack.reregister(tid)
+    assert moved is not None and moved.detection_index == 0 and moved.source == "cluster"
+    assert np.hypot(*(moved.position - standing.xy(0.0))) < 0.3
+    track = next(t for t in stack.tracker.tracks if t.track_id == tid)
+    assert np.hypot(*(track.position - standing.xy(0.0))) < 0.3
+    assert stack.last_assignments[tid] is moved
+    # a track without a camera detection in the last frame is left as it is
+    lidar_only = [t for t, o in stack.last_assignments.items() if o.detection_index < 0]
+    for t in lidar_only:
+        assert stack.reregister(t) is None
+    assert stack.reregister(10_000) is None
+    with pytest.raises(InputError, match="track_id"):
+        stack.reregister("1")
+
+
+def test_carry_keeps_the_mask_on_a_moving_person_between_runs_and_lets_it_go_when_stale():
+    walker = Mover((6.0, 0.3), (-1.0, 0.0))
+    scene = Scene([walker])
+    stack = _stack(scene)
+    for k in range(5):
+        res = stack.perceive(scene.frame(k)[0])
+    assert res.cloud.registered.any()
+    last_t = 4 * DT_S
+    for k in (5, 6, 7):                            # 0.1 to 0.3 s after the last run, the person walked on
+        frame, hit, _ = scene.frame(k)
+        carried = stack.carry(frame)
+        assert carried.valid and carried.stamp_s == frame.time_s
+        reg = carried.cloud.registered
+        assert reg[_body(frame, hit, 0)].mean() >= 0.8
+        assert not reg[hit == HIT_STATIC].any() and not reg[frame.points_xyz[:, 2] < 0.15].any()
+        person = _near(carried.objects, walker.xy(frame.time_s), 0.25, "person")
+        assert person is not None and person.stamp_s == pytest.approx(last_t)
+    k_stale = 5 + round(CARRY_MAX_AGE_S / DT_S)
+    frame, _, _ = scene.frame(k_stale)
+    assert not stack.carry(frame).cloud.registered.any()
+
+
+def test_the_lidar_detector_alone_tracks_without_a_camera():
+    scene = Scene([Mover((4.0, 0.0)), Mover((0.5, 2.0))])
+    settings = from_mapping(StackSettings, {"perception": {"detector": "lidar", "camera": {"enabled": False}}})
+    stack = StackPerception(settings)
+    assert stack.camera is None and stack.registrar is None
+    for k in range(4):
+        frame, hit, _ = scene.frame(k)
+        res = stack.perceive(frame)
+    for i, m in enumerate(scene.movers):
+        assert _near(res.objects, m.xy(frame.time_s), 0.2, "person") is not None
+        assert res.cloud.registered[_body(frame, hit, i)].mean() >= 0.9
+
+
+def test_a_camera_detector_without_a_camera_model_is_refused():
+    settings = from_mapping(StackSettings, {"perception": {"camera": {"enabled": False}}})
+    with pytest.raises(ConfigError, match=r"perception\.camera\.enabled"):
+        StackPerception(settings, detector="sim")
+
+
+def test_the_stack_is_registered_and_refuses_options_it_does_not_know():
+    p = make_perception("stack", StackSettings(), rng=np.random.default_rng(0))
+    assert isinstance(p, StackPerception) and p.name == "stack" and p.detector.name == "sim"
+    with pytest.raises(InputError, match=r"options\.colour"):
+        make_perception("stack", colour="red")
+    with pytest.raises(ConfigError, match="perception.detector"):
+        StackPerception(detector="no-such-detector")
+
+
+def test_reset_forgets_the_tracks():
+    scene = Scene([Mover((4.0, 0.0))])
+    stack = _stack(scene)
+    for k in range(4):
+        res = stack.perceive(scene.frame(k)[0])
+    assert res.objects
+    stack.reset()
+    assert stack.tracker.tracks == () and stack.last_observations == () and stack.last_assignments == {}
+    again = stack.perceive(scene.frame(0)[0])   # time may start over after a reset
+    assert again.valid and again.objects == () and not again.cloud.registered.any()
+
+
+def test_non_finite_rows_are_left_out_and_the_mask_stays_aligned_with_the_cloud():
+    walker = Mover((4.0, 0.3))
+    scene = Scene([walker])
+    stack = _stack(scene)
+    for k in range(4):
+        frame, hit, _ = scene.frame(k)
+        pts = frame.points_xyz.copy()
+        pts[::7] = np.nan
+        res = stack.perceive(dataclasses.replace(frame, points_xyz=pts))
+        assert res.valid
+    assert res.cloud.points_xyz.shape == pts.shape and np.isnan(res.cloud.points_xyz[::7]).all()
+    reg = res.cloud.registered
+    assert not reg[::7].any()
+    body = _body(frame, hit, 0)
+    body[::7] = False
+    assert reg[body].mean() >= 0.9 and not reg[hit != 0].any()
