@@ -548,6 +548,17 @@ class RegistrationSettings(_Validated):
                                    "rejected cluster's centre")
     default_height_m: float = _num(1.0, 0.05, 20.0, doc="prior height of a label without its own prior "
                                    "(pinhole fallback)")
+    range_factor: float = _num(2.0, 1.0, 100.0, doc="a cluster is plausible for its label when its depth is "
+                               "within this factor of the pinhole depth (box height, prior height)")
+    score_tie: float = _num(0.1, 0.0, 1.0, doc="clusters scoring within this of the best are ties, won by the "
+                            "nearest")
+    #: place an object at the centre of its completed footprint (the LiDAR sees only its near side), not at
+    #: the median of its visible points
+    surface_completion: bool = True
+
+    def _check(self) -> None:
+        if not isinstance(self.surface_completion, bool):
+            raise ConfigError("perception.registration.surface_completion", self.surface_completion, "true or false")
 
 
 @dataclass(frozen=True)
