@@ -578,6 +578,8 @@ class TrackingSettings(_Validated):
     init_velocity_std_mps: float = _num(1.5, 0.01, 100.0, doc="velocity uncertainty of a new track")
     iou_weight: float = _num(0.5, 0.0, 10.0, doc="weight of (1 - box IoU) in the assignment cost")
     max_speed_mps: float = _num(4.0, 0.1, 100.0, doc="a track's speed is clipped to this")
+    label_mismatch_cost: float = _num(0.5, 0.0, 100.0, doc="added to the assignment cost of an observation "
+                                      "whose label differs from the track's (it may still update it)")
 
 
 @dataclass(frozen=True)
