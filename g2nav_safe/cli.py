@@ -182,9 +182,10 @@ def _perception_choice(args: argparse.Namespace, settings: Any, timing: bool = T
     from g2nav_safe.sim.runner import DEFAULT_PERCEPTION, check_detector, check_plan_timing
 
     out: dict[str, Any] = {"perception": args.perception or DEFAULT_PERCEPTION, "detector": args.detector}
-    if out["perception"] != "ground-truth":
-        check_detector(args.detector or settings.perception.detector, settings,
-                       "--detector" if args.detector else "perception.detector")
+    if args.detector is not None:
+        check_detector(args.detector, settings, "--detector")
+    elif out["perception"] != "ground-truth":
+        check_detector(settings.perception.detector, settings, "perception.detector")
     if timing:
         check_plan_timing(args.perception_rate_hz, args.perception_latency_s, "--perception-rate-hz",
                           "--perception-latency-s")
