@@ -18,10 +18,11 @@ a point is *usable* when it is in front of the camera, inside the image, higher 
    height, ``h`` the box height [px]) and ``range_factor / ratio`` beyond; scores within
    ``score_tie`` of the best are ties, won by the nearest cluster (an object in front occludes
    what is behind it);
-4. **place**: position = median ``x, y`` of the cluster (robot frame), radius = 90th percentile
-   of its points' horizontal distance to that median, clipped to ``[0.1, 2.0]`` m, height =
-   its highest point above ``ground_z_m``; ``source = "cluster"``, ``point_indices`` index the
-   full cloud.
+4. **place**: position = median ``x, y`` of the cluster (robot frame), moved to the centre of
+   the footprint completed behind the visible side (:func:`completed_centre`; setting
+   ``surface_completion``), radius = 90th percentile of its points' horizontal distance to
+   their median, clipped to ``[0.1, 2.0]`` m, height = its highest point above ``ground_z_m``;
+   ``source = "cluster"``, ``point_indices`` index the full cloud.
 
 **Fallback** when the crop or every cluster has fewer than ``min_points`` points: the pinhole
 depth along the ray through the box centre, ``source = "pinhole"``, the label's prior radius,
@@ -72,11 +73,18 @@ RADIUS_RANGE_M = (0.1, 2.0)
 FOOTPRINT_M: Mapping[str, tuple[float, float]] = {"car": (4.2, 1.8), "cyclist": (1.8, 0.6)}
 #: candidate yaws of an elongated footprint relative to the viewing ray [rad]
 _YAWS = np.linspace(0.0, 0.5 * math.pi, 46)
+#: weight of the along-ray span in the yaw fit (a face seen edge-on returns few points: trust it less)
+_ALONG_WEIGHT = 0.1
 #: a crop with more points than this is clustered on the centroids of its voxels (DBSCAN's cost grows
 #: with the density: the neighbours of every point are visited)
 VOXEL_ABOVE = 128
 #: the voxel's edge as a fraction of DBSCAN's eps (neighbouring voxels' centroids stay within eps)
 VOXEL_OF_EPS = 1.0 / 1.5
+
+
+def _rank(n: int, q: float) -> int:
+    """Index of the ``q`` quantile in ``n`` sorted values (the nearest rank)."""
+    return min(n - 1, max(0, round(q * (n - 1))))
 
 
 def completed_centre(points_xy: FloatArray, viewpoint_xy: FloatArray, label: str,
@@ -89,7 +97,8 @@ def completed_centre(points_xy: FloatArray, viewpoint_xy: FloatArray, label: str
     let ``W`` be the points' lateral span and ``A`` their span along the ray (2nd to 98th
     percentiles). The footprint is completed as a square of side ``W`` (a round object) or, for a
     label in :data:`FOOTPRINT_M`, as its ``L x D`` rectangle at the yaw ``theta`` whose visible
-    spans best match: lateral ``L sin(theta) + D cos(theta)``, along ``max(L cos(theta), D sin(theta))``.
+    spans best match (least squares, the along-ray span weighted 0.1): lateral
+    ``L sin(theta) + D cos(theta)``, along ``max(L cos(theta), D sin(theta))``.
     The centre is mid-span laterally and half the footprint's along-ray span ``S`` behind the
     nearest points (``S = W``, or ``L cos(theta) + D sin(theta)``; never less than ``A``).
     """
@@ -101,16 +110,16 @@ def completed_centre(points_xy: FloatArray, viewpoint_xy: FloatArray, label: str
     d = ray / norm
     n = np.array([-d[1], d[0]])
     rel = points_xy - viewpoint_xy
-    along, lateral = rel @ d, rel @ n
-    a_lo, a_hi = np.percentile(along, (2.0, 98.0))
-    l_lo, l_hi = np.percentile(lateral, (2.0, 98.0))
+    spans = np.sort(np.column_stack([rel @ d, rel @ n]), axis=0)
+    lo, hi = spans[_rank(len(spans), 0.02)], spans[_rank(len(spans), 0.98)]
+    a_lo, a_hi, l_lo, l_hi = float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
     width, depth_seen = float(l_hi - l_lo), float(a_hi - a_lo)
     if label in FOOTPRINT_M:
         length, breadth = FOOTPRINT_M[label]
         th = _YAWS
         lat = length * np.sin(th) + breadth * np.cos(th)
         vis = np.maximum(length * np.cos(th), breadth * np.sin(th))
-        k = int(np.argmin((lat - width) ** 2 + (vis - depth_seen) ** 2))
+        k = int(np.argmin((lat - width) ** 2 + _ALONG_WEIGHT * (vis - depth_seen) ** 2))
         span = float(length * np.cos(th[k]) + breadth * np.sin(th[k]))
     else:
         span = width
@@ -391,7 +400,7 @@ class Registrar:
         if self.settings.surface_completion:
             centre = completed_centre(p[:, :2], self.camera.position_robot[:2], detection.label, centre)
         dist = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
-        radius = float(np.clip(np.percentile(dist, 90.0), *RADIUS_RANGE_M))
+        radius = float(np.clip(np.partition(dist, _rank(len(dist), 0.9))[_rank(len(dist), 0.9)], *RADIUS_RANGE_M))
         height = float(p[:, 2].max() - self.settings.ground_z_m)
         return Observation(centre, radius, detection.label, detection.confidence, "cluster", detection.box_xyxy,
                            np.sort(members).astype(np.intp), height, index, detection.tags)
