@@ -228,6 +228,106 @@ def memory_case(runs: int) -> tuple[str, Callable[[], Any], float | None, float 
             update, 3e-3, None, runs)
 
 
+def tracker_case(n_tracks: int = 30, n_frames: int = 100, seed: int = 0) -> Callable[[], Any]:
+    """One :meth:`~g2nav_safe.perception.tracking.Tracker.update` per call with ``n_tracks`` live tracks.
+
+    ``n_tracks`` people walk circles (radius 1 m, 0.6 m/s, 5 cm position noise, camera boxes),
+    10 Hz; the observations of ``n_frames`` frames (one lap) are made beforehand, so a call times
+    the update alone (predict, gate, assign, filter, life cycle) and the tracks stay alive.
+    """
+    from g2nav_safe.config import TrackingSettings
+    from g2nav_safe.perception.tracking import Tracker
+    from g2nav_safe.perception.types import Observation
+    from g2nav_safe.types import Frame
+
+    rng = np.random.default_rng(seed)
+    centres = np.column_stack([rng.uniform(-8.0, 8.0, n_tracks), rng.uniform(-8.0, 8.0, n_tracks)])
+    phase = rng.uniform(0.0, 2.0 * math.pi, n_tracks)
+    frames = []
+    for k in range(n_frames):
+        a = phase + 2.0 * math.pi * k / n_frames
+        xy = centres + np.column_stack([np.cos(a), np.sin(a)]) + rng.normal(0.0, 0.05, (n_tracks, 2))
+        u = 600.0 + 40.0 * xy[:, 1]  # a box that moves with the person
+        frames.append(tuple(Observation(xy[i], 0.3, "person", 0.9, "cluster", (u[i] - 20.0, 100.0, u[i] + 20.0, 300.0),
+                                        np.arange(8 * i, 8 * i + 8)) for i in range(n_tracks)))
+    tracker = Tracker(TrackingSettings())
+    pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
+    clock = {"k": 0}
+
+    def update() -> Any:
+        k = clock["k"]
+        clock["k"] += 1
+        return tracker.update(frames[k % n_frames], pose, 0.1 * k)
+    for _ in range(5):  # the tracks are born and confirmed before timing
+        update()
+    return update
+
+
+def perception_cases(runs: int) -> tuple[list[tuple[str, Callable[[], Any], float | None, float | None, int]],
+                                           list[str]]:
+    """The perception stage's figures (issue 11) and the lines of those skipped on this installation.
+
+    Registration of 10 boxes and the whole stage (``sim`` detector, 10 camera boxes, LiDAR fill,
+    tracking, mask) run on :func:`~g2nav_safe.perception.registration.bench_registration_case`
+    (20k points); the ``lidar`` detector on :func:`mid360_like_cloud`; the tracker on
+    :func:`tracker_case`. A figure whose part is missing (not built yet, or its optional
+    dependency, e.g. open3d, not installed) is skipped with its reason instead.
+    """
+    from g2nav_safe.types import Frame
+
+    rng = np.random.default_rng(2)
+    builders: list[tuple[str, Callable[[], Callable[[], Any]], float, int]] = []
+
+    def registration() -> Callable[[], Any]:
+        from g2nav_safe.perception.registration import bench_registration_case
+
+        registrar, pts, dets = bench_registration_case(20_000, 10)
+        return lambda: registrar.register(pts, dets)
+
+    def lidar() -> Callable[[], Any]:
+        from g2nav_safe.perception.detectors.lidar import LidarDetector
+
+        detector = LidarDetector(StackSettings())
+        pts = mid360_like_cloud(20_000, rng)
+        return lambda: detector.detect_points(pts, 1.0)
+
+    def whole_stage() -> Callable[[], Any]:
+        from g2nav_safe.perception.base import SensorFrame
+        from g2nav_safe.perception.registration import bench_registration_case
+        from g2nav_safe.perception.stack import StackPerception
+
+        _, pts, dets = bench_registration_case(20_000, 10)
+        stage = StackPerception(StackSettings(), detector="sim")
+        pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)
+        clock = {"t": 0.0}
+
+        def perceive() -> Any:
+            clock["t"] += 0.1
+            t = clock["t"]
+            res = stage.perceive(SensorFrame(t, pts, t, pose, Twist2D(0.0, 0.0), t, None, t, dets))
+            if not res.valid:  # a figure of a failing stage would time its error path
+                raise RuntimeError(f"perception stage invalid on the bench frame: {res.error}")
+            return res
+        return perceive
+
+    few = max(10, runs // 4)
+    builders.append(("perception: registration, 10 boxes in 20k points", registration, 10e-3, few))
+    builders.append(("perception: tracker update, 30 tracks", tracker_case, 1e-3, runs))
+    builders.append(("perception: lidar detector, 20k points", lidar, 15e-3, few))
+    builders.append(("perception: whole stage (sim detector), 20k points", whole_stage, 20e-3, few))
+    cases: list[tuple[str, Callable[[], Any], float | None, float | None, int]] = []
+    skipped: list[str] = []
+    for name, build, target, n in builders:
+        try:
+            fn = build()
+            fn()  # a missing dependency may show only on the first call (open3d's DBSCAN)
+        except ImportError as exc:
+            skipped.append(f"{name}: skipped ({exc})")
+            continue
+        cases.append((name, fn, target, None, n))
+    return cases, skipped
+
+
 def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
     """Measure every target; ``quick`` cuts repeats (for a smoke check)."""
     from tqdm import tqdm
@@ -291,6 +391,10 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     cases += stack_cases(pts3, objects, runs)
     cases += oversize_cases(runs)
     cases.append(memory_case(runs))
+    perception, skipped = perception_cases(runs)
+    cases += perception
+    for line in skipped:
+        logging.getLogger(__name__).warning("bench: %s", line)
 
     # simulator parts, on the corridor the episode figure uses
     from g2nav_safe.sim.crowd import Crowd
