@@ -164,6 +164,7 @@ class StackPerception:
         self._registered_ids: frozenset[int] = frozenset()
         self._tags: dict[int, tuple[str, ...]] = {}
         self._failing: str | None = None
+        self._last_stamp_s: float | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -177,6 +178,7 @@ class StackPerception:
         self._registered_ids = frozenset()
         self._tags = {}
         self._failing = None
+        self._last_stamp_s = None
         self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
 
     @property
@@ -224,6 +226,9 @@ class StackPerception:
         blank = RegisteredCloud(pts, np.zeros(len(pts), dtype=bool), frame.points_stamp_s)
         stage = "frame.points_xyz"
         try:
+            late = self._out_of_order(frame)
+            if late is not None:
+                return self._invalid(frame, late, blank)
             usable = self._usable_points(pts)
             if isinstance(usable, str):
                 return self._invalid(frame, usable, blank)
@@ -259,6 +264,7 @@ class StackPerception:
             logger.warning("perception stage %s raised on the frame at %.3f s", stage, frame.time_s, exc_info=True)
             return self._invalid(frame, f"perception.{stage}: {type(exc).__name__}: {exc}", blank)
         self._registered_ids = reg_ids
+        self._last_stamp_s = float(frame.time_s)
         self._last = _LastFrame(frame.pose, frame.time_s, projected, finite_index, dets, observations, assigned)
         if self._failing is not None:
             logger.info("perception valid again at %.3f s (was: %s)", frame.time_s, self._failing)
@@ -275,6 +281,14 @@ class StackPerception:
             logger.warning("perception invalid at %.3f s: %s", frame.time_s, error)
         self._failing = error
         return PerceptionResult.invalid(frame.time_s, error, cloud=blank)
+
+    def _out_of_order(self, frame: SensorFrame) -> str | None:
+        """Why ``frame`` cannot follow the last perceived frame (it is older), ``None`` if it can."""
+        last = self._last_stamp_s
+        if last is not None and frame.time_s < last:
+            return (f"frame.time_s: expected a time >= the last perceived frame's ({last!r} s) "
+                    f"(got {frame.time_s!r}; call reset() to start over)")
+        return None
 
     @staticmethod
     def _usable_points(pts: NDArray[np.float64]) -> str | tuple[NDArray[np.float64], NDArray[np.intp] | None]:
@@ -293,6 +307,13 @@ class StackPerception:
         """The frame's checked detections, or the error text of a detector or an input that failed."""
         if self._points_detector:
             return ()
+        image = frame.image
+        if self.camera is not None and getattr(self.detector, "needs_image", False) and image is not None:
+            shape = np.shape(image)
+            size = (self.camera.height_px, self.camera.width_px)
+            if tuple(shape[:2]) != size:   # boxes in another image's pixels cannot be registered
+                return (f"frame.image: expected a {size[0]} x {size[1]} px image (the camera model's size) "
+                        f"(got shape {tuple(shape)})")
         try:
             dets = tuple(detect_frame(self.detector, frame))
             if self.camera is not None:
@@ -415,7 +436,7 @@ class StackPerception:
         t0 = time.perf_counter()
         pts = frame.points_xyz
         blank = RegisteredCloud(pts, np.zeros(len(pts), dtype=bool), frame.points_stamp_s)
-        usable = self._usable_points(pts)
+        usable = self._out_of_order(frame) or self._usable_points(pts)
         if isinstance(usable, str):
             return self._invalid(frame, usable, blank)
         try:
