@@ -71,6 +71,7 @@ class LabelledObject:
         occluded: KITTI occlusion state (0 fully visible, 1 partly, 2 largely, 3 unknown), ``-1`` unknown.
         truncated: KITTI truncation in ``[0, 1]``, ``nan`` unknown.
         num_points: LiDAR points in the box (nuScenes), ``-1`` unknown.
+        yaw_rad: heading of the box's length axis in the LiDAR frame [rad] (about z, from x).
     """
 
     kind: str
@@ -81,6 +82,7 @@ class LabelledObject:
     occluded: int = -1
     truncated: float = math.nan
     num_points: int = -1
+    yaw_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -197,13 +199,16 @@ def read_kitti_labels(path: str | Path, T_cam_from_velo: NDArray[np.float64]) ->
             vals = [float(v) for v in cols[1:15]]
         except ValueError:
             raise InputError(f"{path}:{n}", "numbers in columns 2-15", line.strip()[:60]) from None
-        truncated, occluded, _alpha, x0, y0, x1, y1, h, w, length, x, y, z, _ry = vals
+        truncated, occluded, _alpha, x0, y0, x1, y1, h, w, length, x, y, z, ry = vals
         # rectified camera: y down; the location is the bottom centre, the centre is h/2 above it
         centre_cam = np.array([x, y - h / 2.0, z, 1.0])
         centre = (velo_from_cam @ centre_cam)[:3]
+        # rotation_y turns about the camera's y (down) axis from camera x: the length axis in the Velodyne frame
+        axis = velo_from_cam[:3, :3] @ np.array([math.cos(ry), 0.0, -math.sin(ry)])
         objects.append(LabelledObject(kind=kind, label=KITTI_LABELS.get(kind, kind.lower()), centre_xyz=centre,
                                       size_lwh=np.array([length, w, h]), box_xyxy=(x0, y0, x1, y1),
-                                      occluded=int(occluded), truncated=truncated))
+                                      occluded=int(occluded), truncated=truncated,
+                                      yaw_rad=math.atan2(axis[1], axis[0])))
     return tuple(objects)
 
 
@@ -376,7 +381,8 @@ def load_nuscenes(directory: str | Path, camera: str = "CAM_FRONT") -> Iterator[
             kind = categories.get(int(inst["bbox_label_3d"]), str(inst["bbox_label_3d"]))
             objects.append(LabelledObject(kind=kind, label=_NUSCENES_LABELS.get(kind, kind),
                                           centre_xyz=boxes3d[j, :3].copy(), size_lwh=boxes3d[j, 3:6].copy(),
-                                          box_xyxy=box_of.get(j), num_points=int(inst.get("num_lidar_pts", -1))))
+                                          box_xyxy=box_of.get(j), num_points=int(inst.get("num_lidar_pts", -1)),
+                                          yaw_rad=float(boxes3d[j, 6])))
         name = f"{frame.get('token', k)}/{camera}"
         yield Sample(name, points, model, tuple(objects), image_path, estimate_ground_z(points),
                      float(frame.get("timestamp", 0.0)), "nuscenes")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -83,8 +85,20 @@ def test_kitti_pedestrian_centre_is_raised_to_mid_height_in_the_velodyne_frame(k
     assert ped.centre_xyz[1] == pytest.approx(-1.84, abs=0.1)
     # the Velodyne sits 1.73 m above the road: mid-height of a 1.89 m person is about -1.73 + 0.95
     assert ped.centre_xyz[2] == pytest.approx(-1.73 + 1.89 / 2, abs=0.15)
-    # the README counts 376 points in this box: the box around the converted centre holds them
-    assert _points_in_box(kitti_samples[0].points_xyz, ped) >= 350
+    # the data README counts 376 points in this box (and 70 in 000005's): the converted box holds them
+    assert _points_in_box(kitti_samples[0].points_xyz, ped, yaw=ped.yaw_rad) == pytest.approx(376, abs=3)
+    far = next(o for o in kitti_samples[5].objects if o.kind == "Pedestrian")
+    assert _points_in_box(kitti_samples[5].points_xyz, far, yaw=far.yaw_rad) == pytest.approx(70, abs=3)
+
+
+def test_kitti_box_heading_is_converted_to_the_velodyne_frame(kitti_samples):
+    # frame 000003's car is aligned with the road (rotation_y 1.62 rad): its length runs along the Velodyne's x;
+    # the same box turned by 90 degrees holds far fewer of its points
+    car = kitti_samples[3].objects[0]
+    assert abs(math.cos(car.yaw_rad)) > 0.99
+    turned = dataclasses.replace(car, yaw_rad=car.yaw_rad + math.pi / 2)
+    pts = kitti_samples[3].points_xyz
+    assert _points_in_box(pts, car, yaw=car.yaw_rad) > 2 * _points_in_box(pts, turned, yaw=turned.yaw_rad)
 
 
 def test_kitti_ground_is_found_below_the_velodyne(kitti_samples):
