@@ -4,11 +4,13 @@ No camera and no model weights: the embedded default on a real robot. One frame:
 
 1. keep the points between ``ground_z_m + min_height_m`` and ``ground_z_m + max_height_m``
    and within ``max_range_m`` horizontally of the cloud's origin (the sensor);
-2. optionally downsample on an ``voxel_m`` grid in ``x, y`` (``numpy.unique`` on the voxel
-   keys, with the inverse map kept, so every result refers to the INPUT points);
-3. cluster the ``x, y`` of the kept points with DBSCAN (open3d ``cluster_dbscan``, eps
-   ``cluster_eps_m``, ``cluster_min_points``) with ``z = 0``: a person's head, torso and legs
-   fall into one cluster, whatever the height of the rings that hit them;
+2. optionally downsample on a ``voxel_m`` grid in ``x, y`` (``numpy.unique`` on the voxel
+   keys, with the inverse map kept, so every result refers to the INPUT points; a voxel weighs
+   as many points as it holds in DBSCAN's core test, see ``_dbscan``);
+3. cluster the ``x, y`` of the kept points with DBSCAN (:func:`weighted_dbscan`, eps
+   ``cluster_eps_m``, ``cluster_min_points``; the voxels weighted by their point counts; on
+   unit weights it gives open3d's ``cluster_dbscan`` clusters) in the plane: a person's head,
+   torso and legs fall into one cluster, whatever the height of the rings that hit them;
 4. describe each cluster by its footprint (PCA of its ``x, y``: the extents along the major and
    the minor axis), its height (its highest point above the ground) and its point count, and
    classify it (first match, extents [m], heights above the ground [m]):
@@ -47,8 +49,9 @@ Confidence: a size-fit score in ``(0, 1]``: each measured feature scores ``1`` a
 its class range falling linearly to ``0.5`` at the range's edges (features with open ranges
 score 1), times ``min(1, n / (2 min_points))`` for sparse clusters, times 0.7 for a flat cloud.
 
-Speed: about ``bench_lidar_case`` (20k points, a corridor and six people) in a few ms; the
-voxel grid bounds the DBSCAN input (dense clouds would otherwise dominate it).
+Speed: :func:`bench_lidar_case` (20k points: a corridor and six people) takes about 4 ms (median,
+2 shared cores); the voxel grid bounds the DBSCAN input (1.7k voxels there), which dense clouds
+would otherwise dominate. Needs numpy and scipy only.
 """
 
 from __future__ import annotations
@@ -65,7 +68,8 @@ from g2nav_safe.config import LidarDetectorSettings, StackSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.perception.types import Detection, Observation
 
-__all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster"]
+__all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster", "person_points",
+           "weighted_dbscan"]
 
 logger = logging.getLogger(__name__)
 
@@ -154,6 +158,46 @@ def _check_points(points_xyz: Any) -> NDArray[np.float64]:
     return pts
 
 
+def weighted_dbscan(xy: NDArray[np.float64], weights: NDArray[np.integer], eps_m: float,
+                    min_points: int) -> NDArray[np.intp]:
+    """DBSCAN of weighted points in the plane: a label per row of ``xy`` (``-1``: noise).
+
+    A point is core when the weights of the points within ``eps_m`` (itself included) sum to at
+    least ``min_points``; core points within ``eps_m`` of each other share a cluster; a non-core
+    point within ``eps_m`` of a core point joins (one of) its cluster(s). With unit weights this is
+    DBSCAN (Ester et al. 1996, as open3d's ``cluster_dbscan``); with a voxel's point count as its
+    weight it is DBSCAN on the points the voxels stand for, so a thin pole that fills two voxels
+    still forms a cluster. Labels are numbered from 0 in no particular order.
+
+    Args:
+        xy: ``(N, 2)`` points [m].
+        weights: ``(N,)`` positive weights (point counts).
+        eps_m: neighbourhood radius [m].
+        min_points: weight a core point's neighbourhood needs.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0, dtype=np.intp)
+    w = np.asarray(weights, dtype=float)
+    pairs = cKDTree(xy).query_pairs(eps_m, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    core = w + np.bincount(i, w[j], n) + np.bincount(j, w[i], n) >= min_points
+    both = core[i] & core[j]
+    graph = csr_matrix((np.ones(int(both.sum()), dtype=np.int8), (i[both], j[both])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    labels = np.where(core, comp, -1).astype(np.intp)
+    border = core[i] & ~core[j]
+    labels[j[border]] = comp[i[border]]
+    border = core[j] & ~core[i]
+    labels[i[border]] = comp[j[border]]
+    _, labels[labels >= 0] = np.unique(labels[labels >= 0], return_inverse=True)
+    return labels
+
+
 def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
     """``(label, rows)`` for each distinct value of ``labels``, in increasing label order."""
     order = np.argsort(labels, kind="stable")
@@ -201,9 +245,6 @@ class LidarDetector:
         if not isinstance(settings, LidarDetectorSettings):
             raise InputError("settings", "StackSettings, LidarDetectorSettings or None",
                              f"got {type(settings).__name__}")
-        import open3d  # the perception extra; imported here so the module imports without it
-
-        self._o3d = open3d
         self.settings = settings
         self.camera = camera
 
@@ -236,8 +277,8 @@ class LidarDetector:
             return ()
         kz = z[keep]
         flat = float(kz.max() - kz.min()) < FLAT_TOLERANCE_M
-        centres, inverse = self._voxels(pts[keep, :2])
-        vlabels = self._dbscan(centres)
+        centres, inverse, counts = self._voxels(pts[keep, :2])
+        vlabels = weighted_dbscan(centres, counts, s.cluster_eps_m, s.cluster_min_points)
         if vlabels.max(initial=-1) < 0:
             return ()
         labels = vlabels[inverse]
@@ -254,25 +295,18 @@ class LidarDetector:
         out.sort(key=lambda o: float(np.hypot(*o.position)))
         return tuple(out)
 
-    def _voxels(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-        """``(centres, inverse)``: the centroids of the occupied ``voxel_m`` cells of ``xy`` and each
-        row's cell (``xy`` itself and the identity when ``voxel_m = 0``)."""
+    def _voxels(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+        """``(centres, inverse, counts)``: the centroids of the occupied ``voxel_m`` cells of ``xy``, each
+        row's cell and each cell's number of rows (``xy`` itself, the identity and ones when ``voxel_m = 0``)."""
         s = self.settings
         if s.voxel_m <= 0.0:
-            return xy, np.arange(len(xy), dtype=np.intp)
+            return xy, np.arange(len(xy), dtype=np.intp), np.ones(len(xy), dtype=np.intp)
         keys = np.floor(xy / s.voxel_m).astype(np.int64)
         keys -= keys.min(axis=0)
         code = keys[:, 0] * (int(keys[:, 1].max()) + 1) + keys[:, 1]
         _, inverse, counts = np.unique(code, return_inverse=True, return_counts=True)
         centres = np.column_stack([np.bincount(inverse, xy[:, 0]), np.bincount(inverse, xy[:, 1])])
-        return centres / counts[:, None], inverse.astype(np.intp)
-
-    def _dbscan(self, xy: NDArray[np.float64]) -> NDArray[np.intp]:
-        """DBSCAN label per row of ``xy`` (-1: noise), clustered in the plane (z = 0)."""
-        s = self.settings
-        cloud = self._o3d.geometry.PointCloud(
-            self._o3d.utility.Vector3dVector(np.column_stack([xy, np.zeros(len(xy))])))
-        return np.asarray(cloud.cluster_dbscan(s.cluster_eps_m, s.cluster_min_points, False), dtype=np.intp)
+        return centres / counts[:, None], inverse.astype(np.intp), counts.astype(np.intp)
 
     def _observation(self, xy: NDArray[np.float64], n_points: int, top: float | None,
                      indices: NDArray[np.intp], pts: NDArray[np.float64]) -> Observation | None:

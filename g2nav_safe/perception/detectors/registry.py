@@ -11,7 +11,7 @@ known one whose optional dependency is missing raises
 name                      class                                                  extra (module)
 ========================  =====================================================  ==============
 ``sim``                   :class:`~g2nav_safe.perception.detectors.sim.SimDetector`  core
-``lidar``                 :class:`~g2nav_safe.perception.detectors.lidar.LidarDetector`  perception (open3d)
+``lidar``                 :class:`~g2nav_safe.perception.detectors.lidar.LidarDetector`  core (scipy)
 ``hog``                   ``g2nav_safe.perception.detectors.hog.HogDetector``     perception (cv2)
 ``grounding-dino``        ``g2nav_safe.perception.detectors.hf.GroundingDinoDetector``  models (transformers)
 ``owlv2``                 ``g2nav_safe.perception.detectors.hf.Owlv2Detector``   models (transformers)
@@ -32,7 +32,7 @@ _PKG = "g2nav_safe.perception.detectors"
 
 _REGISTRY: dict[str, LazyClass] = {
     "sim": LazyClass(f"{_PKG}.sim", "SimDetector", "core", "numpy"),
-    "lidar": LazyClass(f"{_PKG}.lidar", "LidarDetector", "perception", "open3d"),
+    "lidar": LazyClass(f"{_PKG}.lidar", "LidarDetector", "core", "scipy"),
     "hog": LazyClass(f"{_PKG}.hog", "HogDetector", "perception", "cv2"),
     "grounding-dino": LazyClass(f"{_PKG}.hf", "GroundingDinoDetector", "models", "transformers"),
     "owlv2": LazyClass(f"{_PKG}.hf", "Owlv2Detector", "models", "transformers"),

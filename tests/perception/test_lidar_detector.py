@@ -1,0 +1,243 @@
+"""The ``lidar`` detector on synthetic scenes: what it reports, where, and which input points."""
+
+import math
+
+import numpy as np
+import pytest
+
+from g2nav_safe.config import CameraSettings, LidarDetectorSettings, StackSettings
+from g2nav_safe.errors import InputError
+from g2nav_safe.perception.camera_model import CameraModel
+from g2nav_safe.perception.detectors.lidar import (
+    ClusterShape,
+    LidarDetector,
+    bench_lidar_case,
+    classify_cluster,
+    person_points,
+    weighted_dbscan,
+)
+
+
+def _box_faces(cx, cy, lx, ly, height_m, rng, n=1500, z0=0.0, visible_only=True):
+    """Surface points of an axis-aligned box's vertical faces [m] (those facing the origin when visible_only)."""
+    faces = []  # (outward normal, centre, half extent along the face)
+    for sx in (-1.0, 1.0):
+        faces.append((np.array([sx, 0.0]), np.array([cx + sx * lx / 2, cy]), np.array([0.0, ly / 2])))
+    for sy in (-1.0, 1.0):
+        faces.append((np.array([0.0, sy]), np.array([cx, cy + sy * ly / 2]), np.array([lx / 2, 0.0])))
+    if visible_only:
+        faces = [f for f in faces if f[0] @ (-f[1]) > 0.0]
+    out = []
+    for _, centre, half in faces:
+        t = rng.uniform(-1.0, 1.0, n // len(faces))
+        xy = centre + t[:, None] * half
+        out.append(np.column_stack([xy, rng.uniform(z0, z0 + height_m, len(t))]))
+    return np.vstack(out)
+
+
+def _ground(rng, n=4000, noise=0.01):
+    return np.column_stack([rng.uniform(-15, 15, n), rng.uniform(-15, 15, n), rng.normal(0.0, noise, n)])
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(7)
+
+
+@pytest.fixture
+def detector():
+    return LidarDetector()
+
+
+def test_a_person_seen_from_one_side_is_a_person_at_its_centre(detector, rng):
+    person = person_points(4.0, 1.5, rng, visible_only=True)
+    obs = detector.detect_points(np.vstack([_ground(rng), person]), 0.0)
+    assert len(obs) == 1
+    o = obs[0]
+    assert o.label == "person" and o.source == "lidar"
+    # the median of the visible half lies ~0.18 m in front of the centre; the detector corrects for it
+    assert np.hypot(*(o.position - [4.0, 1.5])) < 0.1
+    assert 0.15 < o.radius_m < 0.4
+    assert 1.5 < o.height_m <= 1.75 and 0.0 < o.confidence <= 1.0
+
+
+def test_a_full_cylinder_person_is_placed_at_its_centre_too(detector, rng):
+    obs = detector.detect_points(person_points(-3.0, 2.0, rng, visible_only=False), 0.0)
+    assert [o.label for o in obs] == ["person"]
+    assert np.hypot(*(obs[0].position - [-3.0, 2.0])) < 0.1
+
+
+def test_a_wall_is_structure_and_not_reported(detector, rng):
+    wall = _box_faces(5.0, 0.0, 0.1, 8.0, 2.5, rng, n=3000)
+    assert detector.detect_points(np.vstack([_ground(rng), wall]), 0.0) == ()
+
+
+def test_a_wall_beside_a_person_leaves_only_the_person(detector, rng):
+    wall = _box_faces(6.0, 0.0, 0.1, 8.0, 2.5, rng, n=3000)
+    person = person_points(3.0, -1.0, rng)
+    obs = detector.detect_points(np.vstack([wall, person]), 0.0)
+    assert [o.label for o in obs] == ["person"]
+
+
+@pytest.mark.parametrize("cx, cy, lx, ly", [(8.0, 3.0, 4.5, 1.8), (8.0, -4.0, 1.8, 4.5), (0.0, 6.0, 4.5, 1.8)])
+def test_a_car_box_is_a_car_near_its_centre(detector, rng, cx, cy, lx, ly):
+    car = _box_faces(cx, cy, lx, ly, 1.5, rng)
+    obs = detector.detect_points(np.vstack([_ground(rng), car]), 0.0)
+    assert [o.label for o in obs] == ["car"]
+    assert np.hypot(*(obs[0].position - [cx, cy])) < 0.5
+    assert obs[0].radius_m > 1.5
+
+
+def test_a_bag_is_a_bag(detector, rng):
+    bag = _box_faces(2.0, -0.5, 0.4, 0.3, 0.55, rng, n=400)
+    obs = detector.detect_points(np.vstack([_ground(rng), bag]), 0.0)
+    assert [o.label for o in obs] == ["bag"]
+    assert np.hypot(*(obs[0].position - [2.0, -0.5])) < 0.15
+    assert obs[0].height_m < 0.6
+
+
+def test_a_pole_is_a_pole_and_a_table_is_not_reported(detector, rng):
+    pole = person_points(3.0, 3.0, rng, n=300, radius_m=0.05, height_m=3.0)
+    table = _box_faces(-3.0, 0.0, 1.2, 1.2, 0.6, rng, n=800, z0=0.15)
+    obs = detector.detect_points(np.vstack([_ground(rng), pole, table]), 0.0)
+    assert [o.label for o in obs] == ["pole"]
+    assert np.hypot(*(obs[0].position - [3.0, 3.0])) < 0.1
+
+
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), "ground", "flat ground"])
+def test_an_empty_or_all_ground_cloud_gives_nothing(detector, rng, points):
+    if isinstance(points, str):
+        points = _ground(rng, 20000) if points == "ground" else _ground(rng, 5000, noise=0.0)
+    assert detector.detect_points(points, 0.0) == ()
+
+
+def test_points_above_the_band_or_out_of_range_are_ignored(rng):
+    det = LidarDetector(LidarDetectorSettings(max_range_m=10.0))
+    far = person_points(12.0, 0.0, rng)
+    overhead = person_points(2.0, 0.0, rng) + [0.0, 0.0, 2.5]  # a sign above head height
+    assert det.detect_points(np.vstack([far, overhead]), 0.0) == ()
+
+
+@pytest.mark.parametrize("voxel_m", [0.0, 0.05, 0.2])
+def test_point_indices_index_the_input_cloud(rng, voxel_m):
+    det = LidarDetector(LidarDetectorSettings(voxel_m=voxel_m))
+    person = person_points(3.0, 0.0, rng)
+    cloud = np.vstack([_ground(rng), person, _box_faces(6.0, 4.0, 0.3, 0.3, 0.6, rng, n=300)])
+    perm = rng.permutation(len(cloud))
+    shuffled = cloud[perm]
+    is_person = np.zeros(len(cloud), bool)
+    is_person[len(cloud) - 300 - len(person):len(cloud) - 300] = True
+    is_person = is_person[perm]
+    obs = det.detect_points(shuffled, 0.0)
+    people = [o for o in obs if o.label == "person"]
+    assert len(people) == 1
+    idx = people[0].point_indices
+    assert idx.dtype == np.intp and len(np.unique(idx)) == len(idx)
+    assert is_person[idx].all()  # every index is one of the person's rows of the INPUT cloud
+    in_band = is_person & (shuffled[:, 2] >= 0.15)
+    assert set(idx) == set(np.flatnonzero(in_band))  # and all of its points in the height band
+
+
+def test_voxels_change_the_timing_not_the_answer(rng):
+    cloud = bench_lidar_case(20000, seed=3)
+    with_vox = LidarDetector(LidarDetectorSettings(voxel_m=0.05)).detect_points(cloud, 0.0)
+    without = LidarDetector(LidarDetectorSettings(voxel_m=0.0)).detect_points(cloud, 0.0)
+    assert [o.label for o in with_vox] == [o.label for o in without] == ["person"] * 6
+    for a, b in zip(with_vox, without):
+        assert np.hypot(*(a.position - b.position)) < 0.05
+
+
+def test_bench_case_has_six_people_among_corridor_walls(detector):
+    cloud = bench_lidar_case()
+    assert cloud.shape == (20000, 3)
+    obs = detector.detect_points(cloud, 0.0)
+    truth = np.array([(2.0, 0.5), (3.5, -1.0), (5.0, 1.2), (-2.5, 0.0), (-4.0, -1.3), (7.0, 0.3)])
+    assert [o.label for o in obs] == ["person"] * 6
+    got = np.array([o.position for o in obs])
+    err = np.min(np.hypot(*(got[:, None, :] - truth[None]).transpose(2, 0, 1)), axis=1)
+    assert err.max() < 0.1
+
+
+def test_two_legs_in_a_flat_scan_are_one_person_and_a_straight_piece_is_not(detector, rng):
+    def leg(x, y):
+        return person_points(x, y, rng, n=12, radius_m=0.06, height_m=0.0)[:, :2]
+
+    legs = np.vstack([leg(2.0, 0.15), leg(2.1, -0.15)])
+    straight = np.column_stack([np.full(40, 3.5), np.linspace(1.0, 1.5, 40)])
+    scan = np.column_stack([np.vstack([legs, straight]), np.full(len(legs) + 40, 0.3)])
+    obs = detector.detect_points(scan, 0.0)
+    assert [o.label for o in obs] == ["person"]
+    assert obs[0].height_m is None
+    assert np.hypot(*(obs[0].position - [2.05, 0.0])) < 0.1
+    assert set(obs[0].point_indices) == set(range(len(legs)))
+
+
+def test_flat_clouds_score_lower_than_clouds_with_height():
+    three_d = classify_cluster(ClusterShape(0.4, 0.2, 1.7, 200))
+    flat = classify_cluster(ClusterShape(0.4, 0.2, None, 200))
+    assert three_d[0] == flat[0] == "person"
+    assert flat[1] < three_d[1]
+
+
+def test_sparse_clusters_score_lower():
+    dense = classify_cluster(ClusterShape(0.5, 0.3, 1.7, 100), min_points=5)
+    sparse = classify_cluster(ClusterShape(0.5, 0.3, 1.7, 6), min_points=5)
+    assert sparse[1] < dense[1]
+
+
+def test_a_camera_gives_the_image_box_of_a_cluster_in_view_and_none_behind(rng):
+    camera = CameraModel.from_settings(CameraSettings())
+    det = LidarDetector(StackSettings(), camera=camera)
+    ahead, behind = person_points(5.0, 0.0, rng), person_points(-4.0, 0.0, rng)
+    obs = {round(float(o.position[0])): o for o in det.detect_points(np.vstack([ahead, behind]), 0.0)}
+    assert obs[-4].box_xyxy is None
+    x0, y0, x1, y1 = obs[5].box_xyxy
+    uv, _ = camera.project(np.array([[5.0, 0.0, 0.0], [5.0, 0.0, 1.75]]))
+    # the box spans the person from the feet (ground footprint) to the head, around its centre column
+    assert x0 < uv[0, 0] < x1
+    assert y0 == pytest.approx(uv[1, 1], abs=15.0) and y1 == pytest.approx(uv[0, 1], abs=15.0)
+    w = camera.K[0, 0] * 0.5 / 5.0
+    assert (x1 - x0) == pytest.approx(w, rel=0.3)
+
+
+@pytest.mark.parametrize("points, what", [(np.zeros((5, 2)), "shape (5, 2)"),
+                                          (np.array([[1.0, 2.0, math.nan]]), "1 of 1 rows")])
+def test_a_malformed_cloud_is_refused_naming_the_field(detector, points, what):
+    with pytest.raises(InputError) as err:
+        detector.detect_points(points, 0.0)
+    assert err.value.field == "points_xyz" and what in str(err.value)
+
+
+def test_the_detector_refuses_settings_of_the_wrong_kind():
+    with pytest.raises(InputError, match="settings"):
+        LidarDetector(StackSettings().perception.tracking)
+
+
+def _same_partition(a, b):
+    """Whether two label arrays split the rows the same way (up to renumbering; noise must match)."""
+    if not ((a < 0) == (b < 0)).all():
+        return False
+    pairs = set(zip(a[a >= 0].tolist(), b[b >= 0].tolist()))
+    return len(pairs) == len(set(a[a >= 0].tolist())) == len(set(b[b >= 0].tolist()))
+
+
+def test_weighted_dbscan_on_unit_weights_matches_open3d(rng):
+    o3d = pytest.importorskip("open3d")
+    blobs = [rng.normal(c, 0.08, (40, 2)) for c in ((0, 0), (2, 0), (0, 3))]
+    xy = np.vstack(blobs + [rng.uniform(-5, 5, (30, 2))])  # three blobs and scattered noise
+    ours = weighted_dbscan(xy, np.ones(len(xy), int), 0.3, 4)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([xy, np.zeros(len(xy))])))
+    theirs = np.asarray(cloud.cluster_dbscan(0.3, 4, False))
+    core_like = np.zeros(len(xy), bool)
+    core_like[:120] = True  # the blobs' points are core or border of one blob: no ambiguity there
+    assert _same_partition(ours[core_like], theirs[core_like])
+    assert ((ours[120:] < 0) == (theirs[120:] < 0)).all()
+    assert len(set(ours[:120].tolist())) == 3
+
+
+def test_a_weight_counts_as_that_many_points(rng):
+    # two voxels of 3 points each, 0.1 m apart: core as 6 points, noise as 2 unit points
+    xy = np.array([[0.0, 0.0], [0.1, 0.0]])
+    assert (weighted_dbscan(xy, np.array([3, 3]), 0.3, 4) == 0).all()
+    assert (weighted_dbscan(xy, np.array([1, 1]), 0.3, 4) == -1).all()
+    assert weighted_dbscan(np.zeros((0, 2)), np.zeros(0, int), 0.3, 4).shape == (0,)
