@@ -280,11 +280,18 @@ class Tracker:
         self._books: list[_Book] = []
         self._next_id = 1
         self._tracks: tuple[Track, ...] = ()
+        self._assigned: dict[int, int] = {}
 
     @property
     def tracks(self) -> tuple[Track, ...]:
         """All live tracks (tentative and confirmed), as after the last call that changed them."""
         return self._tracks
+
+    @property
+    def assignments(self) -> dict[int, int]:
+        """Which observation of the last :meth:`update` each track took: track id -> index into that
+        call's observations (a track born from it included; tracks missed in it are absent)."""
+        return dict(self._assigned)
 
     @property
     def gate(self) -> float:
@@ -322,8 +329,10 @@ class Tracker:
             self._clip_speed(rows)
         matched = np.zeros(len(self._books), dtype=bool)
         matched[rows] = True
+        assigned: dict[int, int] = {}
         for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
             book = self._books[i]
+            assigned[book.track_id] = j
             book.hits += 1
             book.misses = 0
             book.observe(obs[j], stamp)
@@ -340,7 +349,11 @@ class Tracker:
             self._drop(np.asarray(keep, dtype=bool))
         born = np.ones(len(obs), dtype=bool)
         born[cols] = False
-        self._birth([obs[j] for j in np.flatnonzero(born)], z[born], r[born], stamp)
+        first_id = self._next_id
+        new = np.flatnonzero(born).tolist()
+        self._birth([obs[j] for j in new], z[born], r[born], stamp)
+        assigned.update({first_id + k: j for k, j in enumerate(new)})
+        self._assigned = assigned
         for b in self._books:
             if not b.confirmed and b.hits >= self.settings.confirm_hits:
                 b.confirmed = True

@@ -351,6 +351,16 @@ def test_inflate_velocity_adds_the_prior_and_zero_drops_the_estimate(zero):
     assert err.value.field == "track_id"
 
 
+def test_assignments_name_the_observation_each_track_took():
+    tracker = Tracker(TrackingSettings())
+    tracker.update([seen((3.0, 0.0)), seen((0.0, 3.0))], ORIGIN, 0.0)
+    assert tracker.assignments == {1: 0, 2: 1}
+    tracker.update([seen((9.0, 9.0)), seen((0.02, 3.0))], ORIGIN, DT)  # 1 missed, 2 seen, 3 born
+    assert tracker.assignments == {2: 1, 3: 0}
+    tracker.update([], ORIGIN, 2 * DT)
+    assert tracker.assignments == {}
+
+
 def test_reset_forgets_tracks_and_restarts_ids():
     tracker = Tracker(TrackingSettings())
     walk(tracker, 3)
@@ -394,6 +404,10 @@ def test_thirty_tracks_with_random_births_and_deaths_never_crash_and_keep_unique
         assert all(i > last_max for i in new)  # ids are new, counting up, never reused
         seen_ids |= new
         last_max = max([last_max, *ids])
+        taken = tracker.assignments
+        assert len(set(taken.values())) == len(taken) and set(taken) <= set(ids)
+        assert all(0 <= j < len(obs) for j in taken.values())
+        assert {t.track_id for t in tracks if t.misses == 0 and t.last_update_s == stamp} == set(taken)
         for t in tracks:
             assert np.isfinite(t.position).all() and np.isfinite(t.velocity_cov).all()
             assert np.linalg.eigvalsh(t.position_cov).min() > 0
