@@ -480,7 +480,10 @@ class Tracker:
             oj = [j for j, bx in enumerate(ob) if bx is not None]
             if ti and oj:
                 iou = box_iou(np.array([tb[i] for i in ti]), np.array([ob[j] for j in oj]))
-                cost[np.ix_(ti, oj)] += w * (1.0 - iou)
+                if len(ti) == n and len(oj) == m:
+                    cost += w * (1.0 - iou)
+                else:
+                    cost[np.ix_(ti, oj)] += w * (1.0 - iou)
         lc = self.settings.label_mismatch_cost
         if lc > 0.0:
             cost += lc * (np.array([bk.label for bk in self._books])[:, None]
