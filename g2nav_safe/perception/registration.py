@@ -21,7 +21,8 @@ a point is *usable* when it is in front of the camera, inside the image, higher 
 4. **place**: position = median ``x, y`` of the cluster (robot frame), moved to the centre of
    the footprint completed behind the visible side (:func:`completed_centre`; setting
    ``surface_completion``), radius = 90th percentile of its points' horizontal distance to
-   their median, clipped to ``[0.1, 2.0]`` m, height = its highest point above ``ground_z_m``;
+   their median, clipped to ``[0.1, 2.0]`` m, height = its highest point above ``ground_z_m``
+   (of the crop: the box shrink cuts the object's top off, so this is a lower bound);
    ``source = "cluster"``, ``point_indices`` index the full cloud.
 
 **Fallback** when the crop or every cluster has fewer than ``min_points`` points: the pinhole
