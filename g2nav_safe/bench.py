@@ -273,6 +273,7 @@ def perception_cases(runs: int) -> tuple[list[tuple[str, Callable[[], Any], floa
     :func:`tracker_case`. A figure whose part is missing (not built yet, or its optional
     dependency, e.g. open3d, not installed) is skipped with its reason instead.
     """
+    from g2nav_safe.errors import MissingDependency
     from g2nav_safe.types import Frame
 
     rng = np.random.default_rng(2)
@@ -296,6 +297,10 @@ def perception_cases(runs: int) -> tuple[list[tuple[str, Callable[[], Any], floa
         from g2nav_safe.perception.registration import bench_registration_case
         from g2nav_safe.perception.stack import StackPerception
 
+        try:  # registration clusters the crops with open3d: without it every frame is invalid
+            import open3d  # noqa: F401
+        except ImportError as exc:
+            raise MissingDependency("the perception stage (DBSCAN)", "open3d", "perception") from exc
         _, pts, dets = bench_registration_case(20_000, 10)
         stage = StackPerception(StackSettings(), detector="sim")
         pose = Pose2D(0.0, 0.0, 0.0, Frame.ODOM)

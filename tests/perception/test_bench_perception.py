@@ -49,8 +49,12 @@ def test_the_registration_and_whole_stage_figures_time_ten_boxes_on_twenty_thous
 def test_a_figure_whose_dependency_is_missing_is_skipped_with_the_reason(monkeypatch):
     monkeypatch.setitem(sys.modules, "open3d", None)  # import open3d now raises ImportError
     made, skipped = bench.perception_cases(8)
-    assert [name for name, *_ in made] == ["perception: tracker update, 30 tracks"]
-    assert len(skipped) == 3
-    for name in set(TARGETS_S) - {"perception: tracker update, 30 tracks"}:
+    produced = [name for name, *_ in made]
+    assert "perception: tracker update, 30 tracks" in produced  # numpy and scipy only
+    for name in ("perception: registration, 10 boxes in 20k points",  # DBSCAN of the crops: open3d
+                 "perception: whole stage (sim detector), 20k points"):
         (line,) = [s for s in skipped if s.startswith(name)]
         assert "skipped" in line and "open3d" in line, line
+    assert sorted(produced + [s.split(": skipped")[0] for s in skipped]) == sorted(TARGETS_S)
+    for _, fn, *_ in made:  # what is produced runs without open3d
+        fn()
