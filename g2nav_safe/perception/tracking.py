@@ -18,11 +18,12 @@ Association (per frame):
     * gate: observation ``j`` may update track ``i`` only if the squared Mahalanobis distance
       ``d2 = y^T S^-1 y`` (``y = z_j - H x_i``, ``S = H P_i H^T + R_j``) is at most
       ``chi2.ppf(gate_probability, 2)``; an observation outside every gate starts a new track;
-    * cost of a gated pair: ``d2 / gate + iou_weight (1 - IoU)`` (the IoU term only when the
-      observation and the track's box from its last frame, a hit in the previous frame, both have
-      a box) ``+ label_mismatch_cost`` when the labels differ; gated-out pairs get a cost far above
-      any gated one and are never assigned; the assignment minimises the total cost (Hungarian,
-      ``scipy.optimize.linear_sum_assignment``).
+    * cost of a gated pair: ``d2 / gate`` (in ``[0, 1]``), ``+ iou_weight (1 - IoU)`` when the
+      observation has a box and the track got one in the previous frame (an older box is stale:
+      the object and the robot moved), ``+ label_mismatch_cost`` when the labels differ;
+      gated-out pairs get a cost far above any gated one and are never assigned; the assignment
+      minimises the total cost (Hungarian, ``scipy.optimize.linear_sum_assignment``), so it
+      first makes as many gated pairs as it can.
 
 Label policy: an observation of a different label may update a track (a person's cluster is
 sometimes classified ``"bag"``), at the extra cost above. The track keeps the label (and the
