@@ -35,8 +35,9 @@ scan's height) the height is unknown, and classes are told by the footprint alon
 two legs (each 0.1-0.15 m across, apart by up to a stride, merged into one cluster at eps 0.3)
 or one leg hiding the other: major 0.05-0.6 (:data:`FLAT_PERSON_MAJOR_M`; on the leg_tracker
 bag 99 % of the walkers' clusters span less than 0.5 m). A longer cluster, a thinner one (a
-chair or table leg), or a straight piece (major >= 0.35 with minor < 8 % of it: legs are arcs,
-walls are lines) is not reported. A pole or a bag of leg size cannot be told from a leg and is
+chair or table leg), or a straight piece (major >= 0.15 with minor under 0.02 m or 8 % of the
+major: legs are arcs, walls are lines; on the bag this drops about 60 % of the wall fragments left
+between walkers' shadows and 5 % of the walkers' clusters) is not reported. A pole or a bag of leg size cannot be told from a leg and is
 reported as a person. Heights are then ``None``, and the confidence is lower (below).
 
 Position: for a round object (person, pole, bag) the points lie on its near side, so the
@@ -77,9 +78,10 @@ logger = logging.getLogger(__name__)
 FLAT_TOLERANCE_M = 0.01
 #: footprint span of a person in a flat cloud (one leg's arc to two legs apart) [m]
 FLAT_PERSON_MAJOR_M = (0.05, 0.6)
-#: in a flat cloud, a cluster at least this long whose minor extent is under _STRAIGHT_RATIO of it is a
-#: straight piece of wall, not legs (legs are arcs) [m]
-_STRAIGHT_MAJOR_M = 0.35
+#: in a flat cloud, a cluster at least _STRAIGHT_MAJOR_M long whose minor extent is under
+#: max(_STRAIGHT_MINOR_M, _STRAIGHT_RATIO * major) is a straight piece of wall, not legs (legs are arcs) [m]
+_STRAIGHT_MAJOR_M = 0.15
+_STRAIGHT_MINOR_M = 0.02
 _STRAIGHT_RATIO = 0.08
 #: a car seen from one side is assumed this wide [m]
 _CAR_WIDTH_M = 1.8
@@ -131,7 +133,8 @@ def classify_cluster(shape: ClusterShape, min_points: int = 5) -> tuple[str | No
     long_thin = major > 1.5 and minor < 0.3
     if top is None:  # flat cloud: footprint only
         lo, hi = FLAT_PERSON_MAJOR_M
-        if not lo <= major <= hi or (major >= _STRAIGHT_MAJOR_M and minor < _STRAIGHT_RATIO * major):
+        straight = major >= _STRAIGHT_MAJOR_M and minor < max(_STRAIGHT_MINOR_M, _STRAIGHT_RATIO * major)
+        if not lo <= major <= hi or straight:
             return None, 0.0
         return "person", _FLAT_CONFIDENCE * _fit(major, lo, hi) * count
     if 2.5 <= major <= 6.0 and (1.2 <= minor <= 2.5 or (minor < 0.3 and 1.0 <= top <= 2.0)):
