@@ -30,9 +30,16 @@
 
 Safety first, the registered mask marks ONLY the points of an observation that was
 assigned THIS frame to a CONFIRMED track, when both the track's label and the
-observation's label are in ``perception.register_labels`` (default person, cyclist).
+observation's label are in ``perception.register_labels`` (default person, cyclist), and,
+for a camera observation while the LiDAR detector runs, when a LiDAR cluster of a
+``register_labels`` class shares points with it (the two sensors agree it is a person: a
+box attached to the wall behind the person by a wrong depth registers the wall's points
+as the person's, and the LiDAR detector calls a wall structure, so they stay obstacles).
 Never from a tentative track, never from a pinhole observation (it has no points), never
 for another label (a bag, a pole, a car, a wall stay obstacles the reflex zone sees).
+Without a LiDAR detector (``lidar_fill`` off, a camera detector) the agreement is not
+checked: a wrong-depth box's cluster is then registered until the upstream verification
+calls :meth:`StackPerception.reregister`.
 
 A frame perception cannot use (an empty cloud or one without a finite point, an image a
 detector cannot read, a detector that raises, a box wholly outside the image) gives
@@ -243,7 +250,7 @@ class StackPerception:
             projected, camera_obs = self._register(work, dets, finite_index)
             t2 = time.perf_counter()
             stage = "lidar"
-            camera_obs, lidar_obs = self._lidar(work, frame.time_s, finite_index, camera_obs)
+            camera_obs, lidar_obs, vouched = self._lidar(work, frame.time_s, finite_index, camera_obs)
             observations = tuple(self._tagged(o, dets) for o in camera_obs + lidar_obs)
             t3 = time.perf_counter()
             stage = "track"
@@ -251,7 +258,7 @@ class StackPerception:
             assigned = _assignments(tracks, observations, frame.time_s)
             t4 = time.perf_counter()
             stage = "mask"
-            registered, reg_ids = self._mask(len(pts), tracks, observations, assigned)
+            registered, reg_ids = self._mask(len(pts), tracks, observations, assigned, vouched)
             for tr in tracks:
                 j = assigned.get(tr.track_id)
                 if j is not None:
@@ -339,20 +346,23 @@ class StackPerception:
         return projected, out
 
     def _lidar(self, work: NDArray[np.float64], stamp_s: float, finite_index: NDArray[np.intp] | None,
-               camera_obs: list[Observation]) -> tuple[list[Observation], list[Observation]]:
-        """The camera observations (each grown by the same-label clusters it explains) and the LiDAR
-        clusters no camera observation explains (all of them for the ``lidar`` detector)."""
+               camera_obs: list[Observation]) -> tuple[list[Observation], list[Observation], frozenset[int]]:
+        """The camera observations (each grown by the same-label clusters it explains), the LiDAR
+        clusters no camera observation explains (all of them for the ``lidar`` detector), and the
+        camera observations a ``register_labels`` cluster shares points with (all without a LiDAR
+        detector)."""
         if self.lidar is None:
-            return camera_obs, []
+            return camera_obs, [], frozenset(range(len(camera_obs)))
         clusters = self.lidar.detect_points(work, stamp_s)
         if not clusters:
-            return camera_obs, []
+            return camera_obs, [], frozenset()
         owner = np.full(len(work), -1, dtype=np.intp)   # finite row -> camera observation holding it
         for k, o in enumerate(camera_obs):
             owner[_to_work(o.point_indices, finite_index)] = k
         cam_xy = np.array([o.position for o in camera_obs]).reshape(-1, 2)
         cam_r = np.array([o.radius_m for o in camera_obs])
         grown: dict[int, list[Observation]] = {}
+        vouched: set[int] = set()
         out = []
         for c in clusters:
             holders = np.unique(owner[c.point_indices])
@@ -361,6 +371,8 @@ class StackPerception:
                 # the box's crop is shrunk: the cluster holds the rest of the object; take its points
                 # only when it agrees on the label (a cluster classed otherwise may be more than the object)
                 for k in holders.tolist():
+                    if c.label in self.register_labels:
+                        vouched.add(k)
                     if c.label == camera_obs[k].label:
                         grown.setdefault(k, []).append(c)
                 continue
@@ -379,7 +391,7 @@ class StackPerception:
                 if len(parts) == 1:   # one cluster: the LiDAR detector's centre (behind the near side) is better
                     change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))
                 camera_obs[k] = _in_cloud(dataclasses.replace(o, **change), finite_index)
-        return camera_obs, out
+        return camera_obs, out, frozenset(vouched)
 
     def _tagged(self, obs: Observation, dets: tuple[Detection, ...]) -> Observation:
         """``obs`` with the default tagger's tags merged with its detection's (and its own)."""
@@ -390,8 +402,8 @@ class StackPerception:
         tags = _merge(tuple(self.tagger.tags(det)), det.tags, obs.tags)
         return dataclasses.replace(obs, tags=tags)
 
-    def _mask(self, n: int, tracks: Any, observations: tuple[Observation, ...], assigned: Mapping[int, int]
-              ) -> tuple[NDArray[np.bool_], frozenset[int]]:
+    def _mask(self, n: int, tracks: Any, observations: tuple[Observation, ...], assigned: Mapping[int, int],
+              vouched: frozenset[int]) -> tuple[NDArray[np.bool_], frozenset[int]]:
         """The registered mask (see the module docstring) and the ids of the tracks it marks."""
         registered = np.zeros(n, dtype=bool)
         ids = set()
@@ -401,6 +413,8 @@ class StackPerception:
                 continue
             obs = observations[j]
             if obs.source == "pinhole" or obs.label not in self.register_labels or not len(obs.point_indices):
+                continue
+            if obs.source == "cluster" and j not in vouched:
                 continue
             registered[obs.point_indices] = True
             ids.add(tr.track_id)

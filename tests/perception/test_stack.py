@@ -160,11 +160,11 @@ def test_a_bag_is_tracked_but_its_points_stay_obstacles():
 
 
 def test_a_wrong_depth_box_registers_the_background_and_reregister_moves_the_track_to_the_person():
-    # a LiDAR above the camera sees the wall over the person's head inside the person's box; the camera
-    # attaches every box to the background's depth (the wall's)
+    # a LiDAR well above the camera sees the wall over the person's head inside the person's box (about
+    # 25 points); the camera attaches every box to the background's depth (the wall's)
     standing = Mover((4.0, 0.0))
     scene = Scene([standing], World((WALL,)), camera=CameraSpec(wrong_depth_prob=1.0),
-                  lidar=LidarSpec(mount_height_m=1.2, vfov_deg=(-30.0, 52.0)))
+                  lidar=LidarSpec(mount_height_m=1.6, vfov_deg=(-40.0, 40.0), n_elevations=60))
     stack = _stack(scene)
     for k in range(4):
         frame, _, boxes = scene.frame(k)
@@ -175,6 +175,11 @@ def test_a_wrong_depth_box_registers_the_background_and_reregister_moves_the_tra
     assert len(cam) == 1
     (tid, obs), = cam.items()
     assert obs.source == "cluster" and abs(obs.position[0] - 8.0) < 0.6   # the wall, not the person
+    # the LiDAR detector calls the wall structure: the wall's points are not registered as the person's
+    wall = res.cloud.points_xyz[:, 0] > 7.5
+    assert len(obs.point_indices) >= 5 and np.isin(obs.point_indices, np.flatnonzero(wall)).all()
+    assert next(t for t in stack.tracker.tracks if t.track_id == tid).confirmed   # it would register
+    assert not res.cloud.registered[wall].any()
     moved = stack.reregister(tid)
     assert moved is not None and moved.detection_index == 0 and moved.source == "cluster"
     assert np.hypot(*(moved.position - standing.xy(0.0))) < 0.3
@@ -268,3 +273,17 @@ def test_non_finite_rows_are_left_out_and_the_mask_stays_aligned_with_the_cloud(
     body = _body(frame, hit, 0)
     body[::7] = False
     assert reg[body].mean() >= 0.9 and not reg[hit != 0].any()
+
+
+def test_without_the_lidar_detector_a_camera_cluster_registers_on_its_own():
+    walker = Mover((5.0, 0.3))
+    scene = Scene([walker])
+    stack = _stack(scene, lidar_fill=False)
+    assert stack.lidar is None
+    for k in range(4):
+        frame, hit, _ = scene.frame(k)
+        res = stack.perceive(frame)
+    assert _near(res.objects, walker.xy(0.0), 0.35, "person") is not None
+    reg = res.cloud.registered
+    assert reg[_body(frame, hit, 0)].mean() >= 0.5 and not reg[hit != 0].any()   # the shrunk crop's cluster
+    assert {o.source for o in stack.last_observations} == {"cluster"}
