@@ -555,6 +555,9 @@ class RegistrationSettings(_Validated):
     #: place an object at the centre of its completed footprint (the LiDAR sees only its near side), not at
     #: the median of its visible points
     surface_completion: bool = True
+    dbscan_eps_per_m: float = _num(0.03, 0.0, 0.2, doc="DBSCAN's radius grows with range, as the beams spread: "
+                                   "eps = max(dbscan_eps_m, this x the crop's median depth) (about the LiDAR's "
+                                   "vertical beam spacing [rad]; 0: fixed)")
 
     def _check(self) -> None:
         if not isinstance(self.surface_completion, bool):

@@ -7,7 +7,9 @@ a point is *usable* when it is in front of the camera, inside the image, higher 
 
 1. **crop**: the usable points whose pixels fall in the box shrunk by ``box_shrink`` of its
    width and height on each side (the frustum of the box);
-2. **cluster** the crop only, with DBSCAN (open3d ``cluster_dbscan(eps, min_points)``; a crop of
+2. **cluster** the crop only, with DBSCAN (open3d ``cluster_dbscan(eps, min_points)``, ``eps`` the
+   larger of ``dbscan_eps_m`` and ``dbscan_eps_per_m`` times the crop's median depth: far objects
+   are hit by sparser beams; a crop of
    more than :data:`VOXEL_ABOVE` points is clustered on the centroids of its voxels of edge
    ``eps / 1.5``, each point taking its voxel's label);
 3. **choose** a cluster of at least ``min_points`` points. With a depth hint (``depth_m``,
@@ -356,14 +358,17 @@ class Registrar:
         if n_crop < s.min_points:
             return self._pinhole(detection, index, n_crop, 0, f"{n_crop} points in the box (< min_points)")
         pts = projected.points_xyz[crop]
-        labels = _cluster_crop(pts, s.dbscan_eps_m, s.dbscan_min_points)
+        depth = projected.depth[crop]
+        eps = s.dbscan_eps_m
+        if s.dbscan_eps_per_m > 0.0:
+            eps = max(eps, s.dbscan_eps_per_m * float(np.median(depth)))
+        labels = _cluster_crop(pts, eps, s.dbscan_min_points)
         n_clusters = int(labels.max()) + 1 if len(labels) else 0
         sizes = np.bincount(labels[labels >= 0], minlength=n_clusters)
         big = np.flatnonzero(sizes >= s.min_points)
         if big.size == 0:
             return self._pinhole(detection, index, n_crop, n_clusters,
                                  f"no cluster of min_points in the {n_crop} points of the box")
-        depth = projected.depth[crop]
         med = np.array([float(np.median(depth[labels == c])) for c in big])
         if detection.depth_m is not None:
             choice = int(np.argmin(np.abs(med - detection.depth_m)))
