@@ -88,6 +88,13 @@ def test_a_car_box_is_a_car_near_its_centre(detector, rng, cx, cy, lx, ly):
     assert obs[0].radius_m > 1.5
 
 
+def test_a_car_seen_from_behind_by_a_roof_sensor_is_a_car(detector, rng):
+    rear = _box_faces(10.0, 0.5, 4.5, 1.8, 1.5, rng, n=600)
+    roof = np.column_stack([rng.uniform(7.75, 9.5, 600), rng.uniform(-0.4, 1.4, 600), np.full(600, 1.5)])
+    obs = detector.detect_points(np.vstack([_ground(rng), rear, roof]), 0.0)
+    assert [o.label for o in obs] == ["car"]
+
+
 def test_a_bag_is_a_bag(detector, rng):
     bag = _box_faces(2.0, -0.5, 0.4, 0.3, 0.55, rng, n=400)
     obs = detector.detect_points(np.vstack([_ground(rng), bag]), 0.0)

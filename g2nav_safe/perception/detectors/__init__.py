@@ -9,12 +9,14 @@
   detector), ``grounding-dino`` and ``owlv2`` (open-set, through ``transformers``);
 - tags: the :class:`Tagger` protocol and the default :class:`VocabularyTagger`.
 
-The backends are imported when built, so this package imports without open3d, OpenCV or torch.
+The camera backends are imported when built, so this package imports without OpenCV or torch (the
+``lidar`` detector needs numpy and scipy only, and is exported here).
 """
 
 from __future__ import annotations
 
 from g2nav_safe.perception.detectors.base import Detector, check_detections, check_image, detect_frame
+from g2nav_safe.perception.detectors.lidar import LidarDetector
 from g2nav_safe.perception.detectors.registry import (
     DetectorNotFound,
     available_detectors,
@@ -24,6 +26,6 @@ from g2nav_safe.perception.detectors.registry import (
 )
 from g2nav_safe.perception.detectors.tags import Tagger, VocabularyTagger, canonical_label
 
-__all__ = ["Detector", "DetectorNotFound", "Tagger", "VocabularyTagger", "available_detectors",
+__all__ = ["Detector", "DetectorNotFound", "LidarDetector", "Tagger", "VocabularyTagger", "available_detectors",
            "canonical_label", "check_detections", "check_detector_name", "check_image", "detect_frame",
            "known_detectors", "make_detector"]

@@ -69,8 +69,8 @@ class OpenCvWithoutHog(MissingDependency):
     def __init__(self, version: str) -> None:
         self.feature, self.module, self.extra = "detector 'hog'", "cv2", "perception"
         self.version = version
-        ImportError.__init__(self, f"detector 'hog' needs OpenCV's HOG people detector, which OpenCV {version} "
-                             "does not have (5.x removed it): pip install 'opencv-python-headless<5'")
+        ImportError.__init__(self, f"detector 'hog' needs OpenCV's HOG people detector, which OpenCV "
+                             f"{version} does not have (5.x removed it): pip install 'opencv-python-headless<5'")
 
 
 @dataclass(frozen=True)

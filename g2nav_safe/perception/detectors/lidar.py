@@ -21,7 +21,9 @@ No camera and no model weights: the embedded default on a real robot. One frame:
    structure  long and thin (major > 1.5, minor < 0.3; a car's side excepted, below) or larger
               than a car (major > 6 or minor > 2.5): walls, hedges, parked rows. NOT reported
    car        major 2.5-6 and minor 1.2-2.5, or a car seen side-on: major 2.5-6, minor < 0.3,
-              top 1.0-2.0 (a wall reaches the band's top)
+              top 1.0-2.0 (a wall reaches the band's top), or its end seen from above (a roof
+              sensor sees the boot or the bonnet): major 1.4-2.5, minor 1.0 to the major, top
+              1.0-2.0 (seen end-on from a low sensor it is a line, structure: an obstacle anyway)
    pole       major < 0.2 and top > 1.5, or major < 0.3 and top > 2.1 (taller than a person)
    bag        top < 0.9 and major < 0.6 (a small object)
    person     major 0.2-1.0, minor >= 0.1, top 1.0-2.1
@@ -140,6 +142,8 @@ def classify_cluster(shape: ClusterShape, min_points: int = 5) -> tuple[str | No
     if 2.5 <= major <= 6.0 and (1.2 <= minor <= 2.5 or (minor < 0.3 and 1.0 <= top <= 2.0)):
         score = _fit(major, 2.5, 6.0) * (_fit(minor, 1.2, 2.5) if minor >= 1.2 else 0.75)
         return "car", score * _fit(top, 1.0, 2.0) * count
+    if 1.4 <= major < 2.5 and 1.0 <= minor <= major and 1.0 <= top <= 2.0:  # an end seen from above
+        return "car", 0.75 * _fit(major, 1.4, 2.5) * _fit(top, 1.0, 2.0) * count
     if long_thin:
         return None, 0.0
     if (major < 0.2 and top > 1.5) or (major < 0.3 and top > 2.1):
