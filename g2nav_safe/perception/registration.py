@@ -85,6 +85,15 @@ VOXEL_ABOVE = 128
 VOXEL_OF_EPS = 1.0 / 1.5
 
 
+def _median(values: FloatArray) -> FloatArray:
+    """Median along the first axis (the mean of the two middle values for an even count), by partition:
+    ``np.median`` costs several times more on the small arrays of a crop."""
+    n = len(values)
+    k = n // 2
+    part = np.partition(values, (k - 1, k) if n % 2 == 0 and n > 1 else k, axis=0)
+    return 0.5 * (part[k - 1] + part[k]) if n % 2 == 0 and n > 1 else part[k]
+
+
 def _rank(n: int, q: float) -> int:
     """Index of the ``q`` quantile in ``n`` sorted values (the nearest rank)."""
     return min(n - 1, max(0, round(q * (n - 1))))
@@ -105,7 +114,7 @@ def completed_centre(points_xy: FloatArray, viewpoint_xy: FloatArray, label: str
     The centre is mid-span laterally and half the footprint's along-ray span ``S`` behind the
     nearest points (``S = W``, or ``L cos(theta) + D sin(theta)``; never less than ``A``).
     """
-    median_xy = np.median(points_xy, axis=0) if median_xy is None else median_xy
+    median_xy = _median(points_xy) if median_xy is None else median_xy
     ray = median_xy - viewpoint_xy
     norm = float(np.hypot(*ray))
     if norm < 1e-6 or len(points_xy) < 3:
@@ -361,7 +370,7 @@ class Registrar:
         depth = projected.depth[crop]
         eps = s.dbscan_eps_m
         if s.dbscan_eps_per_m > 0.0:
-            eps = max(eps, s.dbscan_eps_per_m * float(np.median(depth)))
+            eps = max(eps, s.dbscan_eps_per_m * float(_median(depth)))
         labels = _cluster_crop(pts, eps, s.dbscan_min_points)
         n_clusters = int(labels.max()) + 1 if len(labels) else 0
         sizes = np.bincount(labels[labels >= 0], minlength=n_clusters)
@@ -369,7 +378,7 @@ class Registrar:
         if big.size == 0:
             return self._pinhole(detection, index, n_crop, n_clusters,
                                  f"no cluster of min_points in the {n_crop} points of the box")
-        med = np.array([float(np.median(depth[labels == c])) for c in big])
+        med = np.array([float(_median(depth[labels == c])) for c in big])
         if detection.depth_m is not None:
             choice = int(np.argmin(np.abs(med - detection.depth_m)))
         else:
@@ -402,7 +411,7 @@ class Registrar:
     def _observation(self, points_xyz: FloatArray, members: NDArray[np.intp], detection: Detection,
                      index: int) -> Observation:
         p = points_xyz[members]
-        centre = np.median(p[:, :2], axis=0)
+        centre = _median(p[:, :2])
         if self.settings.surface_completion:
             centre = completed_centre(p[:, :2], self.camera.position_robot[:2], detection.label, centre)
         dist = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
