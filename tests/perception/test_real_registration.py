@@ -61,16 +61,15 @@ def _meets_bars(stats) -> None:
     assert stats.p90_error_m <= P90_BAR_M, stats
 
 
-#: what limits the bars today (measured; see docs/perception.md): DBSCAN's fixed eps (0.3 m) is below the
-#: ring spacing of a sparse LiDAR far out (HDL-64 at 61 m: 0.43 m; HDL-32 at 15 m: 0.35 m), so the crop of a
-#: far car or of a nuScenes pedestrian holds no cluster and falls back to the pinhole range. A range-adaptive eps
-#: (eps >= ~1.3x the beam spacing, i.e. ~0.01 rad x range on KITTI, ~0.03 rad x range on nuScenes) met the
-#: KITTI bars and 8 of the 9 nuScenes pedestrians in a scratch run. strict: the mark fails once the bar is met.
-SPARSE_RINGS = pytest.mark.xfail(strict=True, reason="registration: fixed DBSCAN eps below the LiDAR's ring "
-                                                     "spacing far out (pinhole fallbacks); see SPARSE_RINGS")
+#: measured (docs/perception.md): 8 of the 9 pedestrians of the six nuScenes cameras register within 0.76 m, but
+#: the one in CAM_FRONT_LEFT (17.6 m, partly hidden: 6 of its points in the box) loses to a background cluster
+#: 2.7 m behind it, and with 9 boxes the 90th percentile reaches into that one (1.13 m). strict: the mark fails
+#: once the bar is met.
+PARTLY_HIDDEN = pytest.mark.xfail(strict=True, reason="nuScenes CAM_FRONT_LEFT: a partly hidden pedestrian "
+                                                      "registers on the background; see PARTLY_HIDDEN")
 
 
-@pytest.mark.parametrize("kind", ["Pedestrian", pytest.param("Car", marks=SPARSE_RINGS)])
+@pytest.mark.parametrize("kind", ["Pedestrian", "Car"])
 def test_kitti_unoccluded_boxes_register_onto_their_labelled_centres(kitti_report, kind):
     _meets_bars(kitti_report.registration[kind])
 
@@ -84,7 +83,6 @@ def test_kitti_report_names_every_label_in_scope(kitti_report):
     assert kitti_report.registration["Pedestrian"].n == 2 and kitti_report.registration["Car"].n == 5
 
 
-@SPARSE_RINGS
 def test_nuscenes_front_camera_pedestrians_register_onto_their_centres(nuscenes_report):
     _meets_bars(nuscenes_report.registration["pedestrian"])
 
@@ -95,7 +93,7 @@ def test_nuscenes_scope_is_the_pedestrians_with_five_points(nuscenes_dir, nuscen
     assert registration_check(samples, lidar=False, hog=False).registration["pedestrian"].n == 9
 
 
-@SPARSE_RINGS
+@PARTLY_HIDDEN
 def test_nuscenes_pedestrians_of_all_six_cameras_register_onto_their_centres(nuscenes_dir):
     samples = [next(datasets.load_nuscenes(nuscenes_dir, camera)) for camera in NUSCENES_CAMERAS]
     report = registration_check(samples, lidar=False, hog=False)
