@@ -26,7 +26,7 @@ No camera and no model weights: the embedded default on a real robot. One frame:
               1.0-2.0 (seen end-on from a low sensor it is a line, structure: an obstacle anyway)
    pole       major < 0.2 and top > 1.5, or major < 0.3 and top > 2.1 (taller than a person)
    bag        top < 0.9 and major < 0.6 (a small object)
-   person     major 0.2-1.0, minor >= 0.1, top 1.0-2.1
+   person     major 0.2-1.0, minor >= 0.05 (a person 15 m from a 32-beam LiDAR shows 0.08), top 1.0-2.1
    ========== ========================================================================
 
    A cluster that fits no class (a table, a bench) is not reported: its points stay in the
@@ -78,6 +78,8 @@ logger = logging.getLogger(__name__)
 
 #: kept points spanning less than this in z make a flat cloud (a scan plane) [m]
 FLAT_TOLERANCE_M = 0.01
+#: a person's smallest minor extent in a cloud with heights [m] (sparse far clusters show less depth)
+PERSON_MIN_MINOR_M = 0.05
 #: footprint span of a person in a flat cloud (one leg's arc to two legs apart) [m]
 FLAT_PERSON_MAJOR_M = (0.05, 0.6)
 #: in a flat cloud, a cluster at least _STRAIGHT_MAJOR_M long whose minor extent is under
@@ -150,7 +152,7 @@ def classify_cluster(shape: ClusterShape, min_points: int = 5) -> tuple[str | No
         return "pole", _fit(major, 0.0, 0.3) * count
     if top < 0.9 and major < 0.6:
         return "bag", _fit(major, 0.0, 0.6) * _fit(top, 0.0, 0.9) * count
-    if 0.2 <= major <= 1.0 and minor >= 0.1 and 1.0 <= top <= 2.1:
+    if 0.2 <= major <= 1.0 and minor >= PERSON_MIN_MINOR_M and 1.0 <= top <= 2.1:
         return "person", _fit(major, 0.2, 1.0) * _fit(top, 1.0, 2.1) * count
     return None, 0.0
 
