@@ -484,8 +484,8 @@ def _cmd_perception_check(args: argparse.Namespace) -> int:
         samples: Any = datasets.load_kitti(root, ids)
         total = len(ids)
     else:
+        total = datasets.nuscenes_frame_count(args.nuscenes)
         samples = datasets.load_nuscenes(args.nuscenes, args.camera)
-        total = None
     report = registration_check(samples, settings, lidar=not args.no_detectors, hog=not args.no_detectors,
                                 progress=sys.stderr.isatty(), total=total)
     print(format_report(report))
