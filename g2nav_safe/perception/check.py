@@ -16,8 +16,8 @@
   range (KITTI also: their centre in the camera image, the only region KITTI labels);
   detections count for precision in the same region. Precision on KITTI is a lower
   bound: KITTI leaves objects unlabelled (``DontCare``, anything off the road).
-* **hog**: the ``hog`` detector's recall on the labelled pedestrian boxes (2D IoU >= 0.5),
-  KITTI only (nuScenes: its camera images are also run when the detector is available).
+* **hog**: the ``hog`` detector's recall on the labelled KITTI pedestrian boxes (2D IoU >= 0.5;
+  skipped, with a note, when the detector is not available). Not run on nuScenes.
 
 A user checks a calibration this way: a wrong extrinsic moves every registered box, and
 the errors grow far beyond the bars the shipped data meets.

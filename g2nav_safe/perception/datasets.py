@@ -43,7 +43,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["KITTI_LABELS", "NUSCENES_PEDESTRIAN", "LabelledObject", "Sample", "estimate_ground_z",
            "kitti_cam_from_velo", "kitti_frame_ids", "kitti_root", "load_kitti", "load_kitti_frame",
-           "load_nuscenes", "read_image", "read_kitti_labels", "read_velodyne_bin"]
+           "load_nuscenes", "nuscenes_frame_count", "read_image", "read_kitti_labels", "read_velodyne_bin"]
 
 #: KITTI label type -> the detector label registration is asked for
 KITTI_LABELS = {"Pedestrian": "person", "Person_sitting": "person", "Cyclist": "cyclist", "Car": "car",
@@ -329,6 +329,15 @@ def _read_info(directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     if not isinstance(frames, list) or not frames or not isinstance(categories, dict):
         raise InputError(str(path), "a non-empty data_list and a categories mapping", "empty or not a list")
     return info, {int(v): str(k) for k, v in categories.items()}
+
+
+def nuscenes_frame_count(directory: str | Path) -> int:
+    """The number of keyframes in ``directory``'s ``info.derived.json``.
+
+    Raises:
+        InputError: no readable info file (see :func:`load_nuscenes`).
+    """
+    return len(_read_info(Path(directory))[0]["data_list"])
 
 
 def load_nuscenes(directory: str | Path, camera: str = "CAM_FRONT") -> Iterator[Sample]:

@@ -160,3 +160,21 @@ def test_perception_check_writes_the_statistics_per_label(kitti_dir, tmp_path, c
         assert {"n", "median_error_m", "p90_error_m", "n_fallback"} <= set(row)
         assert f"{row['median_error_m']:.2f}" in text and label in text
     assert data["registration"]["Cyclist"]["median_error_m"] is None  # no unoccluded cyclist: null, not NaN
+
+
+def test_perception_check_on_nuscenes_writes_the_pedestrian_row(nuscenes_dir, tmp_path, capsys):
+    from g2nav_safe.cli import main
+
+    out = tmp_path / "check.json"
+    assert main(["perception-check", "--nuscenes", str(nuscenes_dir), "--json", str(out), "--no-detectors"]) == 0
+    row = json.loads(out.read_text())["registration"]["pedestrian"]
+    assert row["n"] == 1 and row["median_error_m"] <= MEDIAN_BAR_M and row["p90_error_m"] <= P90_BAR_M
+    assert "pedestrian" in capsys.readouterr().out
+
+
+def test_progress_bar_only_over_more_than_one_frame(kitti_dir, capsys):
+    registration_check(datasets.load_kitti(kitti_dir, ["000000"]), lidar=False, hog=False, progress=True, total=1)
+    assert "perception-check" not in capsys.readouterr().err
+    registration_check(datasets.load_kitti(kitti_dir, ["000000", "000003"]), lidar=False, hog=False,
+                       progress=True, total=2)
+    assert "2/2" in capsys.readouterr().err
