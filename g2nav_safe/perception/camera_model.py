@@ -52,7 +52,7 @@ _ORTHO_TOL = 1e-3
 
 def _matrix(value: Any, shape: tuple[int, int], field: str) -> FloatArray:
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = np.array(value, dtype=float)  # a copy: the model's arrays are made read-only
     except (TypeError, ValueError) as exc:
         raise InputError(field, f"a {shape[0]}x{shape[1]} matrix of numbers", repr(value)[:80]) from exc
     if arr.shape != shape:
@@ -191,7 +191,7 @@ class CameraModel:
         R = _matrix(self.R, (3, 3), "camera.R")
         _check_rotation(R, "camera.R")
         try:
-            t = np.asarray(self.t, dtype=float).reshape(-1)
+            t = np.array(self.t, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:
             raise InputError("camera.t", "3 numbers [m]", repr(self.t)[:80]) from exc
         if t.shape != (3,) or not np.isfinite(t).all():
