@@ -18,7 +18,13 @@ from g2nav_safe.perception.ground_truth import GroundTruthPerception
 from g2nav_safe.perception.types import Observation, PerceptionResult
 from g2nav_safe.sim import runner
 from g2nav_safe.sim.camera import CameraSpec
-from g2nav_safe.sim.runner import PerceptionSchedule, RunOptions, Simulation, camera_spec_from_settings, run_episode
+from g2nav_safe.sim.runner import (
+    PerceptionSchedule,
+    RunOptions,
+    Simulation,
+    camera_spec_from_settings,
+    run_episode,
+)
 from g2nav_safe.sim.scenarios import build_scenario
 
 needs_stack = pytest.mark.skipif("stack" not in available_perception(), reason="the stack perception is not registered")
