@@ -253,3 +253,12 @@ def test_bad_points_are_an_input_error():
 def test_from_settings_rejects_other_types():
     with pytest.raises(InputError, match="perception.camera"):
         CameraModel.from_settings(CameraSpec())  # type: ignore[arg-type]
+
+
+def test_the_model_keeps_its_own_read_only_copies_of_the_matrices():
+    K, R, t = CameraSpec().K, np.eye(3), np.zeros(3)
+    model = CameraModel(K, R, t, 640, 480)
+    K[0, 0], t[0] = 1.0, 5.0
+    assert model.K[0, 0] == 640.0 and model.t[0] == 0.0 and K.flags.writeable
+    with pytest.raises(ValueError):
+        model.R[0, 0] = 2.0
