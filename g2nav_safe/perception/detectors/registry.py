@@ -23,8 +23,9 @@ from __future__ import annotations
 from typing import Any
 
 from g2nav_safe.config import StackSettings
-from g2nav_safe.errors import ConfigError, LazyClass, not_installed_note
+from g2nav_safe.errors import LazyClass, not_installed_note
 from g2nav_safe.perception.detectors.base import Detector
+from g2nav_safe.perception.registry import PerceptionNotFound
 
 __all__ = ["DetectorNotFound", "available_detectors", "check_detector_name", "known_detectors", "make_detector"]
 
@@ -39,10 +40,11 @@ _REGISTRY: dict[str, LazyClass] = {
 }
 
 
-class DetectorNotFound(ConfigError, KeyError):
+class DetectorNotFound(PerceptionNotFound):
     """An unknown detector name was requested.
 
-    A :class:`~g2nav_safe.errors.ConfigError`: ``field`` names where the name came from
+    A :class:`~g2nav_safe.perception.registry.PerceptionNotFound` (so a
+    :class:`~g2nav_safe.errors.ConfigError`): ``field`` names where the name came from
     (``perception.detector`` by default, ``--detector`` from the command line), ``value`` is the
     name. Message: ``"<field>: unknown detector 'x'; available: sim, lidar[; not installed: ...]"``.
 
@@ -54,17 +56,10 @@ class DetectorNotFound(ConfigError, KeyError):
 
     def __init__(self, name: str, available: list[str], unavailable: dict[str, str] | None = None,
                  field: str = "perception.detector") -> None:
-        self.name = name
-        self.available = available
-        self.unavailable = dict(unavailable or {})
-        self.field = field
-        self.value = name
+        super().__init__(name, available, unavailable, field)
         self.expected = "one of the detectors " + ", ".join(known_detectors())
         msg = f"{field}: unknown detector {name!r}; available: {', '.join(available) or 'none'}"
-        Exception.__init__(self, msg + not_installed_note(self.unavailable))  # not the bases' __init__
-
-    def __str__(self) -> str:  # KeyError would quote the message
-        return str(self.args[0])
+        self.args = (msg + not_installed_note(self.unavailable),)
 
 
 def known_detectors() -> list[str]:
