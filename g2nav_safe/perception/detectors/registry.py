@@ -46,12 +46,8 @@ class DetectorNotFound(PerceptionNotFound):
     A :class:`~g2nav_safe.perception.registry.PerceptionNotFound` (so a
     :class:`~g2nav_safe.errors.ConfigError`): ``field`` names where the name came from
     (``perception.detector`` by default, ``--detector`` from the command line), ``value`` is the
-    name. Message: ``"<field>: unknown detector 'x'; available: sim, lidar[; not installed: ...]"``.
-
-    Attributes:
-        name: the requested name.
-        available: the names that can be built on this installation.
-        unavailable: names known but not installed, mapped to the pip extra to install.
+    name; ``name``, ``available`` and ``unavailable`` (name -> the pip extra to install) as there.
+    Message: ``"<field>: unknown detector 'x'; available: sim, lidar[; not installed: ...]"``.
     """
 
     def __init__(self, name: str, available: list[str], unavailable: dict[str, str] | None = None,
