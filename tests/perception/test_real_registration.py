@@ -101,12 +101,14 @@ def test_nuscenes_pedestrians_of_all_six_cameras_register_onto_their_centres(nus
 
 
 def test_lidar_detector_finds_the_labelled_people(kitti_report, nuscenes_report):
-    # measured (docs/perception.md): KITTI 1/1 pedestrian within 20 m; nuScenes 4/8 pedestrians within 20 m
-    kitti = kitti_report.lidar["Pedestrian"]
-    assert kitti.n_labels == 1 and kitti.n_matched == 1
+    # measured (docs/perception.md): KITTI 1/1 pedestrian and 1/1 car within 20 m; nuScenes 5/8 pedestrians within
+    # 20 m with 5 of 10 person detections true; asserted one detection below that
+    assert kitti_report.lidar["Pedestrian"].n_labels == 1 and kitti_report.lidar["Pedestrian"].n_matched == 1
+    assert kitti_report.lidar["Car"].n_labels == 1
     nus = nuscenes_report.lidar["pedestrian"]
-    assert nus.n_labels == 8 and nus.recall >= 0.375
-    assert nuscenes_report.lidar_precision["person"].precision >= 0.3
+    assert nus.n_labels == 8 and nus.n_matched >= 4
+    person = nuscenes_report.lidar_precision["person"]
+    assert person.n_true >= 4 and person.precision >= 0.4
 
 
 def test_hog_recall_on_kitti_pedestrians_is_reported(kitti_dir):
