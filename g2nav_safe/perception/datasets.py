@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.errors import InputError
+from g2nav_safe.errors import InputError, MissingDependency
 
 logger = logging.getLogger(__name__)
 
@@ -119,14 +119,21 @@ class Sample:
         return read_image(self.image_path)
 
 
+def _cv2() -> Any:
+    try:
+        import cv2
+    except ImportError as exc:
+        raise MissingDependency("reading camera images", "cv2", "perception") from exc
+    return cv2
+
+
 def read_image(path: str | Path) -> NDArray[np.uint8]:
     """An image file as ``HxWx3`` uint8 RGB (OpenCV).
 
     Raises:
         InputError: the file is missing or not an image OpenCV reads (the path is named).
     """
-    import cv2
-
+    cv2 = _cv2()
     path = Path(path)
     img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
     if img is None:
@@ -287,9 +294,8 @@ def load_kitti_frame(root: str | Path, frame_id: str) -> Sample:
 
 
 def _image_size(path: Path) -> tuple[int, int]:
-    """``(width, height)`` of an image file, read from its header when OpenCV can't be avoided."""
-    import cv2
-
+    """``(width, height)`` of an image file (OpenCV)."""
+    cv2 = _cv2()
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError(str(path), "an image file OpenCV reads (png, jpg)", "unreadable")

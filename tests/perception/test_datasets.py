@@ -140,6 +140,7 @@ def test_nuscenes_box_centre_is_the_middle_of_its_points(nuscenes_dir):
 
 
 def test_ground_estimate_recovers_a_plane_under_clutter():
+    pytest.importorskip("open3d", reason="the RANSAC plane is open3d's (the perception extra)")
     rng = np.random.default_rng(3)
     xy = rng.uniform(-30, 30, size=(20000, 2))
     ground = np.column_stack([xy, -1.6 + rng.normal(0, 0.02, len(xy))])
