@@ -51,6 +51,14 @@ def _settings(key: str, directory: str, **models) -> StackSettings:
         vocabulary=WORDS, models=ModelDetectorSettings(**{key: directory}, **models)))
 
 
+def _save(root, model_class, config, processor) -> str:
+    """A random-weight model of ``config`` and ``processor`` saved in ``root/model`` (the layout loaded)."""
+    torch.manual_seed(0)
+    model_class(config).save_pretrained(root / "model")
+    processor.save_pretrained(root / "model")
+    return str(root / "model")
+
+
 @pytest.fixture(scope="module")
 def dino_dir(tmp_path_factory) -> str:
     from transformers import (
@@ -77,14 +85,10 @@ def dino_dir(tmp_path_factory) -> str:
         d_model=32, encoder_layers=1, decoder_layers=2, encoder_ffn_dim=32, decoder_ffn_dim=32,
         encoder_attention_heads=2, decoder_attention_heads=2, num_queries=10, num_feature_levels=2,
         encoder_n_points=2, decoder_n_points=2, max_text_len=32)
-    torch.manual_seed(0)
-    model = GroundingDinoForObjectDetection(config)
     processor = GroundingDinoProcessor(
         image_processor=GroundingDinoImageProcessorPil(size={"shortest_edge": 32, "longest_edge": 64}),
         tokenizer=tokenizer)
-    model.save_pretrained(root / "model")
-    processor.save_pretrained(root / "model")
-    return str(root / "model")
+    return _save(root, GroundingDinoForObjectDetection, config, processor)
 
 
 @pytest.fixture(scope="module")
@@ -120,13 +124,9 @@ def owl_dir(tmp_path_factory) -> str:
         vision_config={"hidden_size": 16, "intermediate_size": 32, "num_hidden_layers": 1,
                        "num_attention_heads": 2, "image_size": 32, "patch_size": 8},
         projection_dim=16)
-    torch.manual_seed(0)
-    model = Owlv2ForObjectDetection(config)
     processor = Owlv2Processor(image_processor=Owlv2ImageProcessorPil(size={"height": 32, "width": 32}),
                                tokenizer=tokenizer)
-    model.save_pretrained(root / "model")
-    processor.save_pretrained(root / "model")
-    return str(root / "model")
+    return _save(root, Owlv2ForObjectDetection, config, processor)
 
 
 @pytest.fixture(scope="module")
@@ -140,18 +140,22 @@ def owl(owl_dir) -> Owlv2Detector:
     return Owlv2Detector(_settings("owlv2_dir", owl_dir, box_threshold=0.3))
 
 
-def _patched(detector, logits: torch.Tensor, boxes_cxcywh: torch.Tensor):
-    """A forward hook making the model return these raw logits and normalised boxes."""
+def _detect_with(detector, logits: torch.Tensor, boxes_cxcywh: torch.Tensor):
+    """``detector.detect`` on the test image with the model's raw outputs replaced (a forward hook):
+    these logits and normalised ``cx, cy, w, h`` boxes for the first queries, nothing for the rest."""
     def hook(module, args, kwargs, output):
-        n = output.logits.shape[1]
         full_logits = torch.full_like(output.logits, -20.0)
         full_logits[0, : logits.shape[0], : logits.shape[1]] = logits
         full_boxes = torch.full_like(output.pred_boxes, 0.5)
         full_boxes[0, : boxes_cxcywh.shape[0]] = boxes_cxcywh
-        assert boxes_cxcywh.shape[0] <= n
         output.logits, output.pred_boxes = full_logits, full_boxes
         return output
-    return detector.model.register_forward_hook(hook, with_kwargs=True)
+
+    handle = detector.model.register_forward_hook(hook, with_kwargs=True)
+    try:
+        return detector.detect(_image(), 0.0)
+    finally:
+        handle.remove()
 
 
 def _logit(p: float) -> float:
@@ -182,11 +186,7 @@ def test_dino_decodes_a_known_box_to_original_pixels_with_its_phrase(dino):
     logits[3, 4] = _logit(0.8)   # only a separator token: no phrase names it, dropped
     boxes = torch.tensor([[0.5, 0.5, 0.2, 0.4], [0.1, 0.9, 0.4, 0.4],
                           [0.5, 0.5, 0.5, 0.5], [0.5, 0.5, 0.1, 0.1]])
-    handle = _patched(dino, logits, boxes)
-    try:
-        dets = dino.detect(_image(), 0.0)
-    finally:
-        handle.remove()
+    dets = _detect_with(dino, logits, boxes)
     assert [d.label for d in dets] == ["bag", "traffic cone"]
     np.testing.assert_allclose([d.confidence for d in dets], [0.9, 0.6], atol=1e-5)
     # normalised cx, cy, w, h of the ORIGINAL 80 x 48 image (aspect kept, no padding)
@@ -202,11 +202,7 @@ def test_dino_text_threshold_decides_whether_a_phrase_names_a_box(dino_dir):
     boxes = torch.tensor([[0.5, 0.5, 0.2, 0.2]])
     for text_threshold, expected in ((0.4, ["cyclist"]), (0.6, [])):
         det = GroundingDinoDetector(_settings("grounding_dino_dir", dino_dir, text_threshold=text_threshold))
-        handle = _patched(det, logits, boxes)
-        try:
-            assert [d.label for d in det.detect(_image(), 0.0)] == expected
-        finally:
-            handle.remove()
+        assert [d.label for d in _detect_with(det, logits, boxes)] == expected
 
 
 def test_dino_forward_on_random_weights_gives_boxes_inside_the_image(dino_dir):
@@ -238,11 +234,7 @@ def test_owl_boxes_are_scaled_for_the_padded_square(owl):
     logits[1, 0] = _logit(0.4)  # person
     logits[2, 1] = _logit(0.29)  # cyclist below box_threshold 0.3: dropped
     boxes = torch.tensor([[0.5, 0.25, 0.5, 0.3], [0.25, 0.5, 0.2, 0.5], [0.5, 0.5, 0.2, 0.2]])
-    handle = _patched(owl, logits, boxes)
-    try:
-        dets = owl.detect(_image(), 0.0)
-    finally:
-        handle.remove()
+    dets = _detect_with(owl, logits, boxes)
     assert [d.label for d in dets] == ["bag", "person"]
     np.testing.assert_allclose([d.confidence for d in dets], [0.8, 0.4], atol=1e-5)
     np.testing.assert_allclose(dets[0].box_xyxy, (20.0, 8.0, 60.0, 32.0), atol=1e-3)
@@ -253,11 +245,8 @@ def test_owl_boxes_are_scaled_for_the_padded_square(owl):
 def test_owl_a_box_wholly_in_the_padding_is_dropped(owl):
     logits = torch.full((1, len(WORDS)), -20.0)
     logits[0, 0] = _logit(0.9)
-    handle = _patched(owl, logits, torch.tensor([[0.5, 0.8, 0.2, 0.1]]))  # y 60-68 px of 80: below the image
-    try:
-        assert owl.detect(_image(), 0.0) == ()
-    finally:
-        handle.remove()
+    # y 60-68 px of the padded 80: below the 48 px image
+    assert _detect_with(owl, logits, torch.tensor([[0.5, 0.8, 0.2, 0.1]])) == ()
 
 
 def test_owl_forward_on_random_weights_is_fast_and_labels_are_words(owl_dir):
