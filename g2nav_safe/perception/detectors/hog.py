@@ -21,14 +21,17 @@ HOG looks at gradients only, taking at each pixel the channel with the largest g
 and BGR images give the same boxes.
 
 Measured (``tests/perception/test_hog.py``; the 6 KITTI frames of ``shared/data``, 2 labelled
-pedestrians, 165 px and 60 px tall): with the defaults both are found at IoU >= 0.5 with 4 other
-boxes in the 6 frames (false positives: posts, trunks, windows), about 0.2 s a frame on one core.
-The defaults were chosen on those same frames (24 settings of ``upscale`` / ``scale`` /
-``hit_threshold`` tried), so this is a tuned number, not a held-out one; at the native size with
-OpenCV's usual settings (``upscale`` 1) the 60 px pedestrian is missed (recall 1/2), and a 1 %
-change of the image size moves the near one's margin from 0.06 to 0.42: HOG is fragile. It finds
-upright, whole people only: the person of ``bags/fiducials_camera/aruco_images.bag`` (seen from
-below, lying across the frame and cut by its edge) is not found.
+pedestrians, 165 px and 60 px tall): with the defaults both are found at IoU >= 0.5 (recall 2/2)
+with 4 other boxes in the 6 frames (precision 2/6; false positives: a roadside post, a wall's
+edge, a dark street corner, sky with overhead wires). The defaults were chosen on those same
+frames (24 settings of ``upscale`` / ``scale`` / ``hit_threshold`` tried), so this is a tuned
+number, not a held-out one; at the native size (``upscale`` 1) the 60 px pedestrian is missed
+(recall 1/2), and a 1 % change of the image size moves the near one's margin from 0.06 to 0.42:
+HOG is fragile. It finds upright, whole people only: the person of
+``bags/fiducials_camera/aruco_images.bag`` (seen from below, lying across the frame and cut by
+its edge) is not found. Cost: about 0.45 s of CPU a frame on one core (a KITTI frame enlarged to
+1863 x 562 px, or a 1280 x 720 image): several times the 10 Hz camera period, so it suits a slow
+perception rate, not every frame.
 
 OpenCV 5.x no longer ships the HOG people detector: building this detector there raises
 :class:`OpenCvWithoutHog`, naming the pin ``opencv-python-headless<5``.
