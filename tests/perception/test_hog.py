@@ -185,3 +185,21 @@ def test_bad_parameters_are_config_errors_naming_them(kwargs, field):
 def test_the_registry_builds_it_as_an_image_detector():
     det = make_detector("hog")
     assert isinstance(det, HogDetector) and det.name == "hog" and det.needs_image
+
+
+def test_through_detect_frame_a_bad_frame_image_names_frame_image(kitti_frames):
+    from g2nav_safe.perception.base import SensorFrame
+    from g2nav_safe.perception.detectors import detect_frame
+    from g2nav_safe.types import Pose2D, Twist2D
+
+    image, (person,) = kitti_frames[0]
+
+    def frame(img):
+        return SensorFrame(time_s=1.0, points_xyz=np.zeros((0, 3)), points_stamp_s=1.0, pose=Pose2D(0.0, 0.0, 0.0),
+                           measured=Twist2D(0.0, 0.0), odom_stamp_s=1.0, image=img, image_stamp_s=0.9)
+
+    detector = make_detector("hog")
+    assert any(_iou(d.box_xyxy, person) >= 0.5 for d in detect_frame(detector, frame(image)))
+    with pytest.raises(InputError) as err:
+        detect_frame(detector, frame(image.astype(np.float32)))
+    assert err.value.field == "frame.image"
