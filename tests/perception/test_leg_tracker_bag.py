@@ -19,14 +19,14 @@ checks are of stability and plausibility:
   cell and a median speed of at least 0.2 m/s is a *moving track on structure* (a false walker:
   a piece of wall left between the shadows of walkers, whose centre slides as the shadows move).
 
-Measured (default settings; 12 s for the whole bag on 2 shared cores): 65 confirmed tracks of 202;
-41 walkers, their lengths median 48 updates (4.8 s, about one crossing of the 3 m wide area the
-people walk in), the longest 459, 2940 updates in all; 38 of the 41 walkers (93 %) have a median
-speed within 0.2-2.0 m/s (median 0.78 m/s), 2 faster (2.1 and 2.4 m/s: tracks that jumped from a
-walker to a wall piece), 1 slower; 3 id switches among 34 long tracks; 15 moving tracks on
-structure with 82 updates in all (median 3 each); the static object at (3.6, 3.9) m gives two long
-still tracks (400 and 140 updates, median speeds 0.01 and 0.02 m/s: re-acquired once after walkers
-hid it for longer than the tracker's 15 misses).
+Measured (default settings; 10-12 s for the whole bag on 2 shared cores): 55 confirmed tracks of
+208; 41 walkers, their lengths median 50 updates (5 s, about one crossing of the 3 m wide area the
+people walk in), the longest 382, 2879 updates in all; 39 of the 41 walkers (95 %) have a median
+speed within 0.2-2.0 m/s (median 0.79 m/s, the fastest 1.81 m/s), 2 slower (0.07 and 0.10 m/s:
+people who mostly stood); 4 id switches among 33 long tracks; 10 moving tracks on structure with
+36 updates in all (median 2 each); the static object at (3.6, 3.9) m gives two long still tracks
+(397 and 138 updates, median speeds 0.01 and 0.02 m/s: re-acquired once after walkers hid it for
+longer than the tracker's 15 misses).
 """
 
 from pathlib import Path
@@ -166,22 +166,22 @@ def test_walkers_are_tracked_over_many_frames(run):
     walkers = run.walkers()
     lengths = np.array([len(run.updates(k)) for k in walkers])
     assert len(walkers) >= 25  # measured 41 in 126 s
-    assert np.median(lengths) >= 30  # measured 48 updates
-    assert lengths.max() >= 200  # measured 459
+    assert np.median(lengths) >= 30  # measured 50 updates
+    assert lengths.max() >= 200  # measured 382
 
 
 def test_walkers_move_at_walking_speeds(run):
     speeds = np.array([run.speed_mps(k) for k in run.walkers()])
     walking = (speeds >= 0.2) & (speeds <= 2.0)
-    assert walking.mean() >= 0.85  # measured 38 of 41
-    assert (speeds > 2.0).sum() <= 3  # measured 2
-    assert 0.5 <= np.median(speeds) <= 1.2  # measured 0.78 m/s
+    assert walking.mean() >= 0.85  # measured 39 of 41
+    assert (speeds > 2.0).sum() <= 2  # measured 0
+    assert 0.5 <= np.median(speeds) <= 1.2  # measured 0.79 m/s
 
 
 def test_id_switches_are_few(run):
     switches, long_tracks = run.id_switches()
-    assert long_tracks >= 25  # measured 34
-    assert switches <= 0.2 * long_tracks  # measured 3
+    assert long_tracks >= 25  # measured 33
+    assert switches <= 0.2 * long_tracks  # measured 4
 
 
 def test_static_structure_gives_few_moving_tracks(run, scans):
@@ -189,9 +189,9 @@ def test_static_structure_gives_few_moving_tracks(run, scans):
     assert len(cells) >= 20  # the walls and the furniture are there
     false_moving, their_updates = run.moving_on_structure(cells)
     walkers = run.walkers()
-    assert len(false_moving) <= 0.5 * len(walkers)  # measured 15 against 41 walkers
+    assert len(false_moving) <= 0.4 * len(walkers)  # measured 10 against 41 walkers
     walker_updates = sum(len(run.updates(k)) for k in walkers)
-    assert their_updates <= 0.1 * walker_updates  # measured 82 against 2940: brief (median 3 updates)
+    assert their_updates <= 0.05 * walker_updates  # measured 36 against 2879: brief (median 2 updates)
 
 
 def test_the_static_object_is_one_long_still_track(run):

@@ -179,6 +179,28 @@ def test_two_legs_in_a_flat_scan_are_one_person_and_a_straight_piece_is_not(dete
     assert set(obs[0].point_indices) == set(range(len(legs)))
 
 
+def _scan(bearings, ranges, height_m=0.3):
+    return np.column_stack([ranges * np.cos(bearings), ranges * np.sin(bearings), np.full(len(ranges), height_m)])
+
+
+@pytest.mark.parametrize("occluders", [True, False])
+def test_a_piece_of_wall_between_two_shadows_is_not_a_person(detector, rng, occluders):
+    bearings = np.arange(-0.5, 0.5, 0.006)
+    ranges = 4.0 + rng.uniform(-0.05, 0.05, len(bearings))  # a jagged wall 4 m away
+    sides = (np.abs(bearings) > 0.07) & (np.abs(bearings) < 0.16)  # 0.36 m gaps in the wall: > eps
+    # two people 2.5 m away (0.35 m apart) hide the wall on both sides of its middle 0.56 m; or the
+    # wall is broken there
+    legs = 2.5 + 0.06 * np.abs(np.sin((np.abs(bearings[sides]) - 0.07) / 0.09 * np.pi))
+    ranges[sides] = legs if occluders else 9.0
+    obs = detector.detect_points(_scan(bearings, ranges), 0.0)
+    middle = [o for o in obs if abs(o.position[0] - 4.0) < 0.3 and abs(o.position[1]) < 0.3]
+    if occluders:
+        assert middle == []
+        assert len([o for o in obs if abs(o.position[0] - 2.5) < 0.3]) == 2  # the people are reported
+    else:
+        assert [o.label for o in middle] == ["person"]  # alone, the piece is the size of legs
+
+
 def test_flat_clouds_score_lower_than_clouds_with_height():
     three_d = classify_cluster(ClusterShape(0.4, 0.2, 1.7, 200))
     flat = classify_cluster(ClusterShape(0.4, 0.2, None, 200))

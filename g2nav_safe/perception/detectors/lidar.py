@@ -40,7 +40,10 @@ bag 99 % of the walkers' clusters span less than 0.5 m). A longer cluster, a thi
 chair or table leg), or a straight piece (major >= 0.15 with minor under 0.02 m or 8 % of the
 major: legs are arcs, walls are lines; on the bag this drops about 60 % of the wall fragments left
 between walkers' shadows and 5 % of the walkers' clusters) is not reported. A pole or a bag of leg size cannot be told from a leg and is
-reported as a person. Heights are then ``None``, and the confidence is lower (below).
+reported as a person. A cluster whose two ends both border nearer points at the neighbouring
+bearings (within 6 beam spacings, 0.3 m nearer) is a piece of background left between two shadows
+(``_Shadows``) and is not reported either. Heights are then ``None``, and the confidence is lower
+(below).
 
 Position: for a round object (person, pole, bag) the points lie on its near side, so the
 centre is placed behind the nearest point along the sensor ray by the smaller of the half width
@@ -207,6 +210,43 @@ def weighted_dbscan(xy: NDArray[np.float64], weights: NDArray[np.integer], eps_m
     return labels
 
 
+class _Shadows:
+    """Which clusters of a flat cloud (a scan from the origin) lie between two nearer objects' shadows.
+
+    A piece of wall left between the shadows of two walkers is a short cluster whose two ends
+    touch nearer points (the walkers) at the neighbouring bearings; legs in the open do not (their
+    neighbours are the farther background). Such a piece is not reported: its extent is not its
+    object's, and its centre slides along the wall as the shadows move (a false walker).
+    """
+
+    #: bearings searched beyond each end of a cluster, in beam spacings
+    BEAMS = 6
+    #: a neighbour this much nearer than the cluster's end casts the shadow [m]
+    NEARER_M = 0.3
+
+    def __init__(self, xy: NDArray[np.float64]) -> None:
+        angle = np.arctan2(xy[:, 1], xy[:, 0])
+        order = np.argsort(angle)
+        self.angle, self.range = angle[order], np.hypot(xy[order, 0], xy[order, 1])
+        steps = np.diff(self.angle)
+        steps = steps[steps > 1e-9]
+        self.spacing = float(np.median(steps)) if len(steps) else 0.0
+
+    def _hidden(self, lo: float, hi: float, end_range_m: float) -> bool:
+        a, b = np.searchsorted(self.angle, (lo, hi))
+        return bool(b > a and (self.range[a:b] < end_range_m - self.NEARER_M).any())
+
+    def cut_on_both_sides(self, xy: NDArray[np.float64]) -> bool:
+        if self.spacing <= 0.0:
+            return False
+        angle = np.arctan2(xy[:, 1], xy[:, 0])
+        rng = np.hypot(xy[:, 0], xy[:, 1])
+        i, j = int(np.argmin(angle)), int(np.argmax(angle))
+        window = self.BEAMS * self.spacing
+        return (self._hidden(angle[i] - window, angle[i] - 1e-9, rng[i])
+                and self._hidden(angle[j] + 1e-9, angle[j] + window, rng[j]))
+
+
 def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
     """``(label, rows)`` for each distinct value of ``labels``, in increasing label order."""
     order = np.argsort(labels, kind="stable")
@@ -293,9 +333,12 @@ class LidarDetector:
         labels = vlabels[inverse]
         groups = _groups(labels)
         vgroups = dict(_groups(vlabels))
+        shadows = _Shadows(pts[keep, :2]) if flat else None
         out = []
         for label, members in groups:
             if label < 0 or len(members) < s.min_points:
+                continue
+            if shadows is not None and shadows.cut_on_both_sides(pts[keep[members], :2]):
                 continue
             obs = self._observation(centres[vgroups[label]], len(members), None if flat else float(kz[members].max()),
                                     keep[members], pts)
