@@ -94,6 +94,8 @@ _STRAIGHT_RATIO = 0.08
 _CAR_WIDTH_M = 1.8
 #: confidence factor of a flat-cloud classification (footprint only)
 _FLAT_CONFIDENCE = 0.7
+#: a cluster's shape is measured on at most this many of its voxels (spread evenly over the grid order)
+_SHAPE_SAMPLES = 512
 #: smallest footprint radius reported [m]
 _MIN_RADIUS_M = 0.05
 
@@ -372,6 +374,8 @@ class LidarDetector:
             pts: the input cloud.
         """
         s = self.settings
+        if len(xy) > _SHAPE_SAMPLES:  # a wall's hundreds of voxels: an even subset measures it as well
+            xy = xy[np.linspace(0, len(xy) - 1, _SHAPE_SAMPLES).astype(np.intp)]
         centre = np.median(xy, axis=0)
         d = xy - centre
         cov = d.T @ d / max(1, len(d) - 1)
