@@ -90,7 +90,7 @@ def test_every_subcommand_is_run_below():
 # ------------------------------------------------------------------ each command once
 
 #: the sub-commands the tests below run
-RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config", "table")
+RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config", "table", "perception-check")
 
 
 @pytest.fixture(scope="module")
@@ -164,3 +164,20 @@ def test_table_for_one_scenario(tmp_path):
     assert "| `step-in` | `straight` | reflex,blind_zone | 2/2 | 0/2 |" in table, table
     assert "g2nav-safe table --seeds 2" in res.stdout
     assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == 3
+
+
+def test_perception_check_on_the_shipped_kitti_frames(tmp_path):
+    from g2nav_safe.errors import G2NavError
+    from g2nav_safe.sim.replay import default_data_dir
+
+    try:
+        kitti = default_data_dir() / "kitti_sample"
+    except G2NavError as exc:
+        pytest.skip(f"shared data not found: {exc}")
+    if not (kitti / "training" / "calib").is_dir():
+        pytest.skip(f"no KITTI frames at {kitti}")
+    res = g2nav("perception-check", "--kitti", str(kitti), "--json", "k.json", "--no-detectors", cwd=tmp_path)
+    stats = json.loads((tmp_path / "k.json").read_text())
+    text = json.dumps(stats)
+    assert "median_error_m" in text and "p90_error_m" in text
+    assert "Pedestrian" in res.stdout and "Car" in res.stdout

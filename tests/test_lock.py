@@ -39,8 +39,22 @@ def _lock() -> dict[str, str]:
 
 
 def _requirements() -> list[str]:
+    """The default and test requirements, with the project's own extras the test extra names expanded."""
+    from packaging.requirements import Requirement
+
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    return list(project["dependencies"]) + list(project["optional-dependencies"]["test"])
+    extras = project["optional-dependencies"]
+    out, todo, seen = list(project["dependencies"]), list(extras["test"]), set()
+    while todo:
+        spec = todo.pop(0)
+        req = Requirement(spec)
+        if _norm(req.name) == _norm(project["name"]):
+            for extra in sorted(req.extras - seen):
+                seen.add(extra)
+                todo.extend(extras[extra])
+        else:
+            out.append(spec)
+    return out
 
 
 def test_lock_lines_are_exact_pins_without_duplicates():
@@ -80,14 +94,14 @@ def test_installed_versions_match_the_lock():
         if installed != version:
             wrong.append(f"{key} {installed} (lock: {version})")
     assert not wrong, ("installed versions differ from constraints.txt; install with "
-                       "`pip install -c constraints.txt \".[test]\"` (or set G2NAV_UNLOCKED=1 on purpose): "
+                       "`pip install -c constraints.txt \".[test,models]\"` (or set G2NAV_UNLOCKED=1 on purpose): "
                        + ", ".join(wrong))
 
 
 def test_ci_and_readme_install_with_the_lock():
     ci = (ROOT / ".ci" / "run").read_text()
     readme = (ROOT / "README.md").read_text()
-    test_cmd = 'pip install -c constraints.txt ".[test]" && python -m pytest'
+    test_cmd = 'pip install -c constraints.txt ".[test,models]" && python -m pytest'
     assert test_cmd in ci
     assert test_cmd in readme.split("\n\n", 2)[1], "the README's opening commands install with the lock"
-    assert "pip install -c constraints.txt . && g2nav-safe run" in readme.split("\n\n", 2)[1]
+    assert 'pip install -c constraints.txt ".[perception]" && g2nav-safe run' in readme.split("\n\n", 2)[1]

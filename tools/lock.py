@@ -3,7 +3,7 @@ install and the ``test`` extra pull in, resolved in a fresh virtual environment.
 
 Usage (from the checkout, on the machine kind CI uses: Debian 12, CPython 3.11)::
 
-    python tools/lock.py                 # writes constraints.txt
+    python tools/lock.py                 # writes constraints.txt (extras test,models)
     python tools/lock.py --extras test,ros --out constraints.txt
 
 Then run the test suite against the new lock (``bash .ci/run`` in a fresh clone) and
@@ -51,7 +51,7 @@ def resolve(extras: list[str]) -> list[str]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--extras", default="test", help="extras to resolve with the project (default: test)")
+    p.add_argument("--extras", default="test,models", help="extras to resolve with the project (default: test,models)")
     p.add_argument("--out", default=str(ROOT / "constraints.txt"), help="lock file to write (default: constraints.txt)")
     args = p.parse_args()
     extras = [e.strip() for e in args.extras.split(",") if e.strip()]
