@@ -25,7 +25,8 @@ from g2nav_safe.types import Pose2D, Twist2D
 
 
 def _frame(detections=(), image=None):
-    return SensorFrame(time_s=1.0, points_xyz=np.zeros((0, 3)), points_stamp_s=1.0, pose=Pose2D(0.0, 0.0, 0.0),
+    return SensorFrame(time_s=1.0, points_xyz=np.zeros((0, 3)), points_stamp_s=1.0,
+                       pose=Pose2D(0.0, 0.0, 0.0),
                        measured=Twist2D(0.0, 0.0), odom_stamp_s=1.0, image=image,
                        image_stamp_s=None if image is None and not detections else 0.9, detections=detections)
 
@@ -62,7 +63,8 @@ def test_a_missing_dependency_names_the_extra(monkeypatch):
                                   "a_module_that_is_not_installed"))
     with pytest.raises(MissingDependency, match=r"g2nav-safe\[models\]"):
         make_detector("ghost")
-    with pytest.raises(DetectorNotFound, match=r"not installed: ghost \(pip install 'g2nav-safe\[models\]'\)"):
+    note = r"not installed: ghost \(pip install 'g2nav-safe\[models\]'\)"
+    with pytest.raises(DetectorNotFound, match=note):
         make_detector("nope")
 
 
@@ -113,7 +115,8 @@ def test_check_detections_clips_boxes_to_the_image_and_keeps_the_rest():
     assert (out[1].label, out[1].confidence) == ("bag", 0.6)
 
 
-@pytest.mark.parametrize("box", [(-30.0, 10.0, -1.0, 20.0), (700.0, 10.0, 720.0, 20.0), (10.0, 480.0, 20.0, 500.0),
+@pytest.mark.parametrize("box", [(-30.0, 10.0, -1.0, 20.0), (700.0, 10.0, 720.0, 20.0),
+                                 (10.0, 480.0, 20.0, 500.0),
                                  (-10.0, 5.0, 0.0, 9.0)])
 def test_check_detections_refuses_a_box_wholly_outside_naming_its_index(box):
     dets = [Detection((1.0, 1.0, 2.0, 2.0), "person"), Detection(box, "person")]

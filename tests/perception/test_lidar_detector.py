@@ -19,7 +19,7 @@ from g2nav_safe.perception.detectors.lidar import (
 
 
 def _box_faces(cx, cy, lx, ly, height_m, rng, n=1500, z0=0.0, visible_only=True):
-    """Surface points of an axis-aligned box's vertical faces [m] (those facing the origin when visible_only)."""
+    """Surface points of the vertical faces of an axis-aligned box [m] (only those facing the origin)."""
     faces = []  # (outward normal, centre, half extent along the face)
     for sx in (-1.0, 1.0):
         faces.append((np.array([sx, 0.0]), np.array([cx + sx * lx / 2, cy]), np.array([0.0, ly / 2])))
@@ -79,7 +79,8 @@ def test_a_wall_beside_a_person_leaves_only_the_person(detector, rng):
     assert [o.label for o in obs] == ["person"]
 
 
-@pytest.mark.parametrize("cx, cy, lx, ly", [(8.0, 3.0, 4.5, 1.8), (8.0, -4.0, 1.8, 4.5), (0.0, 6.0, 4.5, 1.8)])
+@pytest.mark.parametrize("cx, cy, lx, ly", [(8.0, 3.0, 4.5, 1.8), (8.0, -4.0, 1.8, 4.5),
+                                            (0.0, 6.0, 4.5, 1.8)])
 def test_a_car_box_is_a_car_near_its_centre(detector, rng, cx, cy, lx, ly):
     car = _box_faces(cx, cy, lx, ly, 1.5, rng)
     obs = detector.detect_points(np.vstack([_ground(rng), car]), 0.0)
@@ -180,7 +181,8 @@ def test_two_legs_in_a_flat_scan_are_one_person_and_a_straight_piece_is_not(dete
 
 
 def _scan(bearings, ranges, height_m=0.3):
-    return np.column_stack([ranges * np.cos(bearings), ranges * np.sin(bearings), np.full(len(ranges), height_m)])
+    xy = ranges[:, None] * np.column_stack([np.cos(bearings), np.sin(bearings)])
+    return np.column_stack([xy, np.full(len(ranges), height_m)])
 
 
 @pytest.mark.parametrize("occluders", [True, False])

@@ -26,6 +26,7 @@ from g2nav_safe.perception.detectors.registry import (
 )
 from g2nav_safe.perception.detectors.tags import Tagger, VocabularyTagger, canonical_label
 
-__all__ = ["Detector", "DetectorNotFound", "LidarDetector", "Tagger", "VocabularyTagger", "available_detectors",
+__all__ = ["Detector", "DetectorNotFound", "LidarDetector", "Tagger", "VocabularyTagger",
+           "available_detectors",
            "canonical_label", "check_detections", "check_detector_name", "check_image", "detect_frame",
            "known_detectors", "make_detector"]

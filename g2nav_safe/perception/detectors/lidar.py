@@ -6,7 +6,7 @@ No camera and no model weights: the embedded default on a real robot. One frame:
    and within ``max_range_m`` horizontally of the cloud's origin (the sensor);
 2. optionally downsample on a ``voxel_m`` grid in ``x, y`` (``numpy.unique`` on the voxel
    keys, with the inverse map kept, so every result refers to the INPUT points; a voxel weighs
-   as many points as it holds in DBSCAN's core test, see ``_dbscan``);
+   as many points as it holds in DBSCAN's core test);
 3. cluster the ``x, y`` of the kept points with DBSCAN (:func:`weighted_dbscan`, eps
    ``cluster_eps_m``, ``cluster_min_points``; the voxels weighted by their point counts; on
    unit weights it gives open3d's ``cluster_dbscan`` clusters) in the plane: a person's head,
@@ -36,13 +36,13 @@ Flat clouds: when every kept point lies at one height (a LaserScan turned into p
 scan's height) the height is unknown, and classes are told by the footprint alone. A person is
 two legs (each 0.1-0.15 m across, apart by up to a stride, merged into one cluster at eps 0.3)
 or one leg hiding the other: major 0.05-0.6 (:data:`FLAT_PERSON_MAJOR_M`; on the leg_tracker
-bag 99 % of the walkers' clusters span less than 0.5 m). A longer cluster, a thinner one (a
-chair or table leg), or a straight piece (major >= 0.15 with minor under 0.02 m or 8 % of the
-major: legs are arcs, walls are lines; on the bag this drops about 60 % of the wall fragments left
-between walkers' shadows and 5 % of the walkers' clusters) is not reported. A pole or a bag of leg size cannot be told from a leg and is
-reported as a person. A cluster whose two ends both border nearer points at the neighbouring
-bearings (within 6 beam spacings, 0.3 m nearer) is a piece of background left between two shadows
-(``_Shadows``) and is not reported either. Heights are then ``None``, and the confidence is lower
+bag 99 % of the walkers' clusters span less than 0.5 m). Not reported: a longer cluster, a
+thinner one (a chair or table leg), a straight piece (major >= 0.15 with minor under 0.02 m or
+8 % of the major: legs are arcs, walls are lines; on the bag this drops about half of the 0.15-0.25 m
+wall fragments and 5 % of the walkers' clusters), and a cluster whose two ends both border
+nearer points at the neighbouring bearings (within 6 beam spacings, 0.3 m nearer: a piece of
+background left between two shadows, ``_Shadows``). A pole or a bag of leg size cannot be told
+from a leg and is reported as a person. Heights are then ``None``, and the confidence is lower
 (below).
 
 Position: for a round object (person, pole, bag) the points lie on its near side, so the
@@ -342,16 +342,18 @@ class LidarDetector:
                 continue
             if shadows is not None and shadows.cut_on_both_sides(pts[keep[members], :2]):
                 continue
-            obs = self._observation(centres[vgroups[label]], len(members), None if flat else float(kz[members].max()),
-                                    keep[members], pts)
+            top = None if flat else float(kz[members].max())
+            obs = self._observation(centres[vgroups[label]], len(members), top, keep[members], pts)
             if obs is not None:
                 out.append(obs)
         out.sort(key=lambda o: float(np.hypot(*o.position)))
         return tuple(out)
 
-    def _voxels(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
+    def _voxels(self, xy: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.intp]]:
         """``(centres, inverse, counts)``: the centroids of the occupied ``voxel_m`` cells of ``xy``, each
-        row's cell and each cell's number of rows (``xy`` itself, the identity and ones when ``voxel_m = 0``)."""
+        row's cell and each cell's number of rows (``xy`` itself, the identity and ones when
+        ``voxel_m = 0``)."""
         s = self.settings
         if s.voxel_m <= 0.0:
             return xy, np.arange(len(xy), dtype=np.intp), np.ones(len(xy), dtype=np.intp)

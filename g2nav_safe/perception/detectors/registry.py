@@ -27,7 +27,8 @@ from g2nav_safe.errors import LazyClass, not_installed_note
 from g2nav_safe.perception.detectors.base import Detector
 from g2nav_safe.perception.registry import PerceptionNotFound
 
-__all__ = ["DetectorNotFound", "available_detectors", "check_detector_name", "known_detectors", "make_detector"]
+__all__ = ["DetectorNotFound", "available_detectors", "check_detector_name", "known_detectors",
+           "make_detector"]
 
 _PKG = "g2nav_safe.perception.detectors"
 

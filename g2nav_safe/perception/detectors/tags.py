@@ -54,7 +54,7 @@ def _phrases(label: str) -> list[str]:
 
 
 def canonical_label(label: str) -> str:
-    """The canonical word of ``label`` (``"Pedestrian"`` -> ``"person"``), the normalised label itself if none.
+    """The canonical word of ``label`` (``"Pedestrian"`` -> ``"person"``), else the normalised label.
 
     A phrase (an open-set detector's ``"a person walking"``) maps through its first word that has one.
     """
