@@ -55,9 +55,10 @@ Confidence: a size-fit score in ``(0, 1]``: each measured feature scores ``1`` a
 its class range falling linearly to ``0.5`` at the range's edges (features with open ranges
 score 1), times ``min(1, n / (2 min_points))`` for sparse clusters, times 0.7 for a flat cloud.
 
-Speed: :func:`bench_lidar_case` (20k points: a corridor and six people) takes about 4 ms (median,
-2 shared cores); the voxel grid bounds the DBSCAN input (1.7k voxels there), which dense clouds
-would otherwise dominate. Needs numpy and scipy only.
+Speed: :func:`bench_lidar_case` (20k points: a corridor and six people) takes 5.6 ms (median of
+200; 2 cores shared with other jobs, load 6; 10-15 ms at load 10); the voxel grid bounds the
+DBSCAN input (1.7k voxels there), which dense clouds would otherwise dominate. A 512-beam scan
+takes about 1.3 ms. Needs numpy and scipy only.
 """
 
 from __future__ import annotations
