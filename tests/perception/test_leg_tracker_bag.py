@@ -37,8 +37,10 @@ import pytest
 from g2nav_safe.perception.detectors.lidar import LidarDetector
 from g2nav_safe.types import Pose2D
 
-BAG = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bags" / "leg_tracker"
-       / "demo_stationary_simple_environment.bag")
+BAGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bags" / "leg_tracker"
+BAG = BAGS / "demo_stationary_simple_environment.bag"
+#: 197 scans (768 beams, +-135 degrees, 0.03-11 m) with the annotated leg positions of each
+LEGS_BAG = BAGS / "positive_1_extracted.bag"
 SCAN_HEIGHT_M = 0.3
 
 
@@ -51,17 +53,18 @@ def scan_points(msg, height_m=SCAN_HEIGHT_M):
     return np.column_stack([r * np.cos(a), r * np.sin(a), np.full(len(r), height_m)])
 
 
-def read_scans(path):
-    """``[(stamp_s, points)]`` of every LaserScan in the bag, in bag order."""
+def read_scans(path, topic="/scan"):
+    """``[(stamp_s, points)]`` of every LaserScan on ``topic``, in bag order."""
+    return [(stamp, scan_points(msg)) for stamp, msg in _messages(path, topic)]
+
+
+def _messages(path, topic):
     from rosbags.highlevel import AnyReader
 
-    out = []
     with AnyReader([path]) as reader:
-        for conn, _, raw in reader.messages():
+        for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == topic]):
             msg = reader.deserialize(raw, conn.msgtype)
-            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            out.append((stamp, scan_points(msg)))
-    return out
+            yield msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, msg
 
 
 class Run:
@@ -130,11 +133,15 @@ class Run:
         return switches, len(long_tracks)
 
 
+def _need(path):
+    pytest.importorskip("rosbags", reason="reading the bag needs rosbags (pip install 'g2nav-safe[ros]')")
+    if not path.is_file():
+        pytest.skip(f"leg_tracker bag not found at {path} (shared/data beside the repository)")
+
+
 @pytest.fixture(scope="module")
 def scans():
-    pytest.importorskip("rosbags", reason="reading the bag needs rosbags (pip install 'g2nav-safe[ros]')")
-    if not BAG.is_file():
-        pytest.skip(f"leg_tracker bag not found at {BAG} (shared/data beside the repository)")
+    _need(BAG)
     return read_scans(BAG)
 
 
@@ -200,3 +207,26 @@ def test_the_static_object_is_one_long_still_track(run):
     assert still, "no long still track"
     for k in still:
         assert run.speed_mps(k) < 0.1  # measured 0.01 and 0.02 m/s
+
+
+def test_annotated_legs_are_found_in_single_scans():
+    """Each annotated leg of ``positive_1_extracted.bag`` has a person within 0.4 m (one scan at a time).
+
+    Measured: 309 of 324 legs (95 %), the nearest person a median 0.09 m from the leg (a person's
+    centre lies between its legs). The bag annotates the walker's legs only, so the other clusters
+    reported (6 a scan in all) are not scored.
+    """
+    _need(LEGS_BAG)
+    scans = read_scans(LEGS_BAG, "/training_scan")
+    legs = [np.array([[q.position.x, q.position.y] for q in msg.poses]).reshape(-1, 2)
+            for _, msg in _messages(LEGS_BAG, "/leg_cluster_positions")]
+    assert len(scans) == len(legs) == 197
+    detector, gaps = LidarDetector(), []
+    for (stamp, pts), annotated in zip(scans, legs, strict=True):
+        people = np.array([o.position for o in detector.detect_points(pts, stamp) if o.label == "person"])
+        for leg in annotated:
+            gaps.append(np.min(np.hypot(*(people - leg).T)) if len(people) else np.inf)
+    gaps = np.array(gaps)
+    assert len(gaps) == 324
+    assert (gaps <= 0.4).mean() >= 0.9  # measured 0.95
+    assert np.median(gaps) <= 0.2  # measured 0.09 m
