@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from g2nav_safe.config import CameraSettings, LidarDetectorSettings, StackSettings
 from g2nav_safe.errors import InputError
@@ -272,3 +274,25 @@ def test_a_weight_counts_as_that_many_points(rng):
     assert (weighted_dbscan(xy, np.array([3, 3]), 0.3, 4) == 0).all()
     assert (weighted_dbscan(xy, np.array([1, 1]), 0.3, 4) == -1).all()
     assert weighted_dbscan(np.zeros((0, 2)), np.zeros(0, int), 0.3, 4).shape == (0,)
+
+
+@settings(max_examples=30)
+@given(seed=st.integers(0, 10_000), n_people=st.integers(0, 5), voxel_m=st.sampled_from([0.0, 0.05, 0.1]))
+def test_point_indices_are_disjoint_in_band_and_in_range(seed, n_people, voxel_m):
+    rng = np.random.default_rng(seed)
+    s = LidarDetectorSettings(voxel_m=voxel_m, max_range_m=12.0)
+    spots = rng.uniform(-14.0, 14.0, (n_people, 2))
+    cloud = np.vstack([_ground(rng, 2000)] + [person_points(x, y, rng, n=120) for x, y in spots])
+    obs = LidarDetector(s).detect_points(cloud, 0.0)
+    seen = np.concatenate([o.point_indices for o in obs]) if obs else np.zeros(0, np.intp)
+    assert len(np.unique(seen)) == len(seen)  # no point in two observations
+    if len(seen):
+        assert seen.min() >= 0 and seen.max() < len(cloud)
+        z = cloud[seen, 2]
+        assert ((z >= s.min_height_m) & (z <= s.max_height_m)).all()
+        assert (np.hypot(cloud[seen, 0], cloud[seen, 1]) <= s.max_range_m).all()
+    dist = np.hypot(spots[:, 0], spots[:, 1])
+    apart = all(np.hypot(*(a - b)) > 1.0 for i, a in enumerate(spots) for b in spots[i + 1:])
+    clear = (np.abs(dist - s.max_range_m) > 0.5).all()  # none cut by the range limit
+    if apart and clear:  # people in range and apart are each reported, as people
+        assert sum(o.label == "person" for o in obs) == int((dist < s.max_range_m).sum())
