@@ -299,6 +299,7 @@ class LidarDetector:
                              f"got {type(settings).__name__}")
         self.settings = settings
         self.camera = camera
+        self._flat: bool | None = None  # the last frame's kind, to log when it changes
 
     def detect(self, image: Any, stamp_s: float) -> tuple[Detection, ...]:
         """No image detections: this detector reads the cloud (:meth:`detect_points`). Returns ``()``."""
@@ -329,6 +330,10 @@ class LidarDetector:
             return ()
         kz = z[keep]
         flat = float(kz.max() - kz.min()) < FLAT_TOLERANCE_M
+        if flat != self._flat:
+            logger.info("lidar detector: %s", "a flat cloud (a scan): classes by footprint only" if flat
+                        else "a cloud with heights: classes by footprint and height")
+            self._flat = flat
         centres, inverse, counts = self._voxels(pts[keep, :2])
         vlabels = weighted_dbscan(centres, counts, s.cluster_eps_m, s.cluster_min_points)
         if vlabels.max(initial=-1) < 0:
