@@ -35,11 +35,25 @@ for a camera observation while the LiDAR detector runs, when a LiDAR cluster of 
 ``register_labels`` class shares points with it (the two sensors agree it is a person: a
 box attached to the wall behind the person by a wrong depth registers the wall's points
 as the person's, and the LiDAR detector calls a wall structure, so they stay obstacles).
-Never from a tentative track, never from a pinhole observation (it has no points), never
-for another label (a bag, a pole, a car, a wall stay obstacles the reflex zone sees).
+A LiDAR-only observation registers outside the camera's view only (it has no image box):
+in the view the camera must agree, so a pillar the LiDAR detector takes for a person, or the
+person whose box a wrong depth sent to the background, stays an obstacle there. A
+registered observation's mask also holds its feet: the points within ``radius +
+CARRY_MARGIN_M`` of its centre below ``registration.ground_clearance_m`` (no cluster holds
+them) and above ``memory.ground_tolerance_m`` (the ground stays ground): else the obstacle
+memory keeps a walker's trail of feet as static obstacles. Never from a
+tentative track, never from a pinhole observation (it has no points), never for another
+label (a bag, a pole, a car, a wall stay obstacles the reflex zone sees). With the ``lidar``
+detector (no camera detector) the LiDAR's classes are the only ones and register everywhere.
 Without a LiDAR detector (``lidar_fill`` off, a camera detector) the agreement is not
 checked: a wrong-depth box's cluster is then registered until the upstream verification
 calls :meth:`StackPerception.reregister`.
+
+A track registered in an earlier frame that gets no observation in this one (a person
+beside the robot who merges with a door jamb into one structure-sized cluster, a person
+leaving the camera's view) keeps, as in :meth:`StackPerception.carry`, the points within
+its predicted footprint registered for ``CARRY_MAX_AGE_S`` after its last update; else the
+obstacle memory would keep that person's points as a static obstacle where they stood.
 
 A frame perception cannot use (an empty cloud or one without a finite point, an image a
 detector cannot read, a detector that raises, a box wholly outside the image) gives
@@ -258,7 +272,6 @@ class StackPerception:
             assigned = _assignments(tracks, observations, frame.time_s)
             t4 = time.perf_counter()
             stage = "mask"
-            registered, reg_ids = self._mask(len(pts), tracks, observations, assigned, vouched)
             for tr in tracks:
                 j = assigned.get(tr.track_id)
                 if j is not None:
@@ -266,11 +279,17 @@ class StackPerception:
             live = {tr.track_id for tr in tracks}
             self._tags = {k: v for k, v in self._tags.items() if k in live}
             objects = self._objects(frame.pose, frame.time_s)
+            registered, reg_ids = self._mask(pts, tracks, observations, assigned, vouched)
+            missed = self._registered_ids - set(assigned)    # registered before, no observation now
+            if missed:
+                coast, coasted = self._footprints(pts, objects, frame.time_s, missed)
+                registered |= coast
+                reg_ids |= coasted
             t5 = time.perf_counter()
         except Exception as exc:  # fail closed: a stage that raises makes the frame invalid, never the loop crash
             logger.warning("perception stage %s raised on the frame at %.3f s", stage, frame.time_s, exc_info=True)
             return self._invalid(frame, f"perception.{stage}: {type(exc).__name__}: {exc}", blank)
-        self._registered_ids = reg_ids
+        self._registered_ids = frozenset(reg_ids)
         self._last_stamp_s = float(frame.time_s)
         self._last = _LastFrame(frame.pose, frame.time_s, projected, finite_index, dets, observations, assigned)
         if self._failing is not None:
@@ -402,11 +421,12 @@ class StackPerception:
         tags = _merge(tuple(self.tagger.tags(det)), det.tags, obs.tags)
         return dataclasses.replace(obs, tags=tags)
 
-    def _mask(self, n: int, tracks: Any, observations: tuple[Observation, ...], assigned: Mapping[int, int],
-              vouched: frozenset[int]) -> tuple[NDArray[np.bool_], frozenset[int]]:
+    def _mask(self, pts: NDArray[np.float64], tracks: Any, observations: tuple[Observation, ...],
+              assigned: Mapping[int, int], vouched: frozenset[int]) -> tuple[NDArray[np.bool_], set[int]]:
         """The registered mask (see the module docstring) and the ids of the tracks it marks."""
-        registered = np.zeros(n, dtype=bool)
+        registered = np.zeros(len(pts), dtype=bool)
         ids = set()
+        low = self._low_points(pts)
         for tr in tracks:
             j = assigned.get(tr.track_id)
             if j is None or not tr.confirmed or tr.label not in self.register_labels:
@@ -416,9 +436,41 @@ class StackPerception:
                 continue
             if obs.source == "cluster" and j not in vouched:
                 continue
+            if obs.source == "lidar" and obs.box_xyxy is not None and not self._points_detector:
+                continue    # in the camera's view and the camera did not see it there
             registered[obs.point_indices] = True
+            if len(low):   # its feet: below the clusters' height band, above the ground
+                d = np.hypot(pts[low, 0] - obs.position[0], pts[low, 1] - obs.position[1])
+                registered[low[d <= obs.radius_m + CARRY_MARGIN_M]] = True
             ids.add(tr.track_id)
-        return registered, frozenset(ids)
+        return registered, ids
+
+    def _floor_z(self) -> float:
+        """Points at or below this height are ground (the obstacle memory's ``ground_tolerance_m``) [m]."""
+        return self.settings.perception.registration.ground_z_m + self.settings.memory.ground_tolerance_m
+
+    def _low_points(self, pts: NDArray[np.float64]) -> NDArray[np.intp]:
+        """Rows above the ground but below registration's ground clearance (no cluster holds them)."""
+        top = self.settings.perception.registration.ground_z_m + self.settings.perception.registration.ground_clearance_m
+        with np.errstate(invalid="ignore"):
+            return np.flatnonzero((pts[:, 2] > self._floor_z()) & (pts[:, 2] < top))
+
+    def _footprints(self, pts: NDArray[np.float64], objects: tuple[TrackedObject, ...], stamp_s: float,
+                    ids: frozenset[int] | set[int]) -> tuple[NDArray[np.bool_], frozenset[int]]:
+        """The points within the predicted footprints of the tracks ``ids`` (see :meth:`carry`), and
+        the ids that marked any."""
+        registered = np.zeros(len(pts), dtype=bool)
+        marked = set()
+        with np.errstate(invalid="ignore"):
+            above = pts[:, 2] > self._floor_z()   # the ground stays ground (the memory sees it free)
+            for o in objects:
+                if (o.object_id not in ids or o.label not in self.register_labels
+                        or o.stamp_s is None or stamp_s - o.stamp_s > CARRY_MAX_AGE_S):
+                    continue
+                d = np.hypot(pts[:, 0] - o.position[0], pts[:, 1] - o.position[1])
+                registered |= above & (d <= o.radius_m + CARRY_MARGIN_M)
+                marked.add(o.object_id)
+        return registered, frozenset(marked)
 
     def _objects(self, pose: Pose2D, stamp_s: float) -> tuple[TrackedObject, ...]:
         objs = self.tracker.scene(pose, stamp_s, self.max_track_age_s)
@@ -432,7 +484,7 @@ class StackPerception:
         The tracks are predicted to ``frame.time_s`` (no update: nothing is detected). The
         registered mask of the frame's CURRENT cloud marks the points within
         ``radius + CARRY_MARGIN_M`` (horizontally; above ``registration.ground_z_m +
-        ground_clearance_m``, as registration: the ground stays ground) of the predicted centre of each confirmed
+        memory.ground_tolerance_m``: the ground stays ground) of the predicted centre of each confirmed
         ``register_labels`` track that the last perceived frame registered and that was
         updated at most ``CARRY_MAX_AGE_S`` before ``frame.time_s``. This is weaker than a
         fresh registration (a prediction, not a cluster: whatever stands within the disc is
@@ -458,16 +510,7 @@ class StackPerception:
         except Exception as exc:  # fail closed, as perceive
             logger.warning("perception carry raised on the frame at %.3f s", frame.time_s, exc_info=True)
             return self._invalid(frame, f"perception.carry: {type(exc).__name__}: {exc}", blank)
-        registered = np.zeros(len(pts), dtype=bool)
-        reg = self.settings.perception.registration
-        with np.errstate(invalid="ignore"):
-            above = pts[:, 2] >= reg.ground_z_m + reg.ground_clearance_m   # as registration: ground stays ground
-            for o in objects:
-                if (o.object_id not in self._registered_ids or o.label not in self.register_labels
-                        or o.stamp_s is None or frame.time_s - o.stamp_s > CARRY_MAX_AGE_S):
-                    continue
-                d = np.hypot(pts[:, 0] - o.position[0], pts[:, 1] - o.position[1])
-                registered |= above & (d <= o.radius_m + CARRY_MARGIN_M)
+        registered, _ = self._footprints(pts, objects, frame.time_s, self._registered_ids)
         self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
         self.timings_ms.update(mask=(time.perf_counter() - t0) * 1e3, total=(time.perf_counter() - t0) * 1e3)
         return PerceptionResult(frame.time_s, RegisteredCloud(pts, registered, frame.points_stamp_s), objects, None)

@@ -100,6 +100,7 @@ def test_a_person_walking_toward_the_robot_is_tracked_and_registered_but_the_wal
     walker = Mover((6.0, 0.3), (-1.0, 0.0))
     scene = Scene([walker])
     stack = _stack(scene)
+    n_feet = n_feet_registered = 0
     for k in range(11):
         frame, hit, boxes = scene.frame(k)
         assert len(boxes) == 1 and boxes[0].label == "person"   # the camera sees them
@@ -116,7 +117,12 @@ def test_a_person_walking_toward_the_robot_is_tracked_and_registered_but_the_wal
         body = _body(frame, hit, 0)
         assert reg[body].mean() >= 0.9, reg[body].mean()
         assert not reg[hit != 0].any()                  # only the person: no wall, box or ground point
+        z = frame.points_xyz[:, 2]
+        feet = (hit == 0) & (z > 0.04) & (z < 0.15)      # below the clusters: else the memory keeps them
+        n_feet += int(feet.sum())
+        n_feet_registered += int(reg[feet].sum())
         assert _static(frame, hit, (8.0, 0.0), 4.5).any() and _static(frame, hit, BOX.centre, 0.5).any()
+    assert n_feet > 0 and n_feet_registered >= 0.9 * n_feet, (n_feet, n_feet_registered)
     assert person.velocity[0] < -0.5 and abs(person.velocity[1]) < 0.4, person.velocity
     assert person.box_xyxy is not None and "person" in person.tags
     # what the stage remembers of the frame: the camera observation and which detection it came from
@@ -209,7 +215,7 @@ def test_carry_keeps_the_mask_on_a_moving_person_between_runs_and_lets_it_go_whe
         assert carried.valid and carried.stamp_s == frame.time_s
         reg = carried.cloud.registered
         assert reg[_body(frame, hit, 0)].mean() >= 0.8
-        assert not reg[hit == HIT_STATIC].any() and not reg[frame.points_xyz[:, 2] < 0.15].any()
+        assert not reg[hit == HIT_STATIC].any() and not reg[frame.points_xyz[:, 2] <= 0.04].any()
         person = _near(carried.objects, walker.xy(frame.time_s), 0.25, "person")
         assert person is not None and person.stamp_s == pytest.approx(last_t)
     k_stale = 5 + round(CARRY_MAX_AGE_S / DT_S)
@@ -287,3 +293,17 @@ def test_without_the_lidar_detector_a_camera_cluster_registers_on_its_own():
     reg = res.cloud.registered
     assert reg[_body(frame, hit, 0)].mean() >= 0.5 and not reg[hit != 0].any()   # the shrunk crop's cluster
     assert {o.source for o in stack.last_observations} == {"cluster"}
+
+
+def test_a_lidar_only_person_in_the_camera_view_is_tracked_but_not_registered():
+    # the camera reports nothing (a miss, or a box sent elsewhere): in its view, the LiDAR alone registers nothing
+    walker, beside = Mover((4.0, 0.3)), Mover((0.5, 2.0))
+    scene = Scene([walker, beside])
+    stack = _stack(scene)
+    for k in range(5):
+        frame, hit, _ = scene.frame(k)
+        res = stack.perceive(dataclasses.replace(frame, detections=()))
+    ahead = _near(res.objects, walker.xy(0.0), 0.2, "person")
+    assert ahead is not None and ahead.box_xyxy is not None            # tracked, seen in the image's area
+    assert not res.cloud.registered[hit == 0].any()
+    assert res.cloud.registered[_body(frame, hit, 1)].mean() >= 0.9  # outside the view the LiDAR registers
