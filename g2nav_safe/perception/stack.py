@@ -20,7 +20,12 @@
    feet; the LiDAR cluster holds them), and when it is the only such cluster its centre (the
    crop's median lies on the object's near surface; the LiDAR detector places a round
    object's centre behind it). The front camera sees 90 degrees, the LiDAR 360:
-   people beside and behind the robot are tracked from the LiDAR alone. A pinhole
+   people beside and behind the robot are tracked from the LiDAR alone. Inside the
+   camera's view (the cluster projects into the image) an unexplained cluster is an
+   observation only when the LiDAR detector calls it a ``register_labels`` class (a person
+   the camera missed, or whose box a wrong depth sent to the background): there the camera
+   says what the objects are, and wall fragments the LiDAR detector takes for poles or cars
+   would be tracks with noisy velocities (their points stay obstacles for the guards). A pinhole
    observation (no points, a coarse range) explains a cluster only by that centre rule;
    otherwise both are observed (the tracker may then hold two tracks for one object: the
    pinhole's registers no point, so this costs no safety);
@@ -399,6 +404,8 @@ class StackPerception:
                 d = np.hypot(*(cam_xy - c.position).T)
                 if (d < np.maximum(cam_r + c.radius_m, EXPLAIN_MIN_DISTANCE_M)).any():
                     continue
+            if c.box_xyxy is not None and not self._points_detector and c.label not in self.register_labels:
+                continue   # in the camera's view the camera says what objects are (its points stay obstacles)
             out.append(_in_cloud(dataclasses.replace(c, source="lidar", detection_index=-1), finite_index))
         if grown:
             camera_obs = list(camera_obs)
