@@ -480,7 +480,24 @@ class StackPerception:
         return registered, frozenset(marked)
 
     def _objects(self, pose: Pose2D, stamp_s: float) -> tuple[TrackedObject, ...]:
+        """The scene: the tracker's confirmed tracks with their tags, duplicates left out.
+
+        Two tracks of one label whose centres are closer than the larger radius are one object
+        (two people's centres cannot be inside each other's footprint): the tracker can hold
+        such a pair when one object gave two observations for a while (a camera box and a
+        LiDAR cluster, far away), and then feed them in turn. The one with more hits is reported.
+        """
         objs = self.tracker.scene(pose, stamp_s, self.max_track_age_s)
+        if len(objs) > 1:
+            hits = {t.track_id: t.hits for t in self.tracker.tracks}
+            kept: list[TrackedObject] = []
+            for o in sorted(objs, key=lambda o: (-hits.get(o.object_id, 0), o.object_id)):
+                if not any(k.label == o.label and float(np.hypot(*(k.position - o.position))) < max(k.radius_m,
+                                                                                                    o.radius_m)
+                           for k in kept):
+                    kept.append(o)
+            order = {id(o): i for i, o in enumerate(objs)}
+            objs = tuple(sorted(kept, key=lambda o: order[id(o)]))
         return tuple(dataclasses.replace(o, tags=_merge(o.tags, self._tags.get(o.object_id, ()))) for o in objs)
 
     # ------------------------------------------------------------------ between runs

@@ -307,3 +307,17 @@ def test_a_lidar_only_person_in_the_camera_view_is_tracked_but_not_registered():
     assert ahead is not None and ahead.box_xyxy is not None            # tracked, seen in the image's area
     assert not res.cloud.registered[hit == 0].any()
     assert res.cloud.registered[_body(frame, hit, 1)].mean() >= 0.9  # outside the view the LiDAR registers
+
+
+@pytest.mark.parametrize(("gap_m", "reported"), [(0.1, 1), (0.6, 2)])
+def test_two_tracks_of_one_object_are_reported_once_but_two_people_side_by_side_twice(gap_m, reported):
+    from g2nav_safe.perception.types import Observation
+
+    scene = Scene([])
+    stack = _stack(scene)
+    for k in range(4):   # the tracker holds two confirmed tracks: one object observed twice, or two people
+        obs = [Observation(np.array([4.0, 0.3 + dy]), 0.25, "person", source="lidar") for dy in (0.0, gap_m)]
+        stack.tracker.update(obs, ORIGIN, k * DT_S)
+    assert sum(t.confirmed for t in stack.tracker.tracks) == 2
+    objects = stack.carry(scene.frame(3)[0]).objects
+    assert len(objects) == reported
