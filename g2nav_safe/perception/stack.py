@@ -40,9 +40,15 @@ for a camera observation while the LiDAR detector runs, when a LiDAR cluster of 
 ``register_labels`` class shares points with it (the two sensors agree it is a person: a
 box attached to the wall behind the person by a wrong depth registers the wall's points
 as the person's, and the LiDAR detector calls a wall structure, so they stay obstacles).
-A LiDAR-only observation registers outside the camera's view only (it has no image box):
-in the view the camera must agree, so a pillar the LiDAR detector takes for a person, or the
-person whose box a wrong depth sent to the background, stays an obstacle there. A
+A LiDAR-only observation registers outside the camera's view (it has no image box), and in
+the view only for a track the camera has seen as a ``register_labels`` class (a person
+occluded for the camera now): a pillar the LiDAR detector takes for a person, or the person
+whose box a wrong depth sent to the background, stays an obstacle there. The track's label
+is the tracker's (its most confident camera observation's); a track the tracker labels
+otherwise still counts as a person when at least ``tracking.confirm_hits`` of its
+observations were of a ``register_labels`` class and no camera observation said otherwise
+(a person's LiDAR cluster is sometimes classed a pole, and the tracker keeps the most
+confident class it has seen). A
 registered observation's mask also holds its feet: the points within ``radius +
 CARRY_MARGIN_M`` of its centre below ``registration.ground_clearance_m`` (no cluster holds
 them) and above ``memory.ground_tolerance_m`` (the ground stays ground): else the obstacle
@@ -107,6 +113,22 @@ CARRY_MARGIN_M = 0.15
 CARRY_MAX_AGE_S = 0.5
 
 _TIMING_KEYS = ("detect", "register", "lidar", "track", "mask", "total")
+
+
+@dataclass
+class _History:
+    """What the observations of one track said about it (for the registered-mask rule)."""
+
+    person_votes: int = 0        # observations of a register_labels class
+    camera_person: bool = False  # a camera observation of a register_labels class
+    camera_other: bool = False   # a camera observation of another class
+
+    def add(self, obs: Observation, register_labels: frozenset[str]) -> None:
+        person = obs.label in register_labels
+        self.person_votes += int(person)
+        if obs.source in ("cluster", "pinhole"):
+            self.camera_person |= person
+            self.camera_other |= not person
 
 
 @dataclass
@@ -189,6 +211,7 @@ class StackPerception:
         self._last: _LastFrame | None = None
         self._registered_ids: frozenset[int] = frozenset()
         self._tags: dict[int, tuple[str, ...]] = {}
+        self._history: dict[int, _History] = {}
         self._failing: str | None = None
         self._last_stamp_s: float | None = None
 
@@ -203,6 +226,7 @@ class StackPerception:
         self._last = None
         self._registered_ids = frozenset()
         self._tags = {}
+        self._history = {}
         self._failing = None
         self._last_stamp_s = None
         self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
@@ -281,8 +305,10 @@ class StackPerception:
                 j = assigned.get(tr.track_id)
                 if j is not None:
                     self._tags[tr.track_id] = _merge(self._tags.get(tr.track_id, ()), observations[j].tags)
+                    self._history.setdefault(tr.track_id, _History()).add(observations[j], self.register_labels)
             live = {tr.track_id for tr in tracks}
             self._tags = {k: v for k, v in self._tags.items() if k in live}
+            self._history = {k: v for k, v in self._history.items() if k in live}
             objects = self._objects(frame.pose, frame.time_s)
             registered, reg_ids = self._mask(pts, tracks, observations, assigned, vouched)
             missed = self._registered_ids - set(assigned)    # registered before, no observation now
@@ -436,15 +462,20 @@ class StackPerception:
         low = self._low_points(pts)
         for tr in tracks:
             j = assigned.get(tr.track_id)
-            if j is None or not tr.confirmed or tr.label not in self.register_labels:
+            if j is None or not tr.confirmed:
+                continue
+            hist = self._history.get(tr.track_id, _History())
+            if tr.label not in self.register_labels and not (
+                    hist.person_votes >= self.settings.perception.tracking.confirm_hits and not hist.camera_other):
                 continue
             obs = observations[j]
             if obs.source == "pinhole" or obs.label not in self.register_labels or not len(obs.point_indices):
                 continue
             if obs.source == "cluster" and j not in vouched:
                 continue
-            if obs.source == "lidar" and obs.box_xyxy is not None and not self._points_detector:
-                continue    # in the camera's view and the camera did not see it there
+            if obs.source == "lidar" and obs.box_xyxy is not None and not self._points_detector \
+                    and not hist.camera_person:
+                continue    # in the camera's view, and the camera never saw it as a person
             registered[obs.point_indices] = True
             if len(low):   # its feet: below the clusters' height band, above the ground
                 d = np.hypot(pts[low, 0] - obs.position[0], pts[low, 1] - obs.position[1])

@@ -321,3 +321,16 @@ def test_two_tracks_of_one_object_are_reported_once_but_two_people_side_by_side_
     assert sum(t.confirmed for t in stack.tracker.tracks) == 2
     objects = stack.carry(scene.frame(3)[0]).objects
     assert len(objects) == reported
+
+
+def test_a_person_the_camera_saw_stays_registered_when_only_the_lidar_sees_them_in_the_view():
+    walker = Mover((4.0, 0.3))
+    scene = Scene([walker])
+    stack = _stack(scene)
+    for k in range(4):
+        stack.perceive(scene.frame(k)[0])
+    frame, hit, boxes = scene.frame(4)
+    assert boxes
+    res = stack.perceive(dataclasses.replace(frame, detections=()))   # occluded for the camera now
+    assert {o.source for o in stack.last_observations} == {"lidar"}
+    assert res.cloud.registered[_body(frame, hit, 0)].mean() >= 0.9
