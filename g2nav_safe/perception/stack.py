@@ -11,7 +11,7 @@
    on its LiDAR cluster (``source="cluster"``), or by the pinhole range from the box height
    when its crop holds too few points (``source="pinhole"``: no points);
 3. **lidar** (``perception.lidar_fill``, or the ``lidar`` detector): clusters of the
-   :class:`~g2nav_safe.perception.detectors.LidarDetector` that no camera observation
+   :class:`~g2nav_safe.perception.detectors.lidar.LidarDetector` that no camera observation
    explains are observations too (``source="lidar"``). A cluster is explained by a camera
    observation when they share a point, or when their centres are closer than
    ``max(r_camera + r_cluster, 0.5 m)``. A cluster that shares points with a camera
@@ -25,46 +25,51 @@
    observation only when the LiDAR detector calls it a ``register_labels`` class (a person
    the camera missed, or whose box a wrong depth sent to the background): there the camera
    says what the objects are, and wall fragments the LiDAR detector takes for poles or cars
-   would be tracks with noisy velocities (their points stay obstacles for the guards). A pinhole
-   observation (no points, a coarse range) explains a cluster only by that centre rule;
+   would be tracks with noisy velocities (their points stay obstacles for the guards). A
+   pinhole observation (no points, a coarse range) explains a cluster only by that centre rule;
    otherwise both are observed (the tracker may then hold two tracks for one object: the
    pinhole's registers no point, so this costs no safety);
 4. **track**: :meth:`~g2nav_safe.perception.tracking.Tracker.update` in the odom frame;
 5. **mask**: the registered mask of the cloud (what the reflex zone ignores because the
    costmap's object layer carries it).
 
-Safety first, the registered mask marks ONLY the points of an observation that was
-assigned THIS frame to a CONFIRMED track, when both the track's label and the
-observation's label are in ``perception.register_labels`` (default person, cyclist), and,
-for a camera observation while the LiDAR detector runs, when a LiDAR cluster of a
-``register_labels`` class shares points with it (the two sensors agree it is a person: a
-box attached to the wall behind the person by a wrong depth registers the wall's points
-as the person's, and the LiDAR detector calls a wall structure, so they stay obstacles).
-A LiDAR-only observation registers outside the camera's view (it has no image box), and in
-the view only for a track the camera has seen as a ``register_labels`` class (a person
-occluded for the camera now): a pillar the LiDAR detector takes for a person, or the person
-whose box a wrong depth sent to the background, stays an obstacle there. The track's label
-is the tracker's (its most confident camera observation's); a track the tracker labels
-otherwise still counts as a person when at least ``tracking.confirm_hits`` of its
-observations were of a ``register_labels`` class and no camera observation said otherwise
-(a person's LiDAR cluster is sometimes classed a pole, and the tracker keeps the most
-confident class it has seen). A
-registered observation's mask also holds its feet: the points within ``radius +
-CARRY_MARGIN_M`` of its centre below ``registration.ground_clearance_m`` (no cluster holds
-them) and above ``memory.ground_tolerance_m`` (the ground stays ground): else the obstacle
-memory keeps a walker's trail of feet as static obstacles. Never from a
-tentative track, never from a pinhole observation (it has no points), never for another
-label (a bag, a pole, a car, a wall stay obstacles the reflex zone sees). With the ``lidar``
-detector (no camera detector) the LiDAR's classes are the only ones and register everywhere.
-Without a LiDAR detector (``lidar_fill`` off, a camera detector) the agreement is not
-checked: a wrong-depth box's cluster is then registered until the upstream verification
-calls :meth:`StackPerception.reregister`.
+The registered mask, safety first: a point is registered as a point of an observation
+assigned THIS frame to a CONFIRMED track (or by the footprint rules below, nothing else)
+when all of these hold:
 
-A track registered in an earlier frame that gets no observation in this one (a person
-beside the robot who merges with a door jamb into one structure-sized cluster, a person
-leaving the camera's view) keeps, as in :meth:`StackPerception.carry`, the points within
-its predicted footprint registered for ``CARRY_MAX_AGE_S`` after its last update; else the
-obstacle memory would keep that person's points as a static obstacle where they stood.
+* the observation's label is in ``perception.register_labels`` (default person, cyclist),
+  and so is the track's (the tracker's label: its most confident camera observation's), or
+  at least ``tracking.confirm_hits`` of the track's observations were of such a class and
+  no camera observation of it said otherwise (a person's LiDAR cluster is sometimes classed
+  a pole, and the tracker keeps the most confident class it has seen);
+* it is not a pinhole observation (that has no points);
+* a camera observation, while the LiDAR detector runs, shares points with a LiDAR cluster of
+  a ``register_labels`` class: the two sensors agree it is a person (a box that a wrong depth
+  attached to the wall behind the person registers wall points, and the LiDAR detector calls
+  a wall structure, so they stay obstacles). Without a LiDAR detector (``lidar_fill`` off
+  and a camera detector) this is not checked: a wrong-depth box's cluster is then
+  registered until the upstream verification calls :meth:`StackPerception.reregister`;
+* a LiDAR-only observation is outside the camera's view (no image box), or the camera has
+  seen its track as a ``register_labels`` class (a person occluded for the camera now): a
+  pillar the LiDAR detector takes for a person stays an obstacle in the view. With the
+  ``lidar`` detector (no camera detector) the LiDAR's classes are the only ones.
+
+Never from a tentative track, never for another label: a bag, a pole, a car, a wall stay
+obstacles the reflex zone sees. A registered observation's mask also holds its feet: the
+points within ``radius + CARRY_MARGIN_M`` of its centre below
+``registration.ground_clearance_m`` (no cluster holds them) and above
+``memory.ground_tolerance_m`` (the ground stays ground); else the obstacle memory keeps a
+walker's trail of feet as static obstacles. A track registered in an earlier frame that gets
+no observation in this one (a person beside the robot merged with a door jamb into one
+structure-sized cluster, a person leaving the camera's view) keeps, as in
+:meth:`StackPerception.carry`, the points within its predicted footprint registered for
+``CARRY_MAX_AGE_S`` after its last update; else the memory would keep that person's points
+as a static obstacle where they stood.
+
+The scene (``objects``) is the tracker's confirmed tracks, robot frame, with the default
+:class:`~g2nav_safe.perception.detectors.VocabularyTagger`'s tags merged with the
+detections'; of two tracks of one label whose centres are closer than the larger radius
+(one object the tracker holds twice) only the one with more hits is reported.
 
 A frame perception cannot use (an empty cloud or one without a finite point, an image a
 detector cannot read, a detector that raises, a box wholly outside the image) gives
