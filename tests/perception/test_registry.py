@@ -9,7 +9,7 @@ from g2nav_safe.perception import Perception, PerceptionNotFound, available_perc
 
 
 def test_ground_truth_is_the_available_perception():
-    assert available_perception() == ["ground-truth"]
+    assert available_perception() == ["ground-truth", "stack"]
     assert all(isinstance(make_perception(n), Perception) for n in available_perception())
 
 
@@ -20,7 +20,7 @@ def test_an_unknown_perception_is_refused_with_the_available_names(name):
     e = err.value
     assert isinstance(e, ConfigError) and isinstance(e, KeyError) and isinstance(e, G2NavError)
     assert e.name == name and e.available == available_perception() and e.field == "perception"
-    assert str(e) == f"perception: unknown perception {name!r}; available: ground-truth"
+    assert str(e) == f"perception: unknown perception {name!r}; available: ground-truth, stack"
 
 
 def test_the_error_names_where_the_name_came_from():
