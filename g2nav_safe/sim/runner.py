@@ -7,7 +7,8 @@ points, odometry, camera detections, each stamped) whose ``truth`` is a :class:`
 perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`)
 turns each frame into tracked objects, the registered cloud and the ground mask:
 
-* ``"stack"`` (the default; :class:`~g2nav_safe.perception.stack.StackPerception`): the
+* ``"stack"`` (:class:`~g2nav_safe.perception.stack.StackPerception`; to become
+  :data:`DEFAULT_PERCEPTION` once it meets the issue's closed-loop bar): the
   detector ``RunOptions.detector`` (default ``settings.perception.detector``, ``"sim"``: the
   simulated camera's boxes), depth registration in the LiDAR cloud and Kalman tracking. With
   the ``sim`` detector the simulated camera is on, with the geometry of
@@ -19,8 +20,8 @@ turns each frame into tracked objects, the registered cloud and the ground mask:
   It runs at its own rate (:class:`PerceptionSchedule`: ``perception_rate_hz``,
   ``perception_latency_s``); on the frames between, its ``carry`` predicts the tracks to the
   frame and masks the current cloud, and the guards run on every LiDAR frame.
-* ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`):
-  tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
+* ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`, the
+  default for now): tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
 
 With a perception other than the ground truth the episode's metrics include its tracking
 quality against the truth (:func:`~g2nav_safe.sim.metrics.tracking_metrics`: MOTA, id
@@ -80,7 +81,8 @@ __all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_
            "TrackNoise", "camera_spec_from_settings", "check_detector", "check_plan_timing", "decide_termination",
            "run_episode"]
 
-#: the perception of an episode when ``RunOptions.perception`` is not given
+#: the perception of an episode when ``RunOptions.perception`` is not given (``"stack"`` once it
+#: meets the closed-loop bar: 0 at-fault collisions and >= 90 % of the ground truth's successes)
 DEFAULT_PERCEPTION = "ground-truth"
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
