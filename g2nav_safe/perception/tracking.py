@@ -17,8 +17,14 @@ vectorised numpy computation; ``tests/perception/test_tracking.py`` checks it ag
 Association (per frame):
     * gate: observation ``j`` may update track ``i`` only if the squared Mahalanobis distance
       ``d2 = y^T S^-1 y`` (``y = z_j - H x_i``, ``S = H P_i H^T + R_j``) is at most
-      ``chi2.ppf(gate_probability, 2)``; an observation outside every gate starts a new track;
-    * cost of a gated pair: ``d2 / gate`` (in ``[0, 1]``), ``+ iou_weight (1 - IoU)`` when the
+      ``chi2.ppf(gate_probability, 2)``, or its centre is within ``MIN_GATE_M`` (0.6 m) of the
+      prediction whatever the covariance (a settled track's gate shrinks to about 0.4 m, and a
+      cluster's centre jumps further when a neighbour merges with it or leaves it: without this
+      floor the track was dropped and reborn, about 3 % of the frames of a dense row of walkers);
+      an observation outside every gate starts a new track;
+    * cost of a gated pair: ``(d2 + ln(det S / r^2)) / gate`` (the negative log-likelihood up to a
+      constant, ``r`` the measurement variance: without the log term a new or coasting track, whose
+      wide covariance shrinks ``d2``, takes a settled track's observation), ``+ iou_weight (1 - IoU)`` when the
       observation has a box and the track got one in the previous frame (an older box is stale:
       the object and the robot moved), ``+ label_mismatch_cost`` when the labels differ;
       gated-out pairs get a cost far above any gated one and are never assigned; the assignment
@@ -28,7 +34,10 @@ Association (per frame):
 Label policy: an observation of a different label may update a track (a person's cluster is
 sometimes classified ``"bag"``), at the extra cost above. The track keeps the label (and the
 tags) of its most confident camera observation (``source`` ``"cluster"`` or ``"pinhole"``); a
-``"lidar"`` observation's label counts only while the track has had no camera observation.
+``"lidar"`` observation's label counts only while the track has had no camera observation, and
+then the LiDAR label with the largest summed confidence over the track's LiDAR observations wins
+(ties: the newer; a walker's cluster cut to a sliver by an occluder is classed a pole now and then,
+and the most confident single class kept such tracks poles for good).
 
 Life cycle: a track is born with one hit, is confirmed after ``confirm_hits`` hits, and is
 deleted after ``delete_misses`` consecutive frames without an observation (a tentative track
@@ -61,6 +70,8 @@ logger = logging.getLogger(__name__)
 _CAMERA_SOURCES = frozenset(("cluster", "pinhole"))
 _TENTATIVE_MAX_MISSES = 2
 _NOT_GATED = 1e9  # cost of a gated-out pair: far above any gated pair's
+#: an observation this close to a track's prediction is inside its gate whatever the covariance [m]
+MIN_GATE_M = 0.6
 _EMPTY_INDICES = np.zeros(0, dtype=np.intp)
 _EMPTY_INDICES.flags.writeable = False
 
@@ -189,7 +200,7 @@ class _Book:
     """The mutable bookkeeping of one track beside its filter state (row ``i`` of the arrays)."""
 
     __slots__ = ("box", "confidence", "confirmed", "has_box_now", "hits", "label", "label_rank", "last_update_s",
-                 "misses", "point_indices", "radius_m", "source", "tags", "track_id")
+                 "lidar_votes", "misses", "point_indices", "radius_m", "source", "tags", "track_id")
 
     def __init__(self, track_id: int, obs: Observation, stamp_s: float) -> None:
         self.track_id = track_id
@@ -197,6 +208,7 @@ class _Book:
         self.misses = 0
         self.confirmed = False
         self.label_rank = (-1, -1.0)
+        self.lidar_votes: dict[str, float] = {}
         self.label = obs.label
         self.tags = obs.tags
         self.observe(obs, stamp_s)
@@ -209,7 +221,13 @@ class _Book:
         self.source = obs.source
         self.point_indices = obs.point_indices
         self.last_update_s = stamp_s
-        rank = (1 if obs.source in _CAMERA_SOURCES else 0, obs.confidence)
+        if obs.source in _CAMERA_SOURCES:
+            rank = (1, obs.confidence)
+        else:  # LiDAR classes by the votes (summed confidence): one sliver classed a pole does not stick
+            self.lidar_votes[obs.label] = self.lidar_votes.get(obs.label, 0.0) + obs.confidence
+            rank = (0, self.lidar_votes[obs.label])
+            if self.label_rank[0] == 0 and obs.label != self.label:
+                self.label_rank = (0, self.lidar_votes.get(self.label, 0.0))
         if rank >= self.label_rank:  # ties: the newer observation
             self.label_rank = rank
             self.label = obs.label
@@ -468,11 +486,14 @@ class Tracker:
         a = p[:, 0, 0][:, None] + r[None, :]
         b = p[:, 0, 1][:, None]
         d = p[:, 1, 1][:, None] + r[None, :]
-        d2 = (d * y[..., 0] ** 2 - 2.0 * b * y[..., 0] * y[..., 1] + a * y[..., 1] ** 2) / (a * d - b * b)
-        gated = d2 <= self._gate
+        det = a * d - b * b
+        d2 = (d * y[..., 0] ** 2 - 2.0 * b * y[..., 0] * y[..., 1] + a * y[..., 1] ** 2) / det
+        gated = (d2 <= self._gate) | (y[..., 0] ** 2 + y[..., 1] ** 2 <= MIN_GATE_M ** 2)
         if not gated.any():
             return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-        cost = d2 / self._gate
+        # the negative log-likelihood's terms: an uncertain (new, coasting) track does not win an
+        # observation over a settled one just because its wide covariance shrinks the distance
+        cost = (d2 + np.log(det / (r[None, :] ** 2))) / self._gate
         w = self.settings.iou_weight
         if w > 0.0:
             tb = [bk.box if bk.has_box_now else None for bk in self._books]

@@ -296,3 +296,52 @@ def test_point_indices_are_disjoint_in_band_and_in_range(seed, n_people, voxel_m
     clear = (np.abs(dist - s.max_range_m) > 0.5).all()  # none cut by the range limit
     if apart and clear:  # people in range and apart are each reported, as people
         assert sum(o.label == "person" for o in obs) == int((dist < s.max_range_m).sum())
+
+
+@pytest.mark.parametrize("gap_m", [0.0, 0.15, 0.28])
+@pytest.mark.parametrize("n_people", [2, 3])
+def test_people_side_by_side_in_one_cluster_are_each_a_person(detector, rng, gap_m, n_people):
+    # surfaces closer than cluster_eps_m (0.3): DBSCAN merges them into one cluster wider than a person
+    centres = [(3.0, (i - (n_people - 1) / 2) * (0.5 + gap_m)) for i in range(n_people)]
+    cloud = np.vstack([_ground(rng)] + [person_points(x, y, rng) for x, y in centres])
+    obs = detector.detect_points(cloud, 0.0)
+    assert [o.label for o in obs] == ["person"] * n_people
+    for c in centres:
+        assert min(np.hypot(*(o.position - c)) for o in obs) < 0.15
+    seen = np.concatenate([o.point_indices for o in obs])
+    assert len(np.unique(seen)) == len(seen)
+    assert (np.abs(cloud[seen, 2]) > 0.1).all()  # person points, no ground
+
+
+def test_a_low_wall_of_person_height_is_not_split_into_people(detector, rng):
+    # 1.8 m high, 2 m long: as wide as a row of people, but a line (no arcs)
+    wall = _box_faces(3.0, 0.0, 0.05, 2.0, 1.8, rng, n=3000)
+    assert detector.detect_points(np.vstack([_ground(rng), wall]), 0.0) == ()
+
+
+def test_a_person_beside_a_bag_is_not_split(detector, rng):
+    # a person and a bag next to each other: the bag part is not a person, so the cluster is left whole
+    bag = person_points(3.0, -0.55, rng, radius_m=0.2, height_m=0.6)
+    obs = detector.detect_points(np.vstack([person_points(3.0, 0.0, rng), bag]), 0.0)
+    assert sum(o.label == "person" for o in obs) <= 1
+
+
+@pytest.mark.parametrize("gap_m", [0.05, 0.25])
+def test_people_against_a_tall_wall_are_peeled_off_it(detector, rng, gap_m):
+    # a 3 m wall along y = 2; people closer to it than cluster_eps_m merge with it into one structure
+    wall = _box_faces(0.0, 2.0, 20.0, 0.05, 3.0, rng, n=6000)
+    centres = [(2.0, 1.975 - 0.25 - gap_m), (4.0, 1.975 - 0.25 - gap_m)]
+    cloud = np.vstack([_ground(rng), wall] + [person_points(x, y, rng) for x, y in centres])
+    obs = detector.detect_points(cloud, 0.0)
+    assert [o.label for o in obs] == ["person", "person"]
+    for c in centres:  # the side against the wall stays with it: the centre moves off the wall a little
+        assert min(np.hypot(*(o.position - c)) for o in obs) < 0.2
+    seen = np.concatenate([o.point_indices for o in obs])
+    assert (cloud[seen, 1] < 1.9).all()  # no wall point is a person's
+
+
+def test_a_wall_seen_only_low_near_the_sensor_is_still_not_reported(detector, rng):
+    # beside the sensor its beams reach only part of the wall's height: lower than a person there
+    wall = _box_faces(1.0, 0.0, 0.05, 6.0, 3.0, rng, n=6000)
+    wall = wall[wall[:, 2] < 0.45 + 1.28 * np.hypot(wall[:, 0], wall[:, 1])]
+    assert detector.detect_points(np.vstack([_ground(rng), wall]), 0.0) == ()

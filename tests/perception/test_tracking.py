@@ -153,6 +153,64 @@ def test_two_people_crossing_keep_their_ids(seed):
     assert sorted(ids.values()) == [1, 2]
 
 
+def _dense_row_switches(seed: int, tracker: Tracker, frames: int = 80) -> int:
+    """Id switches of six people walking abreast 0.6 m apart (a dense corridor crowd): 5 cm noise,
+    10 % of the observations missed and 10 % jumped by a further 15 cm (a cluster's centre moving
+    as a neighbour merges and splits), observations in a random order."""
+    rng = np.random.default_rng(seed)
+    start = np.array([[2.0, (i - 2.5) * 0.6] for i in range(6)])
+    vel = np.array([1.2, 0.0])
+    owner: dict[int, int] = {}
+    switches = 0
+    for k in range(frames):
+        obs, who = [], []
+        for i in rng.permutation(6):
+            if rng.random() < 0.1:
+                continue
+            jump = rng.normal(0.0, 0.15, 2) if rng.random() < 0.1 else 0.0
+            obs.append(observe_from(ORIGIN, start[i] + vel * DT * k + jump, 0.05, rng))
+            who.append(int(i))
+        tracker.update(obs, ORIGIN, DT * k)
+        for tid, j in tracker.assignments.items():
+            switches += int(who[j] in owner and owner[who[j]] != tid)
+            owner[who[j]] = tid
+    return switches
+
+
+def test_people_walking_in_a_dense_row_keep_their_ids():
+    switches = [_dense_row_switches(seed, Tracker(TrackingSettings())) for seed in range(10)]
+    # 6 people x 80 frames x 10 runs: a switch in about 1 % of the frames at most (the tracker
+    # without the minimum gate and the likelihood cost: about 3 %)
+    assert sum(switches) <= 30, switches
+
+
+def test_a_new_track_does_not_take_a_settled_tracks_observation():
+    # a settled walker, then a stray new track beside its prediction: the walker's next observation
+    # is nearer the new track's wide gate centre in Mahalanobis terms, but it is the walker's
+    tracker = Tracker(TrackingSettings())
+    t = walk(tracker, 20)
+    (old,) = tracker.tracks
+    predicted = old.position + old.velocity * DT
+    tracker.update([seen(predicted + (0.0, 0.0)), seen(predicted + (0.0, 0.55))], ORIGIN, t)
+    assert [tr.track_id for tr in tracker.tracks] == [1, 2]
+    nxt = old.position + old.velocity * 2 * DT + (0.0, 0.25)   # 0.25 m from 1, 0.32 m from 2
+    tracker.update([seen(nxt)], ORIGIN, t + DT)
+    assert tracker.assignments == {1: 0}
+
+
+def test_an_observation_within_the_minimum_gate_updates_a_settled_track():
+    from g2nav_safe.perception.tracking import MIN_GATE_M
+
+    tracker = Tracker(TrackingSettings())
+    t = walk(tracker, 30)
+    (old,) = tracker.tracks
+    s = old.position_cov[1, 1] + TrackingSettings().measurement_std_m ** 2
+    jump = 0.9 * MIN_GATE_M
+    assert jump ** 2 / s > tracker.gate  # outside the chi-square gate of a settled track
+    tracker.update([seen(old.position + old.velocity * DT + (0.0, jump))], ORIGIN, t)
+    assert [tr.track_id for tr in tracker.tracks] == [1] and tracker.assignments == {1: 0}
+
+
 # ------------------------------------------------------------------ misses, deletion, gating
 
 def walk(tracker: Tracker, frames: int, t0: float = 0.0, start=(3.0, 0.0), vel=(1.0, 0.0)) -> float:
@@ -259,6 +317,18 @@ def test_the_track_keeps_the_label_of_its_most_confident_camera_observation():
     assert (t.label, t.tags, t.source) == ("person", ("child",), "pinhole")
     (t,) = tracker.update([seen((3.0, 0.0), label="wheelchair", confidence=0.8)], ORIGIN, 4 * DT)
     assert t.label == "wheelchair" and t.hits == 5
+
+
+def test_a_lidar_only_track_takes_the_label_most_of_its_observations_vote_for():
+    # a walker's cluster cut to a sliver once (a confident pole), then seen whole (less confident persons)
+    tracker = Tracker(TrackingSettings())
+    tracker.update([seen((3.0, 0.0), label="pole", source="lidar", confidence=0.9)], ORIGIN, 0.0)
+    tracker.update([seen((3.0, 0.0), label="person", source="lidar", confidence=0.5)], ORIGIN, DT)
+    assert tracker.tracks[0].label == "pole"   # 0.9 against 0.5
+    tracker.update([seen((3.0, 0.0), label="person", source="lidar", confidence=0.5)], ORIGIN, 2 * DT)
+    assert tracker.tracks[0].label == "person"  # 1.0 against 0.9
+    tracker.update([seen((3.0, 0.0), label="pole", source="lidar", confidence=0.9)], ORIGIN, 3 * DT)
+    assert tracker.tracks[0].label == "pole"   # 1.8 against 1.0: the votes, not the last frame
 
 
 def test_a_pinhole_observation_is_trusted_as_its_fallback_noise():

@@ -32,6 +32,26 @@ No camera and no model weights: the embedded default on a real robot. One frame:
    A cluster that fits no class (a table, a bench) is not reported: its points stay in the
    cloud, where the guards see them as obstacles.
 
+5. people merged into one cluster (DBSCAN joins surfaces closer than ``cluster_eps_m``; in a
+   dense crowd a third of the walkers near the robot were in such clusters, their points left
+   as obstacles for the guards):
+
+   * a row of 2-4 people side by side within :data:`SPLIT_RANGE_M` (wider than one person,
+     :data:`SPLIT_MIN_MAJOR_M` to :data:`SPLIT_MAX_MAJOR_M`, person heights, thick, at least
+     :data:`SPLIT_MIN_POINTS` points a part): split by k-means on ``x, y``
+     (``scipy.cluster.vq.kmeans2``, started at evenly spaced points along the major axis:
+     deterministic), ``k`` the smallest from 2 to 4 whose every part is a person on its own,
+     at most :data:`SPLIT_PART_MAX_MAJOR_M` long, thick (an arc, not a line), with the parts'
+     centres at least :data:`SPLIT_MIN_SEPARATION_M` apart; else the cluster stays as it was;
+   * people against a tall structure (a wall rises above ``PERSON_MAX_TOP_M``, a person does
+     not): within :data:`PEEL_RANGE_M`, the structure's voxels whose :data:`PEEL_CELL_M` cell
+     stays below a person's top and that are farther than :data:`PEEL_CLEARANCE_M` from the
+     taller cells are clustered again, and the thick person-class parts (or rows, as above)
+     are reported. The person's side against the wall stays with the structure (an obstacle).
+
+   Neither ever reports a part that is not a person by the person rule: a wrong person would be
+   tracked and its points registered, which the reflex zone ignores.
+
 Flat clouds: when every kept point lies at one height (a LaserScan turned into points at the
 scan's height) the height is unknown, and classes are told by the footprint alone. A person is
 two legs (each 0.1-0.15 m across, apart by up to a stride, merged into one cluster at eps 0.3)
@@ -99,6 +119,34 @@ _FLAT_CONFIDENCE = 0.7
 _SHAPE_SAMPLES = 512
 #: smallest footprint radius reported [m]
 _MIN_RADIUS_M = 0.05
+#: a cluster wider than this (and at most SPLIT_MAX_MAJOR_M) with person heights may be people side by side [m]
+SPLIT_MIN_MAJOR_M = 0.9
+#: the widest row of merged people that is split (SPLIT_MAX_PEOPLE of them) [m]
+SPLIT_MAX_MAJOR_M = 2.8
+#: most people a merged cluster is split into
+SPLIT_MAX_PEOPLE = 4
+#: a split part spans at most this (one person) [m]
+SPLIT_PART_MAX_MAJOR_M = 0.65
+#: a split cluster and each part are at least this thick: people show arcs, a low wall or a rail a line [m]
+SPLIT_MIN_MINOR_M = 0.08
+#: the parts' centres are at least this far apart (two people cannot stand closer) [m]
+SPLIT_MIN_SEPARATION_M = 0.4
+#: fewest voxels of a split part
+SPLIT_MIN_VOXELS = 3
+#: fewest points of a split part (a sparse far cluster's parts are anything: on nuScenes, 5-15 points
+#: 13-17 m away split into false people)
+SPLIT_MIN_POINTS = 20
+#: clusters are split within this range of the sensor (where a person's cluster is dense) [m]
+SPLIT_RANGE_M = 10.0
+#: a person's highest point is below this above the ground (the person class's top) [m]
+PERSON_MAX_TOP_M = 2.1
+#: a voxel of a tall structure's cluster that is lower than PERSON_MAX_TOP_M and this close to a
+#: taller one is the structure's own (peeling people off a wall) [m]
+PEEL_CLEARANCE_M = 0.1
+#: a structure's tallness is judged per cell of this size (its 5 cm voxels hold too few points) [m]
+PEEL_CELL_M = 0.2
+#: people are peeled off structures within this range of the sensor (where the guards look) [m]
+PEEL_RANGE_M = 5.0
 
 
 @dataclass(frozen=True)
@@ -259,6 +307,13 @@ def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
     return [(int(ordered[a]), order[a:b]) for a, b in zip(starts, ends)]
 
 
+def _extents(xy: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]]:
+    """``(major, minor, major_axis)``: the robust extents [m] of ``xy`` along and across its principal axis."""
+    d = xy - np.median(xy, axis=0)
+    _, vecs = np.linalg.eigh(d.T @ d / max(1, len(d) - 1))
+    return _robust_extent(d @ vecs[:, 1]), _robust_extent(d @ vecs[:, 0]), vecs[:, 1]
+
+
 def _robust_extent(values: NDArray[np.float64]) -> float:
     if len(values) < 20:
         return float(values.max() - values.min())
@@ -349,7 +404,16 @@ class LidarDetector:
             if shadows is not None and shadows.cut_on_both_sides(pts[keep[members], :2]):
                 continue
             top = None if flat else float(kz[members].max())
-            obs = self._observation(centres[vgroups[label]], len(members), top, keep[members], pts)
+            vox = vgroups[label]
+            obs = self._observation(centres[vox], len(members), top, keep[members], pts)
+            if top is not None and (obs is None or obs.label == "person"):
+                parts = self._split_people(centres[vox], vox, inverse[members], kz[members], keep[members], pts)
+                if not parts and obs is None and top > PERSON_MAX_TOP_M:
+                    parts = self._peel_people(centres, counts, vox, inverse[members], kz[members], keep[members],
+                                              pts)
+                if parts:
+                    out.extend(parts)
+                    continue
             if obs is not None:
                 out.append(obs)
         out.sort(key=lambda o: float(np.hypot(*o.position)))
@@ -406,6 +470,145 @@ class LidarDetector:
         box = self._box(pts[indices]) if self.camera is not None else None
         return Observation(position, max(radius, _MIN_RADIUS_M), label, float(min(1.0, max(0.0, confidence))),
                            "lidar", box, indices, top, -1, ())
+
+    def _split_people(self, xy: NDArray[np.float64], vox: NDArray[np.intp], member_vox: NDArray[np.intp],
+                      member_z: NDArray[np.float64], indices: NDArray[np.intp],
+                      pts: NDArray[np.float64]) -> list[Observation]:
+        """The people of a cluster that is a row of 2-4 people merged by DBSCAN, ``[]`` if it is not one.
+
+        A candidate spans more than :data:`SPLIT_MIN_MAJOR_M` (wider than one person) and at most
+        :data:`SPLIT_MAX_MAJOR_M`, is thick (minor extent >= :data:`SPLIT_MIN_MINOR_M`: people show
+        arcs, a low wall a line) and reaches a person's height. Its voxels are split by k-means on
+        ``x, y`` (``scipy.cluster.vq.kmeans2``, seeded, ``k`` = 2 to 4, the smallest that works):
+        the split is kept when every part is classified a person on its own, spans at most
+        :data:`SPLIT_PART_MAX_MAJOR_M`, is thick as well, and the part centres are at least
+        :data:`SPLIT_MIN_SEPARATION_M` apart. Anything else stays as it was (not reported, or
+        one person): a wrong split would make a track of something that is not a person.
+
+        Args:
+            xy: the cluster's voxel centroids [m].
+            vox: their voxel numbers.
+            member_vox: the voxel of each of the cluster's input points.
+            member_z: their heights above the ground [m].
+            indices: their rows in ``pts``.
+            pts: the input cloud.
+        """
+        from scipy.cluster.vq import kmeans2
+
+        if len(xy) < 2 * SPLIT_MIN_VOXELS or len(member_z) < 2 * SPLIT_MIN_POINTS \
+                or float(np.hypot(*np.median(xy, axis=0))) > SPLIT_RANGE_M:
+            return []
+        major, minor, major_axis = _extents(xy)
+        top = float(member_z.max())
+        if not (SPLIT_MIN_MAJOR_M < major <= SPLIT_MAX_MAJOR_M and minor >= SPLIT_MIN_MINOR_M
+                and 1.0 <= top <= 2.1):
+            return []
+        row = np.full(int(vox.max()) + 1, -1, dtype=np.intp)
+        row[vox] = np.arange(len(vox))
+        member_row = row[member_vox]
+        along = (xy - xy.mean(axis=0)) @ major_axis
+        for k in range(2, SPLIT_MAX_PEOPLE + 1):
+            # seeded at evenly spaced points along the row: deterministic, and the right start for a row
+            seeds = np.quantile(along, (np.arange(k) + 0.5) / k)
+            init = xy.mean(axis=0) + seeds[:, None] * major_axis[None, :]
+            centroids, part = kmeans2(xy, init, iter=10, minit="matrix", seed=0)
+            parts = []
+            for c in range(k):
+                sel = np.flatnonzero(part == c)
+                if len(sel) < SPLIT_MIN_VOXELS:
+                    break
+                pmaj, pmin, _ = _extents(xy[sel])
+                mine = np.isin(member_row, sel)
+                n = int(mine.sum())
+                label, _ = classify_cluster(ClusterShape(pmaj, pmin, float(member_z[mine].max()), n),
+                                            self.settings.min_points)
+                if label != "person" or pmaj > SPLIT_PART_MAX_MAJOR_M or pmin < SPLIT_MIN_MINOR_M \
+                        or n < SPLIT_MIN_POINTS:
+                    break
+                parts.append((sel, mine))
+            else:
+                gaps = np.hypot(*(centroids[:, None, :] - centroids[None, :, :]).T)
+                if gaps[~np.eye(k, dtype=bool)].min() < SPLIT_MIN_SEPARATION_M:
+                    continue
+                out = []
+                for sel, mine in parts:
+                    top_part = float(member_z[mine].max())
+                    obs = self._observation(xy[sel], int(mine.sum()), top_part, indices[mine], pts)
+                    if obs is None or obs.label != "person":
+                        return []
+                    out.append(obs)
+                return out
+        return []
+
+    def _peel_people(self, centres: NDArray[np.float64], counts: NDArray[np.intp], vox: NDArray[np.intp],
+                     member_vox: NDArray[np.intp], member_z: NDArray[np.float64], indices: NDArray[np.intp],
+                     pts: NDArray[np.float64]) -> list[Observation]:
+        """The people standing against a tall structure that DBSCAN merged them with, ``[]`` if none.
+
+        A wall rises above a person (:data:`PERSON_MAX_TOP_M`); a person does not. The cluster's
+        voxels within :data:`PEEL_RANGE_M` of the sensor whose :data:`PEEL_CELL_M` cell's highest
+        point is lower than that, and that are farther than
+        :data:`PEEL_CLEARANCE_M` from every taller voxel (the wall's own lower voxels touch its
+        taller ones), are clustered again (DBSCAN as the frame); each new cluster is reported
+        when it is a person (or a row of people, :meth:`_split_people`) that is thick (at least
+        :data:`SPLIT_MIN_MINOR_M` across: an arc, not a piece of wall nearer the sensor than its
+        beams reach the wall's top). Everything else stays in the structure (not reported).
+
+        Args:
+            centres: the frame's voxel centroids [m]; counts: their point counts.
+            vox: the cluster's voxel numbers.
+            member_vox, member_z, indices: the voxel, the height above the ground [m] and the row in
+                ``pts`` of each of the cluster's input points.
+            pts: the input cloud.
+        """
+        from scipy.spatial import cKDTree
+
+        s = self.settings
+        near_sensor = np.hypot(centres[vox, 0], centres[vox, 1]) <= PEEL_RANGE_M + PEEL_CELL_M
+        if np.count_nonzero(near_sensor) < SPLIT_MIN_VOXELS:
+            return []
+        vox = vox[near_sensor]
+        # tallness per PEEL_CELL_M cell: a wall's 5 cm voxel holds a point or two of its column, its cell many
+        cell = np.floor(centres[vox] / PEEL_CELL_M).astype(np.int64)
+        _, cell_of, = np.unique(cell[:, 0] * 1_000_003 + cell[:, 1], return_inverse=True)
+        vtop = np.full(len(centres), -np.inf)
+        np.maximum.at(vtop, member_vox, member_z)
+        cell_top = np.full(int(cell_of.max()) + 1, -np.inf)
+        np.maximum.at(cell_top, cell_of, vtop[vox])
+        is_tall = cell_top[cell_of] > PERSON_MAX_TOP_M
+        low = vox[~is_tall & (np.hypot(centres[vox, 0], centres[vox, 1]) <= PEEL_RANGE_M)]
+        tall = vox[is_tall]
+        if len(tall) == 0 or len(low) < SPLIT_MIN_VOXELS:
+            return []
+        near, _ = cKDTree(centres[tall]).query(centres[low], distance_upper_bound=PEEL_CLEARANCE_M)
+        low = low[~np.isfinite(near)]
+        if len(low) < SPLIT_MIN_VOXELS:
+            return []
+        labels = weighted_dbscan(centres[low], counts[low], s.cluster_eps_m, s.cluster_min_points)
+        out: list[Observation] = []
+        row = np.full(len(centres), -1, dtype=np.intp)
+        row[low] = labels
+        member_label = row[member_vox]
+        for label, rows in _groups(labels):
+            if label < 0:
+                continue
+            mine = member_label == label
+            n = int(mine.sum())
+            if n < s.min_points:
+                continue
+            part_vox = low[rows]
+            _, minor, _ = _extents(centres[part_vox])
+            if minor < SPLIT_MIN_MINOR_M:
+                continue
+            top = float(member_z[mine].max())
+            obs = self._observation(centres[part_vox], n, top, indices[mine], pts)
+            parts = self._split_people(centres[part_vox], part_vox, member_vox[mine], member_z[mine],
+                                       indices[mine], pts)
+            if parts:
+                out.extend(parts)
+            elif obs is not None and obs.label == "person":
+                out.append(obs)
+        return out
 
     @staticmethod
     def _round_centre(xy: NDArray[np.float64], centre: NDArray[np.float64],
