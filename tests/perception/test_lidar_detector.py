@@ -340,8 +340,11 @@ def test_people_against_a_tall_wall_are_peeled_off_it(detector, rng, gap_m):
     assert (cloud[seen, 1] < 1.9).all()  # no wall point is a person's
 
 
-def test_a_wall_seen_only_low_near_the_sensor_is_still_not_reported(detector, rng):
-    # beside the sensor its beams reach only part of the wall's height: lower than a person there
-    wall = _box_faces(1.0, 0.0, 0.05, 6.0, 3.0, rng, n=6000)
+@pytest.mark.parametrize("distance_m, length_m", [(1.0, 6.0), (1.25, 12.0)])
+def test_a_wall_seen_only_low_near_the_sensor_is_still_not_reported(detector, rng, distance_m, length_m):
+    # beside the sensor its beams (mount 0.45 m, top beam 52 deg) reach only part of the wall's height,
+    # lower than a person there; 2 cm range noise makes the wall 8 cm thick (the corridor's wall)
+    wall = _box_faces(distance_m, 0.0, 0.05, length_m, 3.0, rng, n=12000)
     wall = wall[wall[:, 2] < 0.45 + 1.28 * np.hypot(wall[:, 0], wall[:, 1])]
+    wall[:, 0] += rng.normal(0.0, 0.02, len(wall))
     assert detector.detect_points(np.vstack([_ground(rng), wall]), 0.0) == ()

@@ -47,7 +47,9 @@ No camera and no model weights: the embedded default on a real robot. One frame:
      not): within :data:`PEEL_RANGE_M`, the structure's voxels whose :data:`PEEL_CELL_M` cell
      stays below a person's top and that are farther than :data:`PEEL_CLEARANCE_M` from the
      taller cells are clustered again, and the thick person-class parts (or rows, as above)
-     are reported. The person's side against the wall stays with the structure (an obstacle).
+     standing at least :data:`PEEL_MIN_OFFSET_M` off the line of the taller voxels beside them
+     are reported (a stretch of wall beside the sensor, whose top its beams do not reach, lies
+     on that line). The person's side against the wall stays with the structure (an obstacle).
 
    Neither ever reports a part that is not a person by the person rule: a wrong person would be
    tracked and its points registered, which the reflex zone ignores.
@@ -127,8 +129,9 @@ SPLIT_MAX_MAJOR_M = 2.8
 SPLIT_MAX_PEOPLE = 4
 #: a split part spans at most this (one person) [m]
 SPLIT_PART_MAX_MAJOR_M = 0.65
-#: a split cluster and each part are at least this thick: people show arcs, a low wall or a rail a line [m]
-SPLIT_MIN_MINOR_M = 0.08
+#: a split cluster and each part are at least this thick: people show arcs (about 0.2 m deep), a low
+#: wall or a rail a line (2 cm range noise makes it about 0.08 m thick) [m]
+SPLIT_MIN_MINOR_M = 0.12
 #: the parts' centres are at least this far apart (two people cannot stand closer) [m]
 SPLIT_MIN_SEPARATION_M = 0.4
 #: fewest voxels of a split part
@@ -147,6 +150,12 @@ PEEL_CLEARANCE_M = 0.1
 PEEL_CELL_M = 0.2
 #: people are peeled off structures within this range of the sensor (where the guards look) [m]
 PEEL_RANGE_M = 5.0
+#: a peeled part's centre is at least this far from the line of the structure's taller voxels [m]
+PEEL_MIN_OFFSET_M = 0.2
+#: a peeled part is at least this thick (its side against the wall is cut off: a flatter arc) [m]
+PEEL_MIN_MINOR_M = 0.08
+#: the structure's taller voxels within this of a peeled part give that line [m]
+PEEL_LINE_RADIUS_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -551,8 +560,9 @@ class LidarDetector:
         :data:`PEEL_CLEARANCE_M` from every taller voxel (the wall's own lower voxels touch its
         taller ones), are clustered again (DBSCAN as the frame); each new cluster is reported
         when it is a person (or a row of people, :meth:`_split_people`) that is thick (at least
-        :data:`SPLIT_MIN_MINOR_M` across: an arc, not a piece of wall nearer the sensor than its
-        beams reach the wall's top). Everything else stays in the structure (not reported).
+        :data:`PEEL_MIN_MINOR_M` across: an arc) and stands off the structure's line
+        (:meth:`_off_the_structure`: not a piece of wall nearer the sensor than its beams reach
+        the wall's top). Everything else stays in the structure (not reported).
 
         Args:
             centres: the frame's voxel centroids [m]; counts: their point counts.
@@ -598,7 +608,7 @@ class LidarDetector:
                 continue
             part_vox = low[rows]
             _, minor, _ = _extents(centres[part_vox])
-            if minor < SPLIT_MIN_MINOR_M:
+            if minor < PEEL_MIN_MINOR_M or not self._off_the_structure(centres[part_vox], centres[tall]):
                 continue
             top = float(member_z[mine].max())
             obs = self._observation(centres[part_vox], n, top, indices[mine], pts)
@@ -609,6 +619,23 @@ class LidarDetector:
             elif obs is not None and obs.label == "person":
                 out.append(obs)
         return out
+
+    @staticmethod
+    def _off_the_structure(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]) -> bool:
+        """Whether a peeled part stands off the line of the tall structure next to it.
+
+        The structure's taller voxels within :data:`PEEL_LINE_RADIUS_M` of the part's centre give a
+        line (their principal axis); the part's centre must be at least :data:`PEEL_MIN_OFFSET_M`
+        from it. A stretch of wall beside the sensor, whose top the beams do not reach, is on
+        that line and stays structure; a person against the wall stands off it by its radius.
+        """
+        centre = np.median(part_xy, axis=0)
+        near = tall_xy[np.hypot(*(tall_xy - centre).T) <= PEEL_LINE_RADIUS_M]
+        if len(near) < 2 * SPLIT_MIN_VOXELS:
+            return False
+        mid = near.mean(axis=0)
+        _, vecs = np.linalg.eigh(np.cov((near - mid).T))
+        return abs(float((centre - mid) @ vecs[:, 0])) >= PEEL_MIN_OFFSET_M
 
     @staticmethod
     def _round_centre(xy: NDArray[np.float64], centre: NDArray[np.float64],
