@@ -674,9 +674,11 @@ def build_parser() -> argparse.ArgumentParser:
                                      "(checks a calibration)")
     where = pc.add_mutually_exclusive_group(required=True)
     where.add_argument("--kitti", metavar="DIR", help="a KITTI object folder (DIR/training/{image_2,velodyne,"
-                                                      "calib,label_2}, or the training folder itself)")
+                                                      "calib,label_2}, or the training folder itself) (no default: "
+                                                      "--kitti or --nuscenes is required)")
     where.add_argument("--nuscenes", metavar="DIR", help="a folder holding info.derived.json (the mmdetection3d "
-                                                         "info file as JSON) and the files it names")
+                                                         "info file as JSON) and the files it names (no default: "
+                                                         "--kitti or --nuscenes is required)")
     pc.add_argument("--camera", default="CAM_FRONT", help="with --nuscenes: the camera whose 2D boxes are registered")
     pc.add_argument("--config", metavar="FILE", help="YAML settings file (default: the embedded defaults)")
     pc.add_argument("--json", metavar="FILE", help="write the statistics as JSON (default: not written)")
