@@ -348,3 +348,19 @@ def test_a_wall_seen_only_low_near_the_sensor_is_still_not_reported(detector, rn
     wall = wall[wall[:, 2] < 0.45 + 1.28 * np.hypot(wall[:, 0], wall[:, 1])]
     wall[:, 0] += rng.normal(0.0, 0.02, len(wall))
     assert detector.detect_points(np.vstack([_ground(rng), wall]), 0.0) == ()
+
+
+def test_a_person_beside_the_sensor_against_a_low_seen_wall_takes_no_wall_point(detector, rng):
+    # the corridor case: the wall 1.25 m beside the sensor is seen lower than a person there, and
+    # the person standing against it merges with that stretch; a wall point in a person is a
+    # point the reflex zone would ignore
+    wall = _box_faces(1.25, 0.0, 0.05, 12.0, 3.0, rng, n=12000)
+    wall[:, 0] += rng.normal(0.0, 0.02, len(wall))
+    person = person_points(1.25 - 0.025 - 0.25 - 0.05, 0.4, rng, n=600)
+    ground = _ground(rng)
+    cloud = np.vstack([ground, wall, person])
+    cloud = cloud[cloud[:, 2] < 0.45 + 1.28 * np.hypot(cloud[:, 0], cloud[:, 1])]
+    is_wall = np.zeros(len(cloud), dtype=bool)
+    is_wall[len(ground):len(ground) + int((wall[:, 2] < 0.45 + 1.28 * np.hypot(wall[:, 0], wall[:, 1])).sum())] = True
+    for o in detector.detect_points(cloud, 0.0):
+        assert not is_wall[o.point_indices].any(), (o.label, int(is_wall[o.point_indices].sum()))

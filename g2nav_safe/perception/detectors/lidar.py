@@ -47,9 +47,9 @@ No camera and no model weights: the embedded default on a real robot. One frame:
      not): within :data:`PEEL_RANGE_M`, the structure's voxels whose :data:`PEEL_CELL_M` cell
      stays below a person's top and that are farther than :data:`PEEL_CLEARANCE_M` from the
      taller cells are clustered again, and the thick person-class parts (or rows, as above)
-     standing at least :data:`PEEL_MIN_OFFSET_M` off the line of the taller voxels beside them
-     are reported (a stretch of wall beside the sensor, whose top its beams do not reach, lies
-     on that line). The person's side against the wall stays with the structure (an obstacle).
+     standing at least :data:`PEEL_MIN_OFFSET_M` off the line of the taller voxels beside them,
+     without their voxels on that line, are reported (a stretch of wall beside the sensor, whose
+     top its beams do not reach, lies on that line). The person's side against the wall stays with the structure (an obstacle).
 
    Neither ever reports a part that is not a person by the person rule: a wrong person would be
    tracked and its points registered, which the reflex zone ignores.
@@ -70,7 +70,8 @@ from a leg and is reported as a person. Heights are then ``None``, and the confi
 Position: for a round object (person, pole, bag) the points lie on its near side, so the
 centre is placed behind the nearest point along the sensor ray by the smaller of the half width
 across the ray and the visible depth along it (both robust percentiles); this is the true centre
-for a full cylinder and for its visible half. A car's centre is its PCA box centre, pushed away
+for a full cylinder and for its visible half. A person's radius (with heights) is at least
+:data:`PERSON_MIN_RADIUS_M`: an occluder cuts a walker's cluster to a sliver. A car's centre is its PCA box centre, pushed away
 from the sensor along the minor axis when only one side (less than 1.8 m) is seen.
 
 Confidence: a size-fit score in ``(0, 1]``: each measured feature scores ``1`` at the middle of
@@ -121,6 +122,9 @@ _FLAT_CONFIDENCE = 0.7
 _SHAPE_SAMPLES = 512
 #: smallest footprint radius reported [m]
 _MIN_RADIUS_M = 0.05
+#: smallest radius of a person in a cloud with heights (a person cut to a sliver by an occluder; the
+#: blind zone takes the floor under a tracked person's disc as seen free) [m]
+PERSON_MIN_RADIUS_M = 0.2
 #: a cluster wider than this (and at most SPLIT_MAX_MAJOR_M) with person heights may be people side by side [m]
 SPLIT_MIN_MAJOR_M = 0.9
 #: the widest row of merged people that is split (SPLIT_MAX_PEOPLE of them) [m]
@@ -155,7 +159,7 @@ PEEL_MIN_OFFSET_M = 0.2
 #: a peeled part is at least this thick (its side against the wall is cut off: a flatter arc) [m]
 PEEL_MIN_MINOR_M = 0.08
 #: the structure's taller voxels within this of a peeled part give that line [m]
-PEEL_LINE_RADIUS_M = 1.0
+PEEL_LINE_RADIUS_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -323,6 +327,19 @@ def _extents(xy: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]
     return _robust_extent(d @ vecs[:, 1]), _robust_extent(d @ vecs[:, 0]), vecs[:, 1]
 
 
+def _structure_line(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """``(point, unit normal)`` of the line of the tall voxels within :data:`PEEL_LINE_RADIUS_M` of a
+    part's centre (their principal axis), ``None`` when too few are there to tell."""
+    centre = np.median(part_xy, axis=0)
+    near = tall_xy[np.hypot(*(tall_xy - centre).T) <= PEEL_LINE_RADIUS_M]
+    if len(near) < 2 * SPLIT_MIN_VOXELS:
+        return None
+    mid = near.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((near - mid).T))
+    return mid, vecs[:, 0]
+
+
 def _robust_extent(values: NDArray[np.float64]) -> float:
     if len(values) < 20:
         return float(values.max() - values.min())
@@ -476,6 +493,8 @@ class LidarDetector:
             radius = 0.5 * math.hypot(major, max(minor, _CAR_WIDTH_M))
         else:
             position, radius = self._round_centre(xy, centre, top is None)
+            if label == "person" and top is not None:   # a sliver of a person (occluded) is still a person's width
+                radius = max(radius, PERSON_MIN_RADIUS_M)
         box = self._box(pts[indices]) if self.camera is not None else None
         return Observation(position, max(radius, _MIN_RADIUS_M), label, float(min(1.0, max(0.0, confidence))),
                            "lidar", box, indices, top, -1, ())
@@ -559,10 +578,12 @@ class LidarDetector:
         point is lower than that, and that are farther than
         :data:`PEEL_CLEARANCE_M` from every taller voxel (the wall's own lower voxels touch its
         taller ones), are clustered again (DBSCAN as the frame); each new cluster is reported
-        when it is a person (or a row of people, :meth:`_split_people`) that is thick (at least
-        :data:`PEEL_MIN_MINOR_M` across: an arc) and stands off the structure's line
-        (:meth:`_off_the_structure`: not a piece of wall nearer the sensor than its beams reach
-        the wall's top). Everything else stays in the structure (not reported).
+        when, without its voxels within :data:`PEEL_CLEARANCE_M` of the line of the taller voxels
+        near it (:func:`_structure_line`: a stretch of wall beside the sensor, whose top the beams
+        do not reach, lies on that line), it is a person (or a row of people,
+        :meth:`_split_people`) that is thick (at least :data:`PEEL_MIN_MINOR_M` across: an arc)
+        and stands :data:`PEEL_MIN_OFFSET_M` off the line. Everything else stays in the structure
+        (not reported).
 
         Args:
             centres: the frame's voxel centroids [m]; counts: their point counts.
@@ -596,19 +617,26 @@ class LidarDetector:
             return []
         labels = weighted_dbscan(centres[low], counts[low], s.cluster_eps_m, s.cluster_min_points)
         out: list[Observation] = []
-        row = np.full(len(centres), -1, dtype=np.intp)
-        row[low] = labels
-        member_label = row[member_vox]
         for label, rows in _groups(labels):
             if label < 0:
                 continue
-            mine = member_label == label
+            part_vox = low[rows]
+            line = _structure_line(centres[part_vox], centres[tall])
+            if line is None:
+                continue
+            mid, normal = line
+            # the part's voxels on the structure's line are the structure's (a wall beside the sensor)
+            part_vox = part_vox[np.abs((centres[part_vox] - mid) @ normal) >= PEEL_CLEARANCE_M]
+            if len(part_vox) < SPLIT_MIN_VOXELS:
+                continue
+            if abs(float((np.median(centres[part_vox], axis=0) - mid) @ normal)) < PEEL_MIN_OFFSET_M:
+                continue
+            mine = np.isin(member_vox, part_vox)
             n = int(mine.sum())
             if n < s.min_points:
                 continue
-            part_vox = low[rows]
             _, minor, _ = _extents(centres[part_vox])
-            if minor < PEEL_MIN_MINOR_M or not self._off_the_structure(centres[part_vox], centres[tall]):
+            if minor < PEEL_MIN_MINOR_M:
                 continue
             top = float(member_z[mine].max())
             obs = self._observation(centres[part_vox], n, top, indices[mine], pts)
@@ -619,23 +647,6 @@ class LidarDetector:
             elif obs is not None and obs.label == "person":
                 out.append(obs)
         return out
-
-    @staticmethod
-    def _off_the_structure(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]) -> bool:
-        """Whether a peeled part stands off the line of the tall structure next to it.
-
-        The structure's taller voxels within :data:`PEEL_LINE_RADIUS_M` of the part's centre give a
-        line (their principal axis); the part's centre must be at least :data:`PEEL_MIN_OFFSET_M`
-        from it. A stretch of wall beside the sensor, whose top the beams do not reach, is on
-        that line and stays structure; a person against the wall stands off it by its radius.
-        """
-        centre = np.median(part_xy, axis=0)
-        near = tall_xy[np.hypot(*(tall_xy - centre).T) <= PEEL_LINE_RADIUS_M]
-        if len(near) < 2 * SPLIT_MIN_VOXELS:
-            return False
-        mid = near.mean(axis=0)
-        _, vecs = np.linalg.eigh(np.cov((near - mid).T))
-        return abs(float((centre - mid) @ vecs[:, 0])) >= PEEL_MIN_OFFSET_M
 
     @staticmethod
     def _round_centre(xy: NDArray[np.float64], centre: NDArray[np.float64],
