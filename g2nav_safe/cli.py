@@ -586,13 +586,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="follow plans up to A s old, then brake (stale_plan) (default: the settings' "
                         "planner.max_plan_age_s, 0.5)")
     from g2nav_safe.perception import available_perception
-    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION
+    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION, RUN_PERCEPTION
 
-    def perception_flags(parser: argparse.ArgumentParser, timing: bool = True) -> None:
+    def perception_flags(parser: argparse.ArgumentParser, timing: bool = True,
+                         default: str = DEFAULT_PERCEPTION) -> None:
         parser.add_argument("--perception", choices=available_perception(),
+                            default=None if default == DEFAULT_PERCEPTION else default,
                             help="what turns each sensor frame into tracks, the registered cloud and the ground "
-                                 "mask: stack (detection, depth registration, tracking) or the simulator's "
-                                 f"ground-truth (default: {DEFAULT_PERCEPTION})")
+                                 "mask: stack (detection, depth registration, tracking; the perception extra) or "
+                                 f"the simulator's ground-truth (default: {default})")
         parser.add_argument("--detector", metavar="NAME",
                             help="the stack perception's detector: sim (the simulated camera's boxes), lidar, "
                                  "hog, ... (default: the settings' perception.detector, sim)")
@@ -604,7 +606,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 help="each perception result is used L s after its frame, in simulated time "
                                      "(default: 0)")
 
-    perception_flags(r)
+    perception_flags(r, default=RUN_PERCEPTION)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 

@@ -7,8 +7,8 @@ points, odometry, camera detections, each stamped) whose ``truth`` is a :class:`
 perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`)
 turns each frame into tracked objects, the registered cloud and the ground mask:
 
-* ``"stack"`` (:class:`~g2nav_safe.perception.stack.StackPerception`; to become
-  :data:`DEFAULT_PERCEPTION` once it meets the issue's closed-loop bar): the
+* ``"stack"`` (:class:`~g2nav_safe.perception.stack.StackPerception`; ``g2nav-safe run``'s
+  default, :data:`RUN_PERCEPTION`): the
   detector ``RunOptions.detector`` (default ``settings.perception.detector``, ``"sim"``: the
   simulated camera's boxes), depth registration in the LiDAR cloud and Kalman tracking. With
   the ``sim`` detector the simulated camera is on, with the geometry of
@@ -20,8 +20,8 @@ turns each frame into tracked objects, the registered cloud and the ground mask:
   It runs at its own rate (:class:`PerceptionSchedule`: ``perception_rate_hz``,
   ``perception_latency_s``); on the frames between, its ``carry`` predicts the tracks to the
   frame and masks the current cloud, and the guards run on every LiDAR frame.
-* ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`, the
-  default for now): tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
+* ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`,
+  :data:`DEFAULT_PERCEPTION`, the reference the stack is measured against): tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
 
 With a perception other than the ground truth the episode's metrics include its tracking
 quality against the truth (:func:`~g2nav_safe.sim.metrics.tracking_metrics`: MOTA, id
@@ -76,14 +76,19 @@ from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_S", "CrowdLike", "CycleStatus",
+__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_S", "RUN_PERCEPTION", "CrowdLike", "CycleStatus",
            "EpisodeResult", "PerceptionSchedule", "PlanSchedule", "RunOptions", "SensorFrame", "SimTruth", "Simulation",
            "TrackNoise", "camera_spec_from_settings", "check_detector", "check_plan_timing", "decide_termination",
            "run_episode"]
 
-#: the perception of an episode when ``RunOptions.perception`` is not given (``"stack"`` once it
-#: meets the closed-loop bar: 0 at-fault collisions and >= 90 % of the ground truth's successes)
+#: the perception of an episode when ``RunOptions.perception`` is not given: the simulator's ground
+#: truth, the reference the perception stage is measured against (README, docs/perception.md)
 DEFAULT_PERCEPTION = "ground-truth"
+#: what ``g2nav-safe run`` perceives with by default: the perception stage (detection, depth
+#: registration, tracking). The library's :class:`RunOptions`, ``table``, ``sweep`` and
+#: ``certify`` keep :data:`DEFAULT_PERCEPTION` so their measurements stay comparable run to run;
+#: they take ``perception="stack"`` / ``--perception stack``.
+RUN_PERCEPTION = "stack"
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
 END_WINDOW_S = 5.0
