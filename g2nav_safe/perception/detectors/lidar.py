@@ -154,6 +154,8 @@ PEEL_CLEARANCE_M = 0.1
 PEEL_CELL_M = 0.2
 #: people are peeled off structures within this range of the sensor (where the guards look) [m]
 PEEL_RANGE_M = 5.0
+#: a voxel peeled off a structure holds at least this many points (a near person's columns are dense) [count]
+PEEL_MIN_VOXEL_POINTS = 4
 #: a peeled part's centre is at least this far from the line of the structure's taller voxels [m]
 PEEL_MIN_OFFSET_M = 0.2
 #: a peeled part is at least this thick (its side against the wall is cut off: a flatter arc) [m]
@@ -325,6 +327,17 @@ def _extents(xy: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]
     d = xy - np.median(xy, axis=0)
     _, vecs = np.linalg.eigh(d.T @ d / max(1, len(d) - 1))
     return _robust_extent(d @ vecs[:, 1]), _robust_extent(d @ vecs[:, 0]), vecs[:, 1]
+
+
+def _group_max(groups: NDArray[np.intp], values: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """The largest of ``values`` in each group ``0 .. n-1`` (``-inf`` for an empty one); ``np.maximum.at``
+    without its per-element cost."""
+    out = np.full(n, -np.inf)
+    if len(groups):
+        order = np.lexsort((values, groups))
+        last = np.r_[groups[order][1:] != groups[order][:-1], True]
+        out[groups[order][last]] = values[order][last]
+    return out
 
 
 def _structure_line(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]
@@ -524,8 +537,9 @@ class LidarDetector:
         from scipy.cluster.vq import kmeans2
 
         if len(xy) < 2 * SPLIT_MIN_VOXELS or len(member_z) < 2 * SPLIT_MIN_POINTS \
+                or float(np.hypot(*np.ptp(xy, axis=0))) <= SPLIT_MIN_MAJOR_M \
                 or float(np.hypot(*np.median(xy, axis=0))) > SPLIT_RANGE_M:
-            return []
+            return []   # (the box's diagonal bounds the major extent: one person, no PCA needed)
         major, minor, major_axis = _extents(xy)
         top = float(member_z.max())
         if not (SPLIT_MIN_MAJOR_M < major <= SPLIT_MAX_MAJOR_M and minor >= SPLIT_MIN_MINOR_M
@@ -602,12 +616,13 @@ class LidarDetector:
         # tallness per PEEL_CELL_M cell: a wall's 5 cm voxel holds a point or two of its column, its cell many
         cell = np.floor(centres[vox] / PEEL_CELL_M).astype(np.int64)
         _, cell_of, = np.unique(cell[:, 0] * 1_000_003 + cell[:, 1], return_inverse=True)
-        vtop = np.full(len(centres), -np.inf)
-        np.maximum.at(vtop, member_vox, member_z)
-        cell_top = np.full(int(cell_of.max()) + 1, -np.inf)
-        np.maximum.at(cell_top, cell_of, vtop[vox])
+        vtop = _group_max(member_vox, member_z, len(centres))
+        cell_top = _group_max(cell_of, vtop[vox], int(cell_of.max()) + 1)
         is_tall = cell_top[cell_of] > PERSON_MAX_TOP_M
-        low = vox[~is_tall & (np.hypot(centres[vox, 0], centres[vox, 1]) <= PEEL_RANGE_M)]
+        # a person within PEEL_RANGE_M fills its 5 cm columns with a dozen points or more; a wall's
+        # sparse low voxels (1-3 points: far, or between the beams) hold no one and cost the clustering
+        low = vox[~is_tall & (np.hypot(centres[vox, 0], centres[vox, 1]) <= PEEL_RANGE_M)
+                  & (counts[vox] >= PEEL_MIN_VOXEL_POINTS)]
         tall = vox[is_tall]
         if len(tall) == 0 or len(low) < SPLIT_MIN_VOXELS:
             return []
@@ -621,6 +636,8 @@ class LidarDetector:
             if label < 0:
                 continue
             part_vox = low[rows]
+            if float(vtop[part_vox].max()) < 1.0:   # lower than any person (and than a split's row)
+                continue
             line = _structure_line(centres[part_vox], centres[tall])
             if line is None:
                 continue
