@@ -7,8 +7,8 @@ points, odometry, camera detections, each stamped) whose ``truth`` is a :class:`
 perception (``RunOptions.perception`` through :func:`~g2nav_safe.perception.make_perception`)
 turns each frame into tracked objects, the registered cloud and the ground mask:
 
-* ``"stack"`` (:class:`~g2nav_safe.perception.stack.StackPerception`; ``g2nav-safe run``'s
-  default, :data:`RUN_PERCEPTION`): the
+* ``"stack"`` (:class:`~g2nav_safe.perception.stack.StackPerception`; to become
+  ``g2nav-safe run``'s default, :data:`RUN_PERCEPTION`, once it meets the closed-loop bar): the
   detector ``RunOptions.detector`` (default ``settings.perception.detector``, ``"sim"``: the
   simulated camera's boxes), depth registration in the LiDAR cloud and Kalman tracking. With
   the ``sim`` detector the simulated camera is on, with the geometry of
@@ -84,11 +84,11 @@ __all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_
 #: the perception of an episode when ``RunOptions.perception`` is not given: the simulator's ground
 #: truth, the reference the perception stage is measured against (README, docs/perception.md)
 DEFAULT_PERCEPTION = "ground-truth"
-#: what ``g2nav-safe run`` perceives with by default: the perception stage (detection, depth
-#: registration, tracking). The library's :class:`RunOptions`, ``table``, ``sweep`` and
-#: ``certify`` keep :data:`DEFAULT_PERCEPTION` so their measurements stay comparable run to run;
-#: they take ``perception="stack"`` / ``--perception stack``.
-RUN_PERCEPTION = "stack"
+#: what ``g2nav-safe run`` perceives with by default. It becomes ``"stack"`` (the perception stage)
+#: once the stack meets issue 11's closed-loop bar in every scenario; today ``corridor`` (50 people in
+#: a 4 m corridor) does not reach the goal with it (README, docs/perception.md), so the ground truth
+#: stays the default and ``--perception stack`` selects the stage.
+RUN_PERCEPTION = DEFAULT_PERCEPTION
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
 END_WINDOW_S = 5.0

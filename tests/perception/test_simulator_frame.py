@@ -69,8 +69,9 @@ def test_an_unknown_perception_option_is_refused_before_the_episode():
 
 def test_run_takes_perception_from_the_registry(capsys):
     from g2nav_safe.cli import build_parser
+    from g2nav_safe.sim.runner import RUN_PERCEPTION
 
-    assert build_parser().parse_args(["run"]).perception == "stack"  # g2nav-safe run perceives by default
+    assert (build_parser().parse_args(["run"]).perception or "ground-truth") == RUN_PERCEPTION
     assert build_parser().parse_args(["table"]).perception is None  # tables: the library default
     assert build_parser().parse_args(["run", "--perception", "ground-truth"]).perception == "ground-truth"
     with pytest.raises(SystemExit) as exit_:
