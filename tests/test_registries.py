@@ -38,7 +38,7 @@ def test_a_planner_or_perception_whose_dependency_is_missing_is_listed_and_refus
     monkeypatch.setitem(perception_registry._REGISTRY, "camera",
                         LazyClass("g2nav_safe.perception.ground_truth", "GroundTruthPerception", "perception",
                                   "no_such_module_xyz"))
-    assert perception_registry.available_perception() == ["ground-truth"]
+    assert perception_registry.available_perception() == ["ground-truth", "stack"]  # "camera" is not available
     with pytest.raises(MissingDependency, match=r"g2nav-safe\[perception\]"):
         perception_registry.make_perception("camera")
     with pytest.raises(perception_registry.PerceptionNotFound, match="not installed: camera"):
