@@ -10,23 +10,15 @@ import numpy as np
 import pytest
 
 from g2nav_safe.config import CameraSettings
-from g2nav_safe.errors import G2NavError, InputError
+from g2nav_safe.errors import InputError
 from g2nav_safe.perception.camera_model import CameraModel, read_kitti_calib
 from g2nav_safe.sim.camera import Camera, CameraSpec
-
-
-def _data_dir() -> Path:
-    from g2nav_safe.sim.replay import default_data_dir
-
-    try:
-        return default_data_dir()
-    except G2NavError as exc:
-        pytest.skip(f"shared data not found: {exc}")
+from tests.perception.data import shared_data_dir
 
 
 @pytest.fixture(scope="module")
 def kitti_calibs() -> list[Path]:
-    calib = _data_dir() / "kitti_sample" / "training" / "calib"
+    calib = shared_data_dir() / "kitti_sample" / "training" / "calib"
     files = sorted(calib.glob("*.txt"))
     if not files:
         pytest.skip(f"KITTI calib files not found in {calib}")
@@ -203,7 +195,7 @@ def test_a_general_projection_matrix_is_decomposed_to_the_same_projection():
 
 
 def test_nuscenes_front_camera_projects_the_lidar_boxes_onto_their_2d_centres():
-    path = _data_dir() / "nuscenes_sample" / "info.derived.json"
+    path = shared_data_dir() / "nuscenes_sample" / "info.derived.json"
     if not path.is_file():
         pytest.skip(f"nuScenes sample not found at {path}")
     info = json.loads(path.read_text())["data_list"][0]

@@ -11,22 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from g2nav_safe.errors import G2NavError, InputError
+from g2nav_safe.errors import InputError
 from g2nav_safe.perception import datasets
-
-
-def _data_dir() -> Path:
-    from g2nav_safe.sim.replay import default_data_dir
-
-    try:
-        return default_data_dir()
-    except G2NavError as exc:
-        pytest.skip(f"shared data not found: {exc}")
+from tests.perception.data import shared_data_dir
 
 
 @pytest.fixture(scope="module")
 def kitti_dir() -> Path:
-    path = _data_dir() / "kitti_sample"
+    path = shared_data_dir() / "kitti_sample"
     if not (path / "training" / "label_2").is_dir():
         pytest.skip(f"KITTI sample not found at {path}")
     return path
@@ -34,7 +26,7 @@ def kitti_dir() -> Path:
 
 @pytest.fixture(scope="module")
 def nuscenes_dir() -> Path:
-    path = _data_dir() / "nuscenes_sample"
+    path = shared_data_dir() / "nuscenes_sample"
     if not (path / "info.derived.json").is_file():
         pytest.skip(f"nuScenes sample not found at {path}")
     return path

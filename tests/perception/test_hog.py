@@ -5,34 +5,25 @@ from __future__ import annotations
 import math
 import sys
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from g2nav_safe.config import PerceptionSettings, StackSettings
-from g2nav_safe.errors import ConfigError, G2NavError, InputError, MissingDependency
+from g2nav_safe.errors import ConfigError, InputError, MissingDependency
 from g2nav_safe.perception.detectors import make_detector
 
 cv2 = pytest.importorskip("cv2", reason="the hog detector needs OpenCV (extra 'perception')")
 
 from g2nav_safe.perception.detectors import hog
 from g2nav_safe.perception.detectors.hog import HogDetector, HogParameters, OpenCvWithoutHog
-
-
-def _data_dir() -> Path:
-    from g2nav_safe.sim.replay import default_data_dir
-
-    try:
-        return default_data_dir()
-    except G2NavError as exc:
-        pytest.skip(f"shared data not found: {exc}")
+from tests.perception.data import shared_data_dir
 
 
 @pytest.fixture(scope="module")
 def kitti_frames() -> list[tuple[np.ndarray, list[tuple[float, float, float, float]]]]:
     """(RGB image, labelled pedestrian boxes xyxy [px]) of every frame of the KITTI sample."""
-    root = _data_dir() / "kitti_sample" / "training"
+    root = shared_data_dir() / "kitti_sample" / "training"
     if not (root / "image_2").is_dir():
         pytest.skip(f"KITTI sample not found at {root}")
     frames = []
@@ -120,7 +111,7 @@ def test_the_person_in_the_fiducials_bag_is_not_found():
     pytest.importorskip("rosbags", reason="reading the ROS bag needs rosbags (extra 'ros')")
     from rosbags.highlevel import AnyReader
 
-    bag = _data_dir() / "bags" / "fiducials_camera" / "aruco_images.bag"
+    bag = shared_data_dir() / "bags" / "fiducials_camera" / "aruco_images.bag"
     if not bag.is_file():
         pytest.skip(f"bag not found at {bag}")
     with AnyReader([bag]) as reader:
