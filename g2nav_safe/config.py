@@ -651,6 +651,94 @@ class PerceptionSettings(_Validated):
 
 
 @dataclass(frozen=True)
+class EmbeddedReasonerSettings(_Validated):
+    """The embedded geometric reasoner (``social.backend: embedded``; :mod:`g2nav_safe.social.backends.embedded`)."""
+
+    _section: typing.ClassVar[str] = "social.embedded"
+    ttc_critical_s: float = _num(2.0, 0.1, 60.0, doc="an object this many seconds from contact (or less) scores 5")
+    ttc_ignore_s: float = _num(10.0, 0.1, 600.0, doc="an object farther in time to contact than this scores low")
+    relevant_range_m: float = _num(8.0, 0.5, 100.0, doc="objects farther than this are not relevant (score 0)")
+    leader_angle_deg: float = _num(30.0, 0.0, 90.0, doc="a leader walks within this angle of the robot's heading")
+    leader_speed_ratio: float = _num(0.5, 0.0, 1.0, doc="a leader's speed is within this fraction of the "
+                                     "robot's (or of its maximum speed when the robot is slow)")
+    leader_max_range_m: float = _num(6.0, 0.5, 50.0, doc="a leader is ahead of the robot within this range")
+    depth_tolerance: float = _num(0.35, 0.01, 5.0, doc="depth check: the box-height range and the registered "
+                                  "range may differ by this fraction before the depth is called wrong")
+    heading_tolerance_deg: float = _num(60.0, 1.0, 180.0, doc="heading check: the box's image motion and the "
+                                        "track's projected velocity may differ by this angle")
+    heading_min_motion_px: float = _num(3.0, 0.0, 1000.0, doc="heading check: below this image motion the "
+                                        "heading is not judged")
+
+    def _check(self) -> None:
+        if self.ttc_ignore_s <= self.ttc_critical_s:
+            raise ConfigError("social.embedded.ttc_ignore_s", self.ttc_ignore_s,
+                              f"a time above social.embedded.ttc_critical_s ({self.ttc_critical_s})")
+
+
+@dataclass(frozen=True)
+class ModelServerSettings(_Validated):
+    """A model server for ``social.backend: openai | ollama`` (:mod:`g2nav_safe.social.backends`)."""
+
+    _section: typing.ClassVar[str] = "social.server"
+    base_url: str = field(default="http://127.0.0.1:8000/v1", metadata={
+        "doc": "the server's base URL (OpenAI-compatible: .../v1; Ollama: http://host:11434)"})
+    model: str = field(default="", metadata={"doc": "the model's name on the server"})
+    api_key_env: str = field(default="", metadata={
+        "doc": "the environment variable holding the API key ('' = no key); the key is never logged"})
+    timeout_s: float = _num(10.0, 0.1, 600.0, doc="per-call timeout [s]")
+    max_retries: int = _int(2, 0, 2, doc="retries after a failed call (connection error, HTTP 429/5xx)")
+    backoff_s: float = _num(0.5, 0.0, 60.0, doc="the first retry's wait [s]; doubled for the next")
+    temperature: float = _num(0.0, 0.0, 2.0)
+    max_tokens: int = _int(1024, 16, 65536, doc="the reply's token limit")
+
+    def _check(self) -> None:
+        for name in ("base_url", "model", "api_key_env"):
+            if not isinstance(getattr(self, name), str):
+                raise ConfigError(f"social.server.{name}", getattr(self, name), "a string")
+        if not self.base_url.startswith(("http://", "https://")):
+            raise ConfigError("social.server.base_url", self.base_url, "an http:// or https:// URL")
+
+
+@dataclass(frozen=True)
+class SocialSettings(_Validated):
+    """The social-context stage (:mod:`g2nav_safe.social`): which backend, its rate, and how replies apply.
+
+    ``backend`` is checked against the social backend registry when the stage is built.
+    """
+
+    _section: typing.ClassVar[str] = "social"
+    backend: str = field(default="embedded", metadata={"doc": "embedded | openai | ollama | none"})
+    rate_hz: float = _num(1.0, 0.01, 50.0, doc="requests per second (a new one only when the last has returned)")
+    max_reply_age_s: float = _num(5.0, 0.1, 600.0, doc="a reply about a snapshot older than this is not applied")
+    history_images: int = _int(3, 0, 16, doc="the last n images sent with each request")
+    image_max_side_px: int = _int(512, 64, 4096, doc="images are resized to at most this side")
+    jpeg_quality: int = _int(85, 10, 100)
+    heading_score_bump: float = _num(1.0, 0.0, 6.0, doc="a heading mismatch raises the object's score by this "
+                                     "(capped at 5) until the tracker and the model agree again")
+    verify: bool = True  # act on depth_ok/heading_ok (re-register, raise the score); false: scores only
+    #: ground labels the robot may use / must keep off (the embedded reasoner's answer; a model's prompt lists both)
+    traversable_labels: tuple[str, ...] = ("floor", "path", "sidewalk")
+    non_traversable_labels: tuple[str, ...] = ("grass", "car-park", "road")
+    exchange_log: str = field(default="", metadata={"doc": "JSONL file of every exchange ('' = not written)"})
+    embedded: EmbeddedReasonerSettings = field(default_factory=EmbeddedReasonerSettings)
+    server: ModelServerSettings = field(default_factory=ModelServerSettings)
+
+    def _check(self) -> None:
+        if not isinstance(self.backend, str) or not self.backend:
+            raise ConfigError("social.backend", self.backend, "a backend name (a non-empty string)")
+        if not isinstance(self.verify, bool):
+            raise ConfigError("social.verify", self.verify, "true or false")
+        if not isinstance(self.exchange_log, str):
+            raise ConfigError("social.exchange_log", self.exchange_log, "a file path or ''")
+        _check_labels("social.traversable_labels", self.traversable_labels)
+        _check_labels("social.non_traversable_labels", self.non_traversable_labels)
+        both = set(self.traversable_labels) & set(self.non_traversable_labels)
+        if both:
+            raise ConfigError("social.non_traversable_labels", sorted(both),
+                              "labels not also in social.traversable_labels")
+
+
+@dataclass(frozen=True)
 class StackSettings(_Validated):
     """Everything one control stack needs."""
 
@@ -668,6 +756,7 @@ class StackSettings(_Validated):
     blind_zone: BlindZoneSettings = field(default_factory=BlindZoneSettings)
     memory: MemorySettings = field(default_factory=MemorySettings)
     perception: PerceptionSettings = field(default_factory=PerceptionSettings)
+    social: SocialSettings = field(default_factory=SocialSettings)
 
     def _check(self) -> None:
         # The box zone must contain the centre path of any |omega| < eps turn:
