@@ -690,11 +690,16 @@ class ModelServerSettings(_Validated):
     backoff_s: float = _num(0.5, 0.0, 60.0, doc="the first retry's wait [s]; doubled for the next")
     temperature: float = _num(0.0, 0.0, 2.0)
     max_tokens: int = _int(1024, 16, 65536, doc="the reply's token limit")
+    vllm_structured_outputs: bool = field(default=False, metadata={
+        "doc": "openai backend: also send the schema as extra_body structured_outputs (vLLM >= 0.12 only)"})
 
     def _check(self) -> None:
         for name in ("base_url", "model", "api_key_env"):
             if not isinstance(getattr(self, name), str):
                 raise ConfigError(f"social.server.{name}", getattr(self, name), "a string")
+        if not isinstance(self.vllm_structured_outputs, bool):
+            raise ConfigError("social.server.vllm_structured_outputs", self.vllm_structured_outputs,
+                              "true or false")
         if not self.base_url.startswith(("http://", "https://")):
             raise ConfigError("social.server.base_url", self.base_url, "an http:// or https:// URL")
 
