@@ -725,6 +725,10 @@ class SocialSettings(_Validated):
     traversable_labels: tuple[str, ...] = ("floor", "path", "sidewalk")
     non_traversable_labels: tuple[str, ...] = ("grass", "car-park", "road")
     exchange_log: str = field(default="", metadata={"doc": "JSONL file of every exchange ('' = not written)"})
+    segmenter: str = field(default="palette", metadata={"doc": "camera image -> ground labels: palette (embedded, "
+                                                        "the simulator's colours) | sam (extra models, sam_dir)"})
+    sam_dir: str = field(default="", metadata={"doc": "directory of local SAM weights (save_pretrained) for "
+                                               "segmenter sam"})
     embedded: EmbeddedReasonerSettings = field(default_factory=EmbeddedReasonerSettings)
     server: ModelServerSettings = field(default_factory=ModelServerSettings)
 
@@ -735,6 +739,12 @@ class SocialSettings(_Validated):
             raise ConfigError("social.verify", self.verify, "true or false")
         if not isinstance(self.exchange_log, str):
             raise ConfigError("social.exchange_log", self.exchange_log, "a file path or ''")
+        if not isinstance(self.segmenter, str) or not self.segmenter:
+            raise ConfigError("social.segmenter", self.segmenter, "a segmenter name (a non-empty string)")
+        if not isinstance(self.sam_dir, str):
+            raise ConfigError("social.sam_dir", self.sam_dir, "a directory path or ''")
+        if self.segmenter == "sam" and not self.sam_dir:
+            raise ConfigError("social.sam_dir", self.sam_dir, "a directory of SAM weights when social.segmenter is 'sam'")
         _check_labels("social.traversable_labels", self.traversable_labels)
         _check_labels("social.non_traversable_labels", self.non_traversable_labels)
         both = set(self.traversable_labels) & set(self.non_traversable_labels)
