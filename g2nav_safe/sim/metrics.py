@@ -53,13 +53,21 @@ METRIC_KEYS = ("termination", "termination_detail", "success", "collisions", "sv
                "min_clearance_m", "intimate_s", "personal_s", "path_irregularity", "mean_abs_jerk",
                "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard", "collisions_by_kind",
                "intervention_cycles_by_reason", "mota", "id_switches", "track_position_rmse_m",
-               "track_velocity_rmse_mps", "wrong_depth_observations", "wrong_depth_misregistered")
+               "track_velocity_rmse_mps", "wrong_depth_observations", "wrong_depth_misregistered",
+               "social_replies", "social_replies_applied", "social_failed", "social_leader_s", "verify_depth_flags",
+               "verify_depth_true_flags", "verify_depth_positives", "verify_depth_recall", "verify_depth_precision",
+               "reregistrations", "reregistrations_skipped", "verify_heading_flags")
 #: keys of :func:`tracking_metrics` (the last of :data:`METRIC_KEYS`; ``None`` with ground-truth perception)
 TRACKING_KEYS = ("mota", "id_switches", "track_position_rmse_m", "track_velocity_rmse_mps",
                  "wrong_depth_observations", "wrong_depth_misregistered")
+#: keys of :func:`social_metrics` (the last of :data:`METRIC_KEYS`; ``None`` without a social stage)
+SOCIAL_KEYS = ("social_replies", "social_replies_applied", "social_failed", "social_leader_s", "verify_depth_flags",
+               "verify_depth_true_flags", "verify_depth_positives", "verify_depth_recall", "verify_depth_precision",
+               "reregistrations", "reregistrations_skipped", "verify_heading_flags")
 #: scalar numeric keys of :func:`compute_metrics` that :func:`aggregate` summarises
 NUMERIC_KEYS = ("collisions", "svt_s", "time_s", "distance_m", "min_clearance_m", "intimate_s", "personal_s",
-                "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles", *TRACKING_KEYS)
+                "path_irregularity", "mean_abs_jerk", "off_traversable_s", "intervention_cycles", *TRACKING_KEYS,
+                *SOCIAL_KEYS)
 #: keys of :func:`compute_metrics` holding counts by name, summed by :func:`aggregate`
 COUNT_KEYS = ("collisions_by_kind", "intervention_cycles_by_guard", "intervention_cycles_by_reason")
 #: unit of each metric, as shown by :func:`format_metrics_table`
@@ -71,6 +79,10 @@ UNITS: dict[str, str] = {
     "intervention_cycles_by_reason": "cycles", "collisions_by_kind": "count", "termination": "runs",
     "mota": "-", "id_switches": "count", "track_position_rmse_m": "m", "track_velocity_rmse_mps": "m/s",
     "wrong_depth_observations": "count", "wrong_depth_misregistered": "count",
+    "social_replies": "count", "social_replies_applied": "count", "social_failed": "count", "social_leader_s": "s",
+    "verify_depth_flags": "count", "verify_depth_true_flags": "count", "verify_depth_positives": "count",
+    "verify_depth_recall": "-", "verify_depth_precision": "-", "reregistrations": "count",
+    "reregistrations_skipped": "count", "verify_heading_flags": "count",
 }
 #: CLEAR MOT: a ground-truth person and a track further apart than this are never matched [m]
 MOT_MATCH_M = 1.0
@@ -142,6 +154,41 @@ class TrackingFrame:
                              f"{self.wrong_depth_misregistered} > {self.wrong_depth_observations}")
 
 
+@dataclass
+class SocialCounts:
+    """What the social-context stage did over one episode (filled by the simulator runner).
+
+    Attributes:
+        replies: replies that arrived (in simulated time) [count].
+        applied: of those, the ones the social state applied (newer than the last applied,
+            younger than ``social.max_reply_age_s``, not failed) [count].
+        failed: replies that carried a failure (``SocialReply.error``: nothing applied) [count].
+        depth_flags: objects an applied reply called depth-mismatched (``depth_ok`` false) [count].
+        depth_true_flags: of those, the objects whose observation in the request's frame was a
+            registration error (a wrong-depth camera box placed more than
+            :data:`WRONG_DEPTH_ERROR_M` from its shape: the truth) [count].
+        depth_positives: the objects with such a registration error in the requests of the
+            applied replies (what the verification should find) [count].
+        reregistrations: depth flags perception re-registered (``reregister`` moved the track) [count].
+        reregistrations_skipped: depth flags not re-registered (a perception without
+            ``reregister``, the ground truth; or no other cluster there) [count].
+        heading_flags: objects an applied reply called heading-mismatched [count].
+        leader: ``(K,)`` bool per log row: an object with the leader score was in the
+            perception handed to the stack that cycle (``None``: not recorded).
+    """
+
+    replies: int = 0
+    applied: int = 0
+    failed: int = 0
+    depth_flags: int = 0
+    depth_true_flags: int = 0
+    depth_positives: int = 0
+    reregistrations: int = 0
+    reregistrations_skipped: int = 0
+    heading_flags: int = 0
+    leader: Sequence[bool] | None = None
+
+
 @dataclass(kw_only=True)
 class EpisodeLog:
     """Per-step record of one episode, filled by the simulator runner.
@@ -184,6 +231,8 @@ class EpisodeLog:
         tracking: one :class:`TrackingFrame` per control cycle when the perception was not the
             ground truth (the tracking metrics, :func:`tracking_metrics`); ``None``: ground-truth
             perception (the tracking metrics are ``None``).
+        social: what the social-context stage did (:class:`SocialCounts`); ``None``: the
+            episode ran without one (``--social none``: the social metrics are ``None``).
     """
 
     dt_s: float
@@ -205,6 +254,7 @@ class EpisodeLog:
     termination: tuple[str, str] | None = None
     clearance_drops_m: FloatArray | None = None
     tracking: Sequence[TrackingFrame] | None = None
+    social: SocialCounts | None = None
 
     def validate(self) -> None:
         """Check shapes, values and the time axis.
@@ -804,6 +854,60 @@ def tracking_metrics(frames: Sequence[TrackingFrame] | None, match_m: float = MO
     }
 
 
+def social_metrics(social: SocialCounts | None, dt_s: float, rows: int) -> dict[str, Any]:
+    """What the social-context stage did and how well its depth verification found the
+    registration errors (:data:`SOCIAL_KEYS`; every value ``None`` without a social stage).
+
+    ``verify_depth_recall = depth_true_flags / depth_positives`` (``None`` without positives)
+    and ``verify_depth_precision = depth_true_flags / depth_flags`` (``None`` without flags):
+    a flag is an object an applied reply called depth-mismatched; a positive is an object of
+    that reply's request whose observation in the request's frame came from a wrong-depth
+    camera box and was placed more than :data:`WRONG_DEPTH_ERROR_M` from its shape.
+    ``social_leader_s``: rows with a leader in the perception times ``dt_s``.
+
+    Args:
+        social: the stage's counts, ``None`` without a social stage.
+        dt_s: control step [s].
+        rows: the log's rows (``social.leader`` is cut or padded to them).
+
+    Returns:
+        The values of :data:`SOCIAL_KEYS`.
+
+    Raises:
+        InputError: a count that is not an integer >= 0, or more true flags than flags or positives.
+    """
+    if social is None:
+        return dict.fromkeys(SOCIAL_KEYS)
+    if not isinstance(social, SocialCounts):
+        raise InputError("social", "a SocialCounts", f"got {type(social).__name__}")
+    counts = {}
+    for name in ("replies", "applied", "failed", "depth_flags", "depth_true_flags", "depth_positives",
+                 "reregistrations", "reregistrations_skipped", "heading_flags"):
+        v = getattr(social, name)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InputError(f"social.{name}", "a count >= 0", repr(v))
+        counts[name] = int(v)
+    tp = counts["depth_true_flags"]
+    if tp > counts["depth_flags"] or tp > counts["depth_positives"]:
+        raise InputError("social.depth_true_flags", "at most depth_flags and depth_positives",
+                         f"{tp} (flags {counts['depth_flags']}, positives {counts['depth_positives']})")
+    leader = np.zeros(0, dtype=bool) if social.leader is None else np.asarray(social.leader, dtype=bool)[:rows]
+    return {
+        "social_replies": counts["replies"],
+        "social_replies_applied": counts["applied"],
+        "social_failed": counts["failed"],
+        "social_leader_s": float(np.count_nonzero(leader)) * dt_s,
+        "verify_depth_flags": counts["depth_flags"],
+        "verify_depth_true_flags": tp,
+        "verify_depth_positives": counts["depth_positives"],
+        "verify_depth_recall": tp / counts["depth_positives"] if counts["depth_positives"] else None,
+        "verify_depth_precision": tp / counts["depth_flags"] if counts["depth_flags"] else None,
+        "reregistrations": counts["reregistrations"],
+        "reregistrations_skipped": counts["reregistrations_skipped"],
+        "verify_heading_flags": counts["heading_flags"],
+    }
+
+
 def _json_float(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -821,7 +925,8 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
     ``min_clearance_m`` when the world held nothing (clearance ``inf``), and
     ``mean_abs_jerk`` with fewer than four position samples. The tracking keys
     (:data:`TRACKING_KEYS`, :func:`tracking_metrics` of ``log.tracking``) are ``None`` when the
-    episode ran on ground-truth perception.
+    episode ran on ground-truth perception; the social keys (:data:`SOCIAL_KEYS`,
+    :func:`social_metrics` of ``log.social``) are ``None`` when it ran without a social stage.
 
     Args:
         log: the episode.
@@ -859,6 +964,7 @@ def compute_metrics(log: EpisodeLog) -> dict[str, Any]:
         "collisions_by_kind": by_kind,
         "intervention_cycles_by_reason": by_reason,
         **tracking_metrics(log.tracking),
+        **social_metrics(log.social, a.dt_s, len(a.elapsed_s)),
     }
 
 

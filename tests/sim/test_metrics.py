@@ -408,7 +408,7 @@ def test_compute_metrics_keys_types_and_json() -> None:
                        "mean_abs_jerk", "off_traversable_s", "intervention_cycles", "intervention_cycles_by_guard",
                        "collisions_by_kind", "intervention_cycles_by_reason", "mota", "id_switches",
                        "track_position_rmse_m", "track_velocity_rmse_mps", "wrong_depth_observations",
-                       "wrong_depth_misregistered"]
+                       "wrong_depth_misregistered", *M.SOCIAL_KEYS]
     assert list(m) == list(M.METRIC_KEYS)
     # no tracking record (ground-truth perception): the tracking metrics are not defined
     assert all(m[key] is None for key in M.TRACKING_KEYS)
