@@ -1,0 +1,344 @@
+"""Ground labels seen by the camera -> the bird's-eye traversable mask of the costmap's ``C_trav``.
+
+A cell of the ground plane (``z = 0``, robot frame) with centre ``X = (x, y, 0)`` is seen at
+pixel ``[u, v, 1]^T ~ K (R X + t)`` (:class:`~g2nav_safe.perception.camera_model.CameraModel`):
+its label is the label image's value at the pixel containing that point (nearest pixel);
+cells behind the camera or outside the image are unknown (-1). A pixel shows the first
+surface along its ray, so a person or a wall in front of the ground gives that cell the
+person's or the wall's label: the memory keeps only ground labels (``GROUND_KINDS``), so an
+occluder never erases the ground remembered under it.
+
+:class:`TraversabilityMemory` keeps, in the ``odom`` frame, each seen cell's newest ground
+label over a rolling square window around the robot, and turns it into a robot-frame
+:class:`~g2nav_safe.types.TraversableMask` in the costmap's geometry (``n = round(size_m /
+resolution_m)`` cells a side, cell ``[0, 0]``'s lower-left corner at ``(-n res / 2, -n res /
+2)``, row ``i`` along robot y, column ``j`` along robot x; the same as the ground-truth
+perception's ``World.traversable_mask``). A cell is non-traversable only when its
+remembered label is one of ``non_traversable_labels``: unseen ground and every other label
+count as traversable. ``C_trav`` thereby penalises ground *seen* to be off limits (a road,
+a car park); it is a preference, not a safety layer: the LiDAR obstacle layer and the
+guards own safety and never read this mask.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.errors import InputError
+from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.social.segment import GROUND_KINDS
+from g2nav_safe.types import FloatArray, Frame, Pose2D, TraversableMask
+
+__all__ = ["TraversabilityMemory", "check_label_image", "ground_labels_at", "ground_labels_on_grid"]
+
+logger = logging.getLogger(__name__)
+
+#: the largest grid side accepted [cells] (the costmap allows 2000)
+_MAX_CELLS = 20000
+
+
+def check_label_image(labels: Any, names: Sequence[str], camera: Any, field: str = "labels") -> NDArray[np.int16]:
+    """``labels`` as an ``(H, W)`` int16 image of the camera's size whose ids index ``names``.
+
+    Raises:
+        InputError: ``camera`` is not a camera model, ``names`` not a sequence of strings, or
+            ``labels`` not an integer image of shape ``(camera.height_px, camera.width_px)``
+            with ids in ``-1 .. len(names) - 1`` (the field is named).
+    """
+    if not all(hasattr(camera, a) for a in ("P", "width_px", "height_px")):
+        raise InputError("camera", "a CameraModel (g2nav_safe.perception.camera_model)", type(camera).__name__)
+    if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+        raise InputError("names", "a sequence of label names (str)", repr(names)[:80])
+    arr = np.asarray(labels)
+    shape = (camera.height_px, camera.width_px)
+    if arr.shape != shape:
+        raise InputError(field, f"an (H, W) = {shape} label image (the camera's size)", f"shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.integer):
+        raise InputError(field, "an integer label image", f"dtype {arr.dtype}")
+    if arr.size and (int(arr.min()) < -1 or int(arr.max()) >= len(names)):
+        raise InputError(field, f"label ids in -1..{len(names) - 1} (indices of names)",
+                         f"range {int(arr.min())}..{int(arr.max())}")
+    return arr.astype(np.int16, copy=False)
+
+
+def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray) -> NDArray[np.int16]:
+    """Label of the pixel seeing each ground point ``(x, y, 0)`` (robot frame), -1 where none does."""
+    P = camera.P
+    w = P[2, 0] * x + P[2, 1] * y + P[2, 3]  # the optical-axis depth
+    front = w > 1e-6
+    wz = np.where(front, w, 1.0)
+    u = (P[0, 0] * x + P[0, 1] * y + P[0, 3]) / wz
+    v = (P[1, 0] * x + P[1, 1] * y + P[1, 3]) / wz
+    ok = front & (u >= 0.0) & (u < camera.width_px) & (v >= 0.0) & (v < camera.height_px)
+    out = np.full(x.shape, -1, dtype=np.int16)
+    out[ok] = labels[v[ok].astype(np.intp), u[ok].astype(np.intp)]
+    return out
+
+
+def ground_labels_at(labels: Any, names: Sequence[str], camera: Any, xy: Any) -> NDArray[np.int16]:
+    """The label the camera sees at ground points ``xy`` ``(N, 2)`` (robot frame, ``z = 0``) [m].
+
+    Returns:
+        ``(N,)`` int16 ids into ``names``; -1 behind the camera, outside the image or unknown.
+
+    Raises:
+        InputError: a bad label image (see :func:`check_label_image`) or ``xy`` not finite ``(N, 2)``.
+    """
+    lab = check_label_image(labels, names, camera)
+    try:
+        pts = np.asarray(xy, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError("xy", "a finite (N, 2) array [m]", repr(xy)[:80]) from exc
+    if pts.ndim != 2 or pts.shape[1] != 2 or not np.isfinite(pts).all():
+        raise InputError("xy", "a finite (N, 2) array [m]", f"shape {pts.shape}")
+    return _lookup(lab, camera, pts[:, 0], pts[:, 1])
+
+
+def ground_labels_on_grid(labels: Any, names: Sequence[str], camera: Any, xs: Any, ys: Any) -> NDArray[np.int16]:
+    """The label the camera sees at each cell centre of a robot-frame grid on the ground plane.
+
+    Args:
+        labels: ``(H, W)`` integer label image of the camera's size, ids into ``names`` (-1 unknown).
+        names: the name of each label id.
+        camera: the :class:`~g2nav_safe.perception.camera_model.CameraModel` that took the image.
+        xs: ``(nx,)`` cell-centre x [m] (robot frame, columns).
+        ys: ``(ny,)`` cell-centre y [m] (robot frame, rows).
+
+    Returns:
+        ``(ny, nx)`` int16 label ids; -1 for cells behind the camera, outside the image, or unknown.
+
+    Raises:
+        InputError: a bad label image (see :func:`check_label_image`), or ``xs``/``ys`` not finite 1-D.
+    """
+    lab = check_label_image(labels, names, camera)
+    axes = []
+    for field, v in (("xs", xs), ("ys", ys)):
+        a = np.asarray(v, dtype=float)
+        if a.ndim != 1 or not np.isfinite(a).all():
+            raise InputError(field, "a finite 1-D array of cell centres [m]", f"shape {a.shape}")
+        axes.append(a)
+    gx, gy = np.meshgrid(axes[0], axes[1])
+    return _lookup(lab, camera, gx, gy)
+
+
+def _check_pose(pose: Any) -> Pose2D:
+    try:
+        p = Pose2D(float(pose[0]), float(pose[1]), float(pose[2]), Frame.ODOM)
+    except (TypeError, ValueError, IndexError) as exc:
+        raise InputError("pose", "a Pose2D (x [m], y [m], theta [rad]) in odom", repr(pose)[:80]) from exc
+    if not p.is_finite():
+        raise InputError("pose", "a finite Pose2D (x [m], y [m], theta [rad]) in odom", f"got {tuple(p[:3])}")
+    return p
+
+
+def _positive(field: str, value: Any, hi: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(field, f"a finite number in (0, {hi}] [m]", repr(value)) from exc
+    if not (math.isfinite(v) and 0.0 < v <= hi):
+        raise InputError(field, f"a finite number in (0, {hi}] [m]", f"got {v!r}")
+    return v
+
+
+def _label_set(field: str, value: Any) -> frozenset[str]:
+    if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+        raise InputError(field, "a sequence of label names (str)", repr(value)[:80])
+    return frozenset(value)
+
+
+class TraversabilityMemory:
+    """The newest ground label of each cell seen, in ``odom``, over a rolling window around the robot.
+
+    Storage is a ring buffer of ``N x N`` cells (``N = ceil(window_m / resolution_m)``): the
+    odom cell ``(gx, gy) = floor(p / resolution_m)`` lives in slot ``(gx mod N, gy mod N)``
+    with its key, so the ``N`` consecutive cells of any window map to distinct slots and the
+    robot's motion costs nothing. After each update, slots whose cell has left the window
+    centred on the robot are cleared: the memory forgets ground more than ``window_m / 2``
+    away along x or y.
+
+    Args:
+        resolution_m: cell size of the memory [m].
+        window_m: side of the remembered square, centred on the robot [m].
+        ground_labels: the labels remembered (others, such as ``person`` or ``wall``, occlude
+            the ground and leave the cell as it was).
+
+    Raises:
+        InputError: a resolution or window that is not a positive number, or more than
+            20000 cells a side.
+    """
+
+    def __init__(self, resolution_m: float = 0.1, window_m: float = 20.0,
+                 ground_labels: Sequence[str] = GROUND_KINDS) -> None:
+        self.resolution_m = _positive("resolution_m", resolution_m, 10.0)
+        self.window_m = _positive("window_m", window_m, 1000.0)
+        n = math.ceil(self.window_m / self.resolution_m - 1e-9)
+        if n > _MAX_CELLS:
+            raise InputError("window_m", f"at most {_MAX_CELLS} cells a side at {self.resolution_m} m",
+                             f"{self.window_m} m -> {n} cells")
+        self._n = max(n, 1)
+        self.ground_labels = _label_set("ground_labels", ground_labels)
+        self.names: list[str] = []  # the memory's own label vocabulary (id order)
+        self._label = np.full((self._n, self._n), -1, dtype=np.int16)
+        self._key = np.zeros((self._n, self._n, 2), dtype=np.int64)
+        self._stamp = np.full((self._n, self._n), -np.inf)
+        self._robot_cell: tuple[int, int] | None = None
+
+    # ------------------------------------------------------------------ geometry
+
+    def _cell(self, xy: FloatArray) -> NDArray[np.int64]:
+        return np.floor(xy / self.resolution_m).astype(np.int64)
+
+    def _window_cells(self, centre: tuple[int, int]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The odom cell indices ``(gx, gy)`` (each ``(N,)``) of the window around ``centre``."""
+        h = self._n // 2
+        return np.arange(centre[0] - h, centre[0] - h + self._n), np.arange(centre[1] - h, centre[1] - h + self._n)
+
+    def _in_window(self, g: NDArray[np.int64], centre: tuple[int, int]) -> NDArray[np.bool_]:
+        h = self._n // 2
+        return ((g[..., 0] >= centre[0] - h) & (g[..., 0] < centre[0] - h + self._n)
+                & (g[..., 1] >= centre[1] - h) & (g[..., 1] < centre[1] - h + self._n))
+
+    # ------------------------------------------------------------------ update
+
+    def _vocabulary_ids(self, names: Sequence[str]) -> NDArray[np.int16]:
+        """Memory id of each of ``names`` (-1 for the non-ground ones); the last entry maps -1 -> -1."""
+        ids = []
+        for name in names:
+            if name not in self.ground_labels:
+                ids.append(-1)
+                continue
+            if name not in self.names:
+                self.names.append(name)
+            ids.append(self.names.index(name))
+        return np.array(ids + [-1], dtype=np.int16)
+
+    def update(self, pose: Pose2D, labels: Any, names: Sequence[str], camera: Any, stamp_s: float) -> int:
+        """Remember what the camera sees of the ground from ``pose``.
+
+        Every cell of the window around the robot is projected through ``camera``; cells
+        seen with a ground label take it unless the memory holds a label newer than
+        ``stamp_s``.
+
+        Args:
+            pose: the robot's pose in ``odom`` when the image was taken.
+            labels: ``(H, W)`` integer label image of the camera's size (ids into ``names``, -1 unknown).
+            names: the name of each label id.
+            camera: the camera model (robot frame) that took the image.
+            stamp_s: the image's time [s].
+
+        Returns:
+            The number of cells written.
+
+        Raises:
+            InputError: a non-finite pose or stamp, or a bad label image (see
+                :func:`check_label_image`: its shape must be the camera's).
+        """
+        p = _check_pose(pose)
+        try:
+            stamp = float(stamp_s)
+        except (TypeError, ValueError) as exc:
+            raise InputError("stamp_s", "a finite time [s]", repr(stamp_s)) from exc
+        if not math.isfinite(stamp):
+            raise InputError("stamp_s", "a finite time [s]", f"got {stamp!r}")
+        lab = check_label_image(labels, names, camera)
+        centre = tuple(int(c) for c in self._cell(np.array([p.x, p.y])))
+        self._forget_outside(centre)
+        self._robot_cell = centre
+        gxs, gys = self._window_cells(centre)
+        gx, gy = np.meshgrid(gxs, gys, indexing="ij")
+        odom = (np.stack([gx, gy], axis=-1) + 0.5) * self.resolution_m
+        local = to_robot_frame(p, odom)
+        seen = _lookup(lab, camera, local[..., 0], local[..., 1])
+        mem_id = self._vocabulary_ids(names)[seen]  # seen == -1 picks the trailing -1
+        sx, sy = gx % self._n, gy % self._n
+        write = (mem_id >= 0) & (self._stamp[sx, sy] <= stamp)
+        sx, sy = sx[write], sy[write]
+        self._label[sx, sy] = mem_id[write]
+        self._key[sx, sy, 0] = gx[write]
+        self._key[sx, sy, 1] = gy[write]
+        self._stamp[sx, sy] = stamp
+        return int(write.sum())
+
+    def _forget_outside(self, centre: tuple[int, int]) -> None:
+        """Clear the slots whose cell is outside the window around ``centre``."""
+        if self._robot_cell == centre:
+            return
+        stale = (self._label >= 0) & ~self._in_window(self._key, centre)
+        self._label[stale] = -1
+        self._stamp[stale] = -np.inf
+
+    # ------------------------------------------------------------------ queries
+
+    def labels_at(self, pose: Pose2D, xy: Any) -> list[str | None]:
+        """The remembered label at robot-frame points ``xy`` ``(N, 2)`` [m] of ``pose`` (``None`` = unseen)."""
+        p = _check_pose(pose)
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+        ids = self._ids_at(p, to_odom_frame(p, pts))
+        return [self.names[i] if i >= 0 else None for i in ids.tolist()]
+
+    def _ids_at(self, pose: Pose2D, odom_xy: FloatArray) -> NDArray[np.int16]:
+        g = self._cell(odom_xy)
+        sx, sy = g[..., 0] % self._n, g[..., 1] % self._n
+        hit = (self._key[sx, sy, 0] == g[..., 0]) & (self._key[sx, sy, 1] == g[..., 1])
+        centre = tuple(int(c) for c in self._cell(np.array([pose.x, pose.y])))
+        hit &= self._in_window(g, centre)
+        return np.where(hit, self._label[sx, sy], np.int16(-1)).astype(np.int16)
+
+    def mask(self, pose: Pose2D, size_m: float, resolution_m: float, traversable_labels: Sequence[str],
+             non_traversable_labels: Sequence[str]) -> TraversableMask | None:
+        """The robot-frame traversable mask around ``pose``, in the costmap's geometry.
+
+        A cell is False (non-traversable) only when the memory's label at its centre is in
+        ``non_traversable_labels``; unseen cells and every other label are True (see the
+        module docstring: ``C_trav`` penalises ground seen to be off limits).
+
+        Args:
+            pose: the robot's pose in ``odom``.
+            size_m: side of the square mask [m] (the costmap's ``size_m``).
+            resolution_m: its cell size [m] (the costmap's ``resolution_m``).
+            traversable_labels: the labels the robot may use (``social.traversable_labels``);
+                they and labels in neither list count as traversable.
+            non_traversable_labels: the labels it must keep off (``social.non_traversable_labels``).
+
+        Returns:
+            The mask, or ``None`` when no cell of it is known to be non-traversable.
+
+        Raises:
+            InputError: a non-finite pose, a size or resolution giving no cells (or more than
+                20000 a side), label lists that are not strings or share a label.
+        """
+        p = _check_pose(pose)
+        res = _positive("resolution_m", resolution_m, 10.0)
+        size = _positive("size_m", size_m, 1e5)
+        n = round(size / res)
+        if not 1 <= n <= _MAX_CELLS:
+            raise InputError("size_m", f"a side giving 1..{_MAX_CELLS} cells at {res} m", f"{size} m -> {n} cells")
+        allowed = _label_set("traversable_labels", traversable_labels)
+        banned = _label_set("non_traversable_labels", non_traversable_labels)
+        if allowed & banned:
+            raise InputError("non_traversable_labels", "labels not also in traversable_labels",
+                             f"both: {sorted(allowed & banned)}")
+        bad = np.array([name in banned for name in self.names] + [False], dtype=bool)
+        if not bad.any():
+            return None
+        origin = (-n * res / 2.0, -n * res / 2.0)
+        centres = origin[0] + (np.arange(n) + 0.5) * res
+        gx, gy = np.meshgrid(centres, centres)  # rows along y, columns along x
+        ids = self._ids_at(p, to_odom_frame(p, np.stack([gx, gy], axis=-1)))
+        off = bad[ids]  # -1 picks the trailing False
+        if not off.any():
+            return None
+        return TraversableMask(mask=~off, resolution_m=res, origin_xy=origin, frame=Frame.ROBOT)
+
+    def clear(self) -> None:
+        """Forget everything (a new episode, a relocalisation)."""
+        self._label.fill(-1)
+        self._stamp.fill(-np.inf)
+        self._robot_cell = None
