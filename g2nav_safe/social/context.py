@@ -10,7 +10,8 @@ never blocking" and "Upstream verification"):
   applied one (``request_stamp_s``), that snapshot is at most ``social.max_reply_age_s``
   old, and its stamp is not in the future;
 - objects the applied reply covers get its score (an irrelevant object without a score of
-  its own gets 0), objects it does not cover keep ``score=None`` (the costmap's default 3),
+  its own has 0 there: :func:`~g2nav_safe.social.parse.parse_reply` decides it, it knows
+  whether a score was given), objects it does not cover keep ``score=None`` (the costmap's default 3),
   assessments about ids that are gone are dropped;
 - once the applied reply is older than ``max_reply_age_s`` every score returns to the
   default: a stale context never lingers;
@@ -204,8 +205,8 @@ class SocialState:
         flagged = self.verify and oid in self._heading_flags
         if a is None:
             return min(DEFAULT_SCORE + self.bump, SCORE_MAX) if flagged else None
-        # an irrelevant object without a score of its own (the assessment's default) is ignored: 0
-        score = 0.0 if not a.relevant and a.score == DEFAULT_SCORE else clamp_score(a.score)
+        # the irrelevant-without-a-score rule (score 0) is the parser's, which knows whether one was given
+        score = clamp_score(a.score)
         if flagged:
             score = min(score + self.bump, SCORE_MAX)
         return clamp_score(score)

@@ -11,6 +11,7 @@ from g2nav_safe.config import StackSettings, from_mapping
 from g2nav_safe.errors import InputError
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.social.context import SocialState, VerificationAction
+from g2nav_safe.social.parse import parse_reply
 from g2nav_safe.social.types import DEFAULT_SCORE, SCORE_MAX, ObjectAssessment, SocialReply, SocialRequest
 from g2nav_safe.types import TrackedObject, TraversableMask
 
@@ -103,9 +104,11 @@ def test_covered_objects_get_their_score_and_the_others_keep_the_default() -> No
 
 
 def test_an_irrelevant_object_without_its_own_score_is_zero_with_one_it_keeps_it() -> None:
+    req = SocialRequest(9.5, tuple(_person(i) for i in (1, 2)))
+    reply = parse_reply('{"objects": [{"id": 1, "relevant": false}, {"id": 2, "relevant": false, "score": 1.5}]}',
+                        req, "test")
     state = SocialState(_settings())
-    state.offer(_reply(9.5, ObjectAssessment(1, relevant=False), ObjectAssessment(2, relevant=False, score=1.5)),
-                10.0)
+    assert state.offer(reply, 10.0)[0]
     assert _scores(state.apply(_result((1, 2)), 10.0)) == {1: 0.0, 2: 1.5}
 
 
