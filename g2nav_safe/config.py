@@ -668,8 +668,26 @@ class EmbeddedReasonerSettings(_Validated):
                                         "track's projected velocity may differ by this angle")
     heading_min_motion_px: float = _num(3.0, 0.0, 1000.0, doc="heading check: below this image motion the "
                                         "heading is not judged")
+    contact_margin_m: float = _num(0.3, 0.0, 5.0, doc="a contact is a closest approach nearer than both radii "
+                                   "plus this")
+    miss_scale_m: float = _num(1.5, 0.05, 50.0, doc="a near miss this far beyond contact keeps 1/e of its "
+                               "time-to-closest-approach score above 1")
+    approach_bump: float = _num(1.0, 0.0, 6.0, doc="added to the score of an object walking straight at the "
+                                "robot (scaled by the cosine of its approach angle)")
+    min_speed_mps: float = _num(0.2, 0.0, 10.0, doc="an object slower than this has no heading (no approach "
+                                "angle)")
+    object_path_distance_m: float = _num(3.0, 0.0, 50.0, doc="a non-person object within this distance of the "
+                                         "path (robot -> goal) scores at least object_near_path_score")
+    object_near_path_score: float = _num(4.0, 1.0, 5.0, doc="the least score of a non-person object near the "
+                                         "path (a bag can swing into it)")
+    leader_corridor_m: float = _num(1.5, 0.1, 20.0, doc="a leader is within this distance of the path")
+    slow_speed_mps: float = _num(0.2, 0.0, 5.0, doc="below this speed the robot stands: the leader rule "
+                                 "takes the goal direction and robot.max_speed_mps")
+    #: labels of people (the leader rule; any other label is an object such as a bag or a pole)
+    people_labels: tuple[str, ...] = ("person", "pedestrian", "cyclist", "wheelchair")
 
     def _check(self) -> None:
+        _check_labels("social.embedded.people_labels", self.people_labels)
         if self.ttc_ignore_s <= self.ttc_critical_s:
             raise ConfigError("social.embedded.ttc_ignore_s", self.ttc_ignore_s,
                               f"a time above social.embedded.ttc_critical_s ({self.ttc_critical_s})")

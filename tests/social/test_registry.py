@@ -74,3 +74,13 @@ def test_a_backend_is_built_with_the_settings_and_the_camera(monkeypatch):
     assert backend.settings is settings and backend.camera is camera
     default = registry.make_backend("recording")
     assert isinstance(default, RecordingBackend) and default.settings == StackSettings() and default.camera is None
+
+
+def test_the_embedded_reasoner_is_built_by_name_with_the_camera():
+    from g2nav_safe.perception.camera_model import CameraModel
+    from g2nav_safe.social.backends.embedded import EmbeddedReasoner
+
+    camera = CameraModel.from_settings(StackSettings().perception.camera)
+    backend = registry.make_backend("embedded", camera=camera)
+    assert isinstance(backend, EmbeddedReasoner) and backend.name == "embedded" and backend.camera is camera
+    assert registry.make_backend(StackSettings().social.backend) is not None  # the default backend builds

@@ -1,0 +1,387 @@
+"""The embedded social reasoner: the paper's social context from geometry alone, no model.
+
+Everything is in the robot frame of the request (x forward, y left); object velocities are
+ground velocities in that frame, the robot's is ``request.robot_velocity`` ``v_r``.
+
+Score (per object ``j``, position ``p``, velocity ``v``, radius ``r``): the relative velocity
+``w = v - v_r`` gives the closest approach time and distance
+
+    t* = max(0, -p.w / |w|^2),    d* = |p + w t*|,
+
+and a contact when ``d* < R = r + r_robot + contact_margin_m`` while closing (``p.w < 0``), at
+the time-to-collision ``ttc`` (the first root of ``|p + w t| = R``; 0 when already inside). With
+
+    f(t) = 5 - 4 clip((t - ttc_critical_s) / (ttc_ignore_s - ttc_critical_s), 0, 1)
+
+a contact scores ``f(ttc)`` (5 within ``ttc_critical_s``, falling to 1 at ``ttc_ignore_s``), a
+near miss ``1 + (f(t*) - 1) exp(-((d* - R) / miss_scale_m)^2)``; an object walking at the robot
+adds ``approach_bump * max(0, cos a)`` (``a`` the angle between ``v`` and ``-p``); relevant
+scores are clipped to ``[1, 5]``. An object moving away (``p.w >= 0``, outside ``R``) or farther
+than ``relevant_range_m`` is not relevant (score 0), except a non-person object (a bag, a pole, a
+stroller) within ``relevant_range_m``: it stays relevant with at least 1, and at least
+``object_near_path_score`` (4) within ``object_path_distance_m`` of the path (the segment robot ->
+goal; along the robot's heading without a goal): the paper's swinging bag.
+
+Leader (score :data:`~g2nav_safe.social.types.LEADER_SCORE`): a person ahead (``x > 0``, within
+``leader_max_range_m``, within ``leader_corridor_m`` of the path), walking within
+``leader_angle_deg`` of the robot's direction of travel (of the goal direction when the robot
+stands, below ``slow_speed_mps``), at a speed ``|v|`` with ``||v| - s| <= leader_speed_ratio s``
+(``s`` the robot's speed, or ``robot.max_speed_mps`` when it stands), and not on a collision
+course (no contact within ``ttc_ignore_s``).
+
+Depth check (needs the camera model and the object's ``box_xyxy``): a box of height ``h`` [px]
+of an object of prior height ``H`` (the registrar's :data:`PRIOR_HEIGHTS_M`) implies the
+optical depth ``fy H / h`` of the object's near side; the registered one is the optical depth of
+the object's position at half its height minus its radius. ``depth_ok`` is False when they differ
+by more than ``depth_tolerance`` of the box's depth. A box touching the image border is clipped:
+its height says nothing, and it is not judged.
+
+Heading check: the box centre's motion over ``request.box_history[id]`` (first to last box,
+``dt``) against the image motion of the track's relative velocity, projected (the position and
+the position ``- w dt``, at half height); ``heading_ok`` is False when both move more than
+``heading_min_motion_px`` over ``dt`` and their directions differ by more than
+``heading_tolerance_deg``. The robot's turn over the history is not known: the check assumes it
+small (the history is the last few camera frames).
+
+Traversability: the labels of ``social.traversable_labels`` (``non_traversable_labels``) that are
+in ``request.label_names``, all of them when the request has no label image.
+
+Bad input never raises: an object with a non-finite position, velocity or radius (or a repeated
+id) is rejected by name; a request whose robot velocity is not finite fails as a whole.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from g2nav_safe.config import StackSettings
+from g2nav_safe.perception.registration import PRIOR_HEIGHTS_M
+from g2nav_safe.social.types import (
+    LEADER_SCORE,
+    SCORE_MAX,
+    ObjectAssessment,
+    Rejection,
+    SocialReply,
+    SocialRequest,
+)
+from g2nav_safe.types import TrackedObject
+
+__all__ = ["EmbeddedReasoner"]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: a box edge within this of the image border is clipped [px]
+_BORDER_PX = 1.0
+#: a relative speed below this has no closest approach (the object keeps its range) [m/s]
+_EPS_SPEED = 1e-6
+
+
+class EmbeddedReasoner:
+    """The ``embedded`` social backend: scores, leaders, depth and heading checks from geometry.
+
+    Deterministic and vectorised over the objects; the maths is in the module docstring.
+
+    Args:
+        settings: the stack's settings (``social.embedded``, ``social.traversable_labels``,
+            ``robot``, ``perception.registration``).
+        camera: the camera model (:class:`~g2nav_safe.perception.camera_model.CameraModel`) the
+            boxes are in; a request's own ``camera`` takes its place. Without one, depth and
+            heading are not judged (``True``).
+    """
+
+    name = "embedded"
+    #: the reasoner answers at once; the simulator models no delay unless told
+    nominal_latency_s = 0.0
+
+    def __init__(self, settings: StackSettings | None = None, camera: Any = None) -> None:
+        self.settings = StackSettings() if settings is None else settings
+        self.camera = camera
+        reg = self.settings.perception.registration
+        self._heights = dict(PRIOR_HEIGHTS_M)
+        self._default_height_m = float(reg.default_height_m)
+        self._ground_z_m = float(reg.ground_z_m)
+        self._people = frozenset(self.settings.social.embedded.people_labels)
+
+    # ------------------------------------------------------------------ the backend protocol
+
+    def assess(self, request: SocialRequest) -> SocialReply:
+        """Assess every object of ``request`` (never raises: a failure is a failed reply)."""
+        t0 = time.perf_counter()
+        try:
+            reply = self._assess(request)
+        except Exception as exc:  # a bug here must not take the worker down; nothing is applied
+            logger.exception("embedded reasoner failed")
+            return SocialReply.failed(request, self.name, f"embedded reasoner error: {type(exc).__name__}: {exc}",
+                                      time.perf_counter() - t0)
+        return reply
+
+    # ------------------------------------------------------------------ parts
+
+    def _assess(self, request: SocialRequest) -> SocialReply:
+        t0 = time.perf_counter()
+        stamp = float(request.stamp_s)
+        vr = np.asarray(request.robot_velocity, dtype=float).reshape(-1)
+        if vr.shape != (2,) or not np.isfinite(vr).all():
+            return SocialReply.failed(request, self.name, "request.robot_velocity: expected 2 finite numbers [m/s], "
+                                      f"got {vr.tolist()!r}"[:200])
+        rejected: list[Rejection] = []
+        goal = self._goal(request.goal, rejected)
+        objects = self._valid_objects(request.objects, rejected)
+        trav, non_trav = self._ground_labels(request)
+        if not objects:
+            return SocialReply(stamp, self.name, {}, trav, non_trav, tuple(rejected), time.perf_counter() - t0)
+
+        pos = np.array([o.position for o in objects], dtype=float)
+        vel = np.array([o.velocity for o in objects], dtype=float)
+        radius = np.array([o.radius_m for o in objects], dtype=float)
+        person = np.array([o.label in self._people for o in objects])
+        height = np.array([self._heights.get(o.label, self._default_height_m) for o in objects])
+
+        geo = self._geometry(pos, vel, radius, person, vr, goal)
+        depth_ok, depth_why = self._depth_check(request, objects, pos, radius, height)
+        heading_ok, heading_why = self._heading_check(request, objects, pos, vel, vr, height)
+
+        assessments: dict[int, ObjectAssessment] = {}
+        for k, obj in enumerate(objects):
+            parts = [geo["why"][k]]
+            if depth_why[k]:
+                parts.append(depth_why[k])
+            if heading_why[k]:
+                parts.append(heading_why[k])
+            assessments[obj.object_id] = ObjectAssessment(
+                obj.object_id, relevant=bool(geo["relevant"][k]), score=float(geo["score"][k]),
+                depth_ok=bool(depth_ok[k]), heading_ok=bool(heading_ok[k]), reason="; ".join(parts))
+        return SocialReply(stamp, self.name, assessments, trav, non_trav, tuple(rejected), time.perf_counter() - t0)
+
+    @staticmethod
+    def _goal(goal: Any, rejected: list[Rejection]) -> FloatArray | None:
+        if goal is None:
+            return None
+        try:
+            g = np.asarray(goal, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            g = np.full(1, np.nan)
+        if g.shape != (2,) or not np.isfinite(g).all():
+            rejected.append(Rejection("request.goal", "expected 2 finite numbers [m]; the path runs along the "
+                                      "robot's heading instead"))
+            return None
+        return g
+
+    @staticmethod
+    def _valid_objects(objects: Sequence[Any], rejected: list[Rejection]) -> list[TrackedObject]:
+        """The objects that can be assessed; the rest rejected by name."""
+        out: list[TrackedObject] = []
+        seen: set[int] = set()
+        for i, obj in enumerate(objects):
+            what = f"objects[{i}]"
+            if not isinstance(obj, TrackedObject):
+                rejected.append(Rejection(what, f"expected a TrackedObject, got {type(obj).__name__}"))
+                continue
+            what = f"objects[{i}] (id {obj.object_id})"
+            bad = [n for n, v in (("position", obj.position), ("velocity", obj.velocity))
+                   if not np.isfinite(np.asarray(v, dtype=float)).all()]
+            if not (isinstance(obj.radius_m, (int, float, np.floating)) and math.isfinite(obj.radius_m)
+                    and obj.radius_m >= 0.0):
+                bad.append("radius_m")
+            if bad:
+                rejected.append(Rejection(what, ", ".join(bad) + " not finite (a radius also >= 0): not assessed"))
+                continue
+            if obj.object_id in seen:
+                rejected.append(Rejection(what, "repeated id; the first object with it is assessed"))
+                continue
+            seen.add(obj.object_id)
+            out.append(obj)
+        return out
+
+    def _ground_labels(self, request: SocialRequest) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        social = self.settings.social
+        if request.labels is None:
+            return tuple(social.traversable_labels), tuple(social.non_traversable_labels)
+        seen = set(request.label_names)
+        return (tuple(n for n in social.traversable_labels if n in seen),
+                tuple(n for n in social.non_traversable_labels if n in seen))
+
+    def _geometry(self, pos: FloatArray, vel: FloatArray, radius: FloatArray, person: NDArray[np.bool_],
+                  vr: FloatArray, goal: FloatArray | None) -> dict[str, Any]:
+        """Scores, relevance and leaders (the module docstring's formulas), one array each."""
+        e = self.settings.social.embedded
+        max_speed = float(self.settings.robot.max_speed_mps)
+        reach = radius + float(self.settings.robot.footprint_radius_m) + e.contact_margin_m
+        w = vel - vr
+        a = np.einsum("ij,ij->i", w, w)
+        b = np.einsum("ij,ij->i", pos, w)
+        rng = np.hypot(pos[:, 0], pos[:, 1])
+        c = rng ** 2 - reach ** 2
+        moving = a > _EPS_SPEED ** 2
+        safe_a = np.where(moving, a, 1.0)
+        t_star = np.where(moving, np.maximum(-b / safe_a, 0.0), 0.0)
+        d_star = np.hypot(pos[:, 0] + w[:, 0] * t_star, pos[:, 1] + w[:, 1] * t_star)
+        inside = c <= 0.0
+        closing = b < 0.0
+        contact = inside | (closing & (d_star < reach))
+        root = np.sqrt(np.maximum(b * b - a * c, 0.0))
+        ttc = np.where(inside, 0.0, np.where(contact, (-b - root) / safe_a, np.inf))
+
+        def f(t: FloatArray) -> FloatArray:
+            span = e.ttc_ignore_s - e.ttc_critical_s
+            return SCORE_MAX - 4.0 * np.clip((t - e.ttc_critical_s) / span, 0.0, 1.0)
+
+        miss = np.maximum(d_star - reach, 0.0)
+        s_time = np.where(contact, f(ttc), 1.0 + (f(t_star) - 1.0) * np.exp(-(miss / e.miss_scale_m) ** 2))
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        heads = (speed > e.min_speed_mps) & (rng > 0.0)
+        cos_a = np.where(heads, -np.einsum("ij,ij->i", pos, vel) / np.where(heads, rng * speed, 1.0), 0.0)
+        score = np.clip(s_time + e.approach_bump * np.maximum(cos_a, 0.0), 1.0, SCORE_MAX)
+
+        # the path: robot -> goal, or along the direction of travel (+x when standing) without a goal
+        robot_speed = float(np.hypot(vr[0], vr[1]))
+        standing = robot_speed < e.slow_speed_mps
+        travel = vr / robot_speed if robot_speed > 0.0 and not standing else np.array([1.0, 0.0])
+        goal_len = float(np.hypot(goal[0], goal[1])) if goal is not None else 0.0
+        if goal is not None and goal_len > 1e-3:
+            path_dir, path_len = goal / goal_len, goal_len
+        else:
+            path_dir, path_len = travel, float(e.relevant_range_m)
+        along = np.clip(pos @ path_dir, 0.0, path_len)
+        d_path = np.hypot(pos[:, 0] - along * path_dir[0], pos[:, 1] - along * path_dir[1])
+
+        in_range = rng <= e.relevant_range_m
+        relevant = in_range & (closing | inside)
+        thing = ~person & in_range
+        near_path = thing & (d_path <= e.object_path_distance_m)
+        floor = np.where(near_path, e.object_near_path_score, 1.0)
+        score = np.where(thing, np.maximum(score, floor), score)
+        relevant = relevant | thing
+        score = np.where(relevant, score, 0.0)
+
+        ref_dir = path_dir if standing and goal is not None and goal_len > 1e-3 else travel
+        ref_speed = max_speed if standing else robot_speed
+        cos_lead = np.where(speed > 0.0, (vel @ ref_dir) / np.where(speed > 0.0, speed, 1.0), -1.0)
+        collision_course = contact & (ttc <= e.ttc_ignore_s)
+        leader = (person & (pos[:, 0] > 0.0) & (rng <= e.leader_max_range_m) & (d_path <= e.leader_corridor_m)
+                  & (cos_lead >= math.cos(math.radians(e.leader_angle_deg)))
+                  & (np.abs(speed - ref_speed) <= e.leader_speed_ratio * ref_speed) & (speed > 0.0)
+                  & ~collision_course)
+        score = np.where(leader, LEADER_SCORE, score)
+        relevant = relevant | leader
+
+        why = []
+        for k in range(len(pos)):
+            if leader[k]:
+                why.append(f"leader: walking the robot's way at {speed[k]:.2f} m/s, {rng[k]:.1f} m ahead")
+            elif not in_range[k]:
+                why.append(f"beyond {e.relevant_range_m:g} m ({rng[k]:.1f} m)")
+            elif contact[k]:
+                why.append(f"contact in {ttc[k]:.1f} s")
+            elif near_path[k]:
+                why.append(f"{'static ' if speed[k] <= e.min_speed_mps else ''}object {d_path[k]:.1f} m from the path")
+            elif thing[k]:
+                why.append(f"object {d_path[k]:.1f} m from the path")
+            elif not relevant[k]:
+                why.append("not closing in (moving away or keeping pace)")
+            else:
+                why.append(f"closest approach {d_star[k]:.1f} m in {t_star[k]:.1f} s")
+        return {"score": score, "relevant": relevant, "leader": leader, "why": why}
+
+    def _camera(self, request: SocialRequest) -> Any:
+        return request.camera if request.camera is not None else self.camera
+
+    def _depth_check(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
+                     radius: FloatArray, height: FloatArray) -> tuple[NDArray[np.bool_], list[str]]:
+        n = len(objects)
+        ok = np.ones(n, dtype=bool)
+        why = [""] * n
+        cam = self._camera(request)
+        if cam is None:
+            return ok, why
+        width, img_h = float(cam.width_px), float(cam.height_px)
+        boxes = np.full((n, 4), np.nan)
+        for k, obj in enumerate(objects):
+            if obj.box_xyxy is not None:
+                try:
+                    boxes[k] = np.asarray(obj.box_xyxy, dtype=float).reshape(4)
+                except (TypeError, ValueError):
+                    why[k] = "depth not judged: box is not 4 numbers"
+        good = np.isfinite(boxes).all(axis=1) & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+        for k in np.flatnonzero(~good & np.isfinite(boxes).all(axis=1)):
+            why[k] = "depth not judged: empty box"
+        clipped = good & ((boxes[:, 0] <= _BORDER_PX) | (boxes[:, 1] <= _BORDER_PX)
+                          | (boxes[:, 2] >= width - _BORDER_PX) | (boxes[:, 3] >= img_h - _BORDER_PX))
+        for k in np.flatnonzero(clipped):
+            why[k] = "depth not judged: box clipped at the image border"
+        judge = good & ~clipped
+        if not judge.any():
+            return ok, why
+        idx = np.flatnonzero(judge)
+        pts = np.column_stack([pos[idx], self._ground_z_m + 0.5 * height[idx]])
+        _, depth = cam.project(pts)
+        near = np.asarray(depth, dtype=float) - radius[idx]
+        box_h = boxes[idx, 3] - boxes[idx, 1]
+        d_box = float(cam.K[1, 1]) * height[idx] / box_h
+        e = self.settings.social.embedded
+        for j, k in enumerate(idx):
+            if not near[j] > 0.0:
+                ok[k] = False
+                why[k] = "depth: registered position not in front of the camera, yet the camera sees it"
+                continue
+            err = abs(near[j] - d_box[j]) / d_box[j]
+            if err > e.depth_tolerance:
+                ok[k] = False
+                why[k] = f"depth: box height says {d_box[j]:.1f} m, registered {near[j]:.1f} m"
+        return ok, why
+
+    def _heading_check(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
+                       vel: FloatArray, vr: FloatArray, height: FloatArray) -> tuple[NDArray[np.bool_], list[str]]:
+        n = len(objects)
+        ok = np.ones(n, dtype=bool)
+        why = [""] * n
+        cam = self._camera(request)
+        if cam is None or not request.box_history:
+            return ok, why
+        motion = np.full((n, 2), np.nan)
+        dt = np.zeros(n)
+        for k, obj in enumerate(objects):
+            hist = request.box_history.get(obj.object_id)
+            if not hist or len(hist) < 2:
+                continue
+            try:
+                t_a, box_a = float(hist[0][0]), np.asarray(hist[0][1], dtype=float).reshape(4)
+                t_b, box_b = float(hist[-1][0]), np.asarray(hist[-1][1], dtype=float).reshape(4)
+            except (TypeError, ValueError, IndexError):
+                why[k] = "heading not judged: box history is not (stamp, box) pairs"
+                continue
+            if not (math.isfinite(t_b - t_a) and t_b > t_a and np.isfinite(box_a).all() and np.isfinite(box_b).all()):
+                continue
+            dt[k] = t_b - t_a
+            motion[k] = 0.5 * (box_b[:2] + box_b[2:]) - 0.5 * (box_a[:2] + box_a[2:])
+        idx = np.flatnonzero(np.isfinite(motion).all(axis=1))
+        if idx.size == 0:
+            return ok, why
+        z = self._ground_z_m + 0.5 * height[idx]
+        end = np.column_stack([pos[idx], z])
+        start = np.column_stack([pos[idx] - (vel[idx] - vr) * dt[idx, None], z])
+        uv, _ = cam.project(np.vstack([start, end]))
+        proj = uv[idx.size:] - uv[:idx.size]
+        e = self.settings.social.embedded
+        cos_tol = math.cos(math.radians(e.heading_tolerance_deg))
+        img = motion[idx]
+        m_img = np.hypot(img[:, 0], img[:, 1])
+        m_proj = np.hypot(proj[:, 0], proj[:, 1])
+        judged = np.isfinite(m_proj) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
+        cos = np.where(judged, np.einsum("ij,ij->i", img, np.nan_to_num(proj))
+                       / np.where(judged, m_img * m_proj, 1.0), 1.0)
+        for j, k in enumerate(idx):
+            if judged[j] and cos[j] < cos_tol:
+                ok[k] = False
+                angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
+                why[k] = f"heading: the box moves {angle:.0f} deg off the track's projected velocity"
+        return ok, why
