@@ -15,6 +15,7 @@ the images, the schema and the model name arrived.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import socket
 import threading
@@ -25,7 +26,14 @@ from dataclasses import dataclass
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Self
 
-__all__ = ["FakeModelServer", "Recorded", "Scripted", "closed_port", "ollama_chat", "openai_completion"]
+import numpy as np
+
+from g2nav_safe.config import ModelServerSettings, StackSettings
+from g2nav_safe.social.types import SocialRequest
+from g2nav_safe.types import TrackedObject
+
+__all__ = ["FakeModelServer", "Recorded", "Scripted", "closed_port", "ollama_chat", "openai_completion",
+           "people_request", "server_settings"]
 
 OPENAI_PATH = "/v1/chat/completions"
 OLLAMA_PATH = "/api/chat"
@@ -83,6 +91,26 @@ def ollama_chat(text: str, model: str) -> dict[str, Any]:
     """An Ollama ``/api/chat`` body (``stream: false``) whose message says ``text``."""
     return {"model": model, "created_at": "2026-01-01T00:00:00Z", "done": True, "done_reason": "stop",
             "message": {"role": "assistant", "content": text}}
+
+
+def server_settings(base_url: str, *, exchange_log: str = "", **server: Any) -> StackSettings:
+    """Default settings with ``social.server`` at ``base_url`` (model ``"fake-vlm"``, timeout 1 s, no
+    backoff to speak of unless given) and ``server``'s fields over them."""
+    fields: dict[str, Any] = {"model": "fake-vlm", "timeout_s": 1.0, "backoff_s": 0.01, **server}
+    base = StackSettings()
+    social = dataclasses.replace(base.social, exchange_log=exchange_log,
+                                 server=ModelServerSettings(base_url=base_url, **fields))
+    return dataclasses.replace(base, social=social)
+
+
+def people_request(ids: tuple[int, ...] = (3, 7), n_images: int = 2, stamp_s: float = 12.5) -> SocialRequest:
+    """A request about people ``ids`` (2 m apart ahead of the robot) with ``n_images`` small grey images."""
+    objects = tuple(TrackedObject(i, np.array([2.0 + k, 0.5 * k]), np.array([0.0, 0.5]), 0.3, None, "person",
+                                  stamp_s=stamp_s, box_xyxy=(10.0 + 20 * k, 10.0, 25.0 + 20 * k, 50.0))
+                    for k, i in enumerate(ids))
+    images = tuple(np.full((60, 80, 3), 100 + 20 * k, dtype=np.uint8) for k in range(n_images))
+    return SocialRequest(stamp_s=stamp_s, objects=objects, images=images,
+                         image_stamps_s=tuple(stamp_s - 0.5 * (n_images - 1 - k) for k in range(n_images)))
 
 
 def closed_port() -> int:

@@ -1,0 +1,130 @@
+"""The ``openai`` social backend against the loopback OpenAI-compatible server: what goes over the wire, what
+comes back, and the API key's secrecy."""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import sys
+
+import pytest
+
+from g2nav_safe.errors import ConfigError, MissingDependency
+from g2nav_safe.social.backends.model_server import REDACTED
+from g2nav_safe.social.backends.openai_backend import NO_KEY_PLACEHOLDER, OpenAIBackend
+from g2nav_safe.social.prompt import build_prompt
+from g2nav_safe.social.schema import reply_json_schema
+from tests.social.fake_server import FakeModelServer, Scripted, people_request, server_settings
+
+pytest.importorskip("openai")
+
+KEY_MARKER = "sk-test-MARKER-7f3a9c1e55"
+
+GOOD_REPLY = json.dumps({"objects": [
+    {"id": 3, "relevant": True, "score": -1, "depth_ok": True, "heading_ok": True, "reason": "walks ahead"},
+    {"id": 7, "relevant": True, "score": 4.5, "depth_ok": False, "heading_ok": False, "reason": "crossing"}],
+    "traversable": ["path"], "non_traversable": ["grass"]})
+
+
+def test_request_carries_model_prompt_images_and_schema() -> None:
+    request = people_request(n_images=2)
+    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
+        settings = server_settings(srv.openai_url, temperature=0.3, max_tokens=500)
+        OpenAIBackend(settings).assess(request)
+    (rec,) = srv.requests
+    assert rec.path == "/v1/chat/completions"
+    body = rec.body
+    assert body["model"] == "fake-vlm" and body["temperature"] == 0.3 and body["max_tokens"] == 500
+    prompt = build_prompt(request, settings.social)
+    system, user = body["messages"]
+    assert system == {"role": "system", "content": prompt.system}
+    assert user["role"] == "user" and user["content"][0] == {"type": "text", "text": prompt.user_text}
+    urls = [part["image_url"]["url"] for part in user["content"][1:]]
+    assert all(part["type"] == "image_url" for part in user["content"][1:])
+    prefix = "data:image/jpeg;base64,"
+    assert [base64.b64decode(u.removeprefix(prefix)) for u in urls] == list(prompt.images_jpeg)
+    assert len(urls) == 2 and all(u.startswith(prefix) for u in urls)
+    fmt = body["response_format"]
+    assert fmt["type"] == "json_schema" and fmt["json_schema"]["schema"] == reply_json_schema()
+    assert "structured_outputs" not in body  # only for vLLM >= 0.12, when the setting says so
+
+
+def test_vllm_structured_outputs_sends_the_schema_in_the_body() -> None:
+    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
+        OpenAIBackend(server_settings(srv.openai_url, vllm_structured_outputs=True)).assess(people_request())
+    assert srv.requests[0].body["structured_outputs"] == {"json": reply_json_schema()}
+
+
+def test_reply_is_parsed_into_assessments_and_labels() -> None:
+    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
+        reply = OpenAIBackend(server_settings(srv.openai_url)).assess(people_request())
+    assert reply.ok and reply.backend == "openai" and reply.model == "fake-vlm"
+    assert reply.request_stamp_s == 12.5 and reply.latency_s > 0.0
+    assert reply.assessments[3].score == -1.0 and reply.assessments[3].depth_ok
+    a7 = reply.assessments[7]
+    assert (a7.score, a7.depth_ok, a7.heading_ok) == (4.5, False, False)
+    assert reply.traversable_labels == ("path",) and reply.non_traversable_labels == ("grass",)
+    assert reply.raw_text == GOOD_REPLY
+
+
+def test_no_key_variable_sends_the_placeholder(monkeypatch: pytest.MonkeyPatch) -> None:
+    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
+        OpenAIBackend(server_settings(srv.openai_url)).assess(people_request())
+        monkeypatch.setenv("G2NAV_TEST_VLM_KEY", KEY_MARKER)
+        OpenAIBackend(server_settings(srv.openai_url, api_key_env="G2NAV_TEST_VLM_KEY")).assess(people_request())
+    assert srv.requests[0].headers["authorization"] == f"Bearer {NO_KEY_PLACEHOLDER}"
+    assert srv.requests[1].headers["authorization"] == f"Bearer {KEY_MARKER}"
+
+
+def test_unset_key_variable_is_a_config_error_naming_the_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("G2NAV_TEST_UNSET_KEY", raising=False)
+    with pytest.raises(ConfigError, match="G2NAV_TEST_UNSET_KEY") as info:
+        OpenAIBackend(server_settings("http://127.0.0.1:9/v1", api_key_env="G2NAV_TEST_UNSET_KEY"))
+    assert info.value.field == "social.server.api_key_env"
+
+
+def test_missing_model_name_is_a_config_error() -> None:
+    with pytest.raises(ConfigError) as info:
+        OpenAIBackend(server_settings("http://127.0.0.1:9/v1", model=""))
+    assert info.value.field == "social.server.model"
+
+
+def test_missing_openai_package_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "openai", None)  # import openai -> ImportError
+    with pytest.raises(MissingDependency, match=r"g2nav-safe\[vlm\]"):
+        OpenAIBackend(server_settings("http://127.0.0.1:9/v1"))
+
+
+def test_key_never_reaches_reply_logs_or_exchange_log(monkeypatch: pytest.MonkeyPatch, tmp_path,
+                                                      caplog: pytest.LogCaptureFixture) -> None:
+    """A server that echoes the Authorization header in its 401 body and in a reply text: the key is sent,
+    but it appears nowhere the backend writes: the reply, the logs (DEBUG, every logger), the exchange log."""
+    monkeypatch.setenv("G2NAV_TEST_VLM_KEY", KEY_MARKER)
+    log_path = tmp_path / "exchanges.jsonl"
+    caplog.set_level(logging.DEBUG)
+    echo = f'{{"objects": [{{"id": 3, "score": 4, "reason": "key {KEY_MARKER}"}}]}} Bearer {KEY_MARKER}'
+    with FakeModelServer([Scripted(status=401, echo_auth=True), Scripted(text=echo)]) as srv:
+        backend = OpenAIBackend(server_settings(srv.openai_url, api_key_env="G2NAV_TEST_VLM_KEY",
+                                                exchange_log=str(log_path)))
+        failed = backend.assess(people_request())
+        echoed = backend.assess(people_request())
+    assert srv.requests[0].headers["authorization"] == f"Bearer {KEY_MARKER}"  # it was sent ...
+    assert not failed.ok and "401" in failed.error and REDACTED in failed.error  # ... the echo was cut
+    assert echoed.ok and REDACTED in echoed.raw_text
+    texts = [failed.error, failed.raw_text, echoed.raw_text, *(a.reason for a in echoed.assessments.values()),
+             caplog.text, log_path.read_text(), repr(backend)]
+    assert not any(KEY_MARKER in t for t in texts)
+    assert len(log_path.read_text().splitlines()) == 2  # both exchanges were logged
+
+
+def test_every_exchange_goes_to_the_exchange_log(tmp_path) -> None:
+    log_path = tmp_path / "ex.jsonl"
+    with FakeModelServer([Scripted(text=GOOD_REPLY), Scripted(status=400)]) as srv:
+        backend = OpenAIBackend(server_settings(srv.openai_url, exchange_log=str(log_path)))
+        backend.assess(people_request())
+        backend.assess(people_request())
+    lines = [json.loads(line) for line in log_path.read_text().splitlines()]
+    assert len(lines) == 2
+    text = log_path.read_text()
+    assert "fake-vlm" in text and "openai" in text and "HTTP 400" in text
