@@ -76,10 +76,10 @@ from g2nav_safe.types import CostmapGrid, Frame, Pose2D, TraversableMask, Twist2
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "END_WINDOW_S", "RUN_PERCEPTION", "CrowdLike", "CycleStatus",
-           "EpisodeResult", "PerceptionSchedule", "PlanSchedule", "RunOptions", "SensorFrame", "SimTruth", "Simulation",
-           "TrackNoise", "camera_spec_from_settings", "check_detector", "check_plan_timing", "decide_termination",
-           "run_episode"]
+__all__ = ["BLOCKED_MOVE_M", "BLOCKED_SHARE", "DEFAULT_PERCEPTION", "DEFAULT_SOCIAL", "END_WINDOW_S", "RUN_PERCEPTION",
+           "RUN_SOCIAL", "CrowdLike", "CycleStatus", "EpisodeResult", "PerceptionSchedule", "PlanSchedule", "RunOptions",
+           "SensorFrame", "SimTruth", "Simulation", "SnapshotObject", "TrackNoise", "camera_spec_from_settings",
+           "check_detector", "check_plan_timing", "check_social_timing", "decide_termination", "run_episode"]
 
 #: the perception of an episode when ``RunOptions.perception`` is not given: the simulator's ground
 #: truth, the reference the perception stage is measured against (README, docs/perception.md)
@@ -89,6 +89,12 @@ DEFAULT_PERCEPTION = "ground-truth"
 #: a 4 m corridor) does not reach the goal with it (README, docs/perception.md), so the ground truth
 #: stays the default and ``--perception stack`` selects the stage.
 RUN_PERCEPTION = DEFAULT_PERCEPTION
+#: the social-context backend of an episode when ``RunOptions.social`` is not given: ``"none"`` (every
+#: object keeps the default score 3, the world's traversable mask), the reference ``table``, ``sweep`` and
+#: ``certify`` measure the stage against (``RunOptions(social=None)`` takes ``settings.social.backend``)
+DEFAULT_SOCIAL = "none"
+#: what ``g2nav-safe run`` uses by default (``--social``); see docs/social.md for the measurements behind it
+RUN_SOCIAL = DEFAULT_SOCIAL
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
 END_WINDOW_S = 5.0
@@ -166,6 +172,14 @@ class RunOptions:
             rate (``None``: on every LiDAR frame); the frames between get its ``carry``.
         perception_latency_s: a perception run's result is used this long after the frame it
             started on [s] (simulated time; 0: at once).
+        social: the social-context backend (a name of
+            :func:`~g2nav_safe.social.registry.available_backends`: ``"embedded"``, ``"openai"``,
+            ``"ollama"``, or ``"none"``: no social stage); ``None``: ``settings.social.backend``;
+            default :data:`DEFAULT_SOCIAL`. With a backend the simulated camera is on (its boxes,
+            its rendered label image) and the traversable mask comes from the camera's labels.
+        social_rate_hz: social requests per second of simulated time (``None``: ``settings.social.rate_hz``).
+        social_latency_s: a reply arrives this long after its request [s] (simulated time;
+            ``None``: the backend's ``nominal_latency_s``).
     """
 
     seed: int = 0
@@ -184,6 +198,9 @@ class RunOptions:
     plan_latency_s: float = 0.0
     perception_rate_hz: float | None = None
     perception_latency_s: float = 0.0
+    social: str | None = DEFAULT_SOCIAL
+    social_rate_hz: float | None = None
+    social_latency_s: float | None = None
 
     def __post_init__(self) -> None:
         check_plan_timing(self.plan_rate_hz, self.plan_latency_s)
@@ -193,6 +210,15 @@ class RunOptions:
             raise ConfigError("RunOptions.perception", self.perception, "a perception name (a non-empty string)")
         if self.detector is not None and (not isinstance(self.detector, str) or not self.detector):
             raise ConfigError("RunOptions.detector", self.detector, "a detector name, or None for the settings'")
+        if self.social is not None:
+            from g2nav_safe.social.registry import check_backend_name
+
+            check_backend_name(self.social, "RunOptions.social")
+        check_social_timing(self.social_rate_hz, self.social_latency_s)
+
+    def social_name(self, settings: StackSettings) -> str:
+        """The social backend of the run: ``social``, else ``settings.social.backend``."""
+        return self.social if self.social is not None else settings.social.backend
 
     def detector_name(self, settings: StackSettings) -> str:
         """The detector of the run: ``detector``, else ``settings.perception.detector``."""
@@ -201,6 +227,10 @@ class RunOptions:
     def needs_camera(self, settings: StackSettings) -> bool:
         """Whether the run's perception reads the simulated camera's boxes (``stack`` with ``sim``)."""
         return self.perception != "ground-truth" and self.detector_name(settings) == "sim"
+
+    def needs_social_camera(self, settings: StackSettings) -> bool:
+        """Whether the run has a social stage (it reads the camera's boxes and its rendered labels)."""
+        return self.social_name(settings) != "none"
 
 
 def check_plan_timing(rate_hz: Any, latency_s: Any, rate_field: str = "plan_rate_hz",
@@ -245,6 +275,22 @@ class PlanSchedule:
             period = self.period_s or 0.0
             self._next_s = inp.time_s + period if self._next_s == -math.inf else self._next_s + period
         return stack.follow(inp)
+
+
+def check_social_timing(rate_hz: Any, latency_s: Any, rate_field: str = "social_rate_hz",
+                        latency_field: str = "social_latency_s") -> None:
+    """Refuse a social rate outside (0, 50] Hz or a latency outside [0, 60] s (``None``: the default of each).
+
+    Raises:
+        ConfigError: naming ``rate_field`` or ``latency_field``.
+    """
+    def real(x: Any) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    if rate_hz is not None and not (real(rate_hz) and 0.0 < rate_hz <= 50.0):
+        raise ConfigError(rate_field, rate_hz, "a rate in (0, 50] Hz, or none for social.rate_hz")
+    if latency_s is not None and not (real(latency_s) and 0.0 <= latency_s <= 60.0):
+        raise ConfigError(latency_field, latency_s, "a delay in [0, 60] s, or none for the backend's nominal latency")
 
 
 def camera_spec_from_settings(camera: CameraSettings, base: CameraSpec | None = None) -> CameraSpec:
@@ -399,7 +445,8 @@ class Simulation:
         self.crowd = _make_crowd(scenario, r_crowd)
         self.lidar = Lidar(options.lidar, r_lidar)
         spec = options.camera
-        if spec is None and options.needs_camera(settings) and settings.perception.camera.enabled:
+        wanted = options.needs_camera(settings) or options.needs_social_camera(settings)
+        if spec is None and wanted and settings.perception.camera.enabled:
             spec = camera_spec_from_settings(settings.perception.camera)
         if spec is not None and scenario.camera_wrong_depth_prob > 0.0 and spec.wrong_depth_prob == 0.0:
             spec = dataclasses.replace(spec, wrong_depth_prob=scenario.camera_wrong_depth_prob)
@@ -470,6 +517,40 @@ class Frame_:
     action: str
 
 
+@dataclass(frozen=True)
+class SnapshotObject:
+    """A tracked object as the stack saw it at the snapshot (for the picture's scores).
+
+    Attributes:
+        object_id: the track id.
+        xy: ``(2,)`` its position in the world, placed with the robot's true pose like the costmap [m].
+        score: its applied social score (``None``: not analysed, the costmap's default 3).
+        label: its label.
+    """
+
+    object_id: int
+    xy: np.ndarray
+    score: float | None
+    label: str
+
+    @property
+    def leader(self) -> bool:
+        """Whether it is a social leader (score -1)."""
+        from g2nav_safe.social.types import LEADER_SCORE
+
+        return self.score is not None and self.score <= LEADER_SCORE
+
+
+def _snapshot_objects(perceived: PerceptionResult | None, pose: Pose2D) -> tuple[SnapshotObject, ...]:
+    if perceived is None or not perceived.valid:
+        return ()
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    rot = np.array([[c, -s], [s, c]])  # robot -> world
+    return tuple(SnapshotObject(int(o.object_id), rot @ np.asarray(o.position, dtype=float) + pose.xy,
+                                None if o.score is None else float(o.score), str(o.label))
+                 for o in perceived.objects)
+
+
 @dataclass
 class EpisodeResult:
     """Everything one episode produced.
@@ -490,6 +571,8 @@ class EpisodeResult:
         intervention_xy: ``(M, 2)`` robot position (world) at each intervention cycle [m].
         perception: the perception the episode ran on.
         detector: its detector (``None`` for the ground truth).
+        social: the social-context backend it ran with (``"none"``: no social stage).
+        snapshot_objects: the tracked objects the stack had at the snapshot, with their applied scores.
     """
 
     scenario: Scenario
@@ -506,6 +589,8 @@ class EpisodeResult:
     intervention_xy: np.ndarray
     perception: str = DEFAULT_PERCEPTION
     detector: str | None = None
+    social: str = DEFAULT_SOCIAL
+    snapshot_objects: tuple[SnapshotObject, ...] = ()
 
     @property
     def realtime_factor(self) -> float:
@@ -591,7 +676,9 @@ def _perception_options(options: RunOptions, settings: StackSettings, sim: Simul
     if options.perception == "ground-truth":
         return {"noise": options.track_noise, "rng": sim.track_rng}
     if options.perception == "stack":
-        camera = sim.camera.spec.model() if sim.camera is not None else None
+        # the camera the social stage switched on is not the perception's unless it reads its boxes
+        ours = sim.camera is not None and (options.camera is not None or options.needs_camera(settings))
+        camera = sim.camera.spec.model() if ours else None
         return {"detector": options.detector_name(settings), "camera": camera}
     return {}
 
@@ -684,6 +771,24 @@ def _initial_row(rows: dict[str, list[Any]], sim: Simulation, scenario: Scenario
         rows[key][:] = [val]
 
 
+def _social_stage(options: RunOptions, settings: StackSettings, sim: Simulation, audit: AuditSink | None) -> Any:
+    """The episode's social stage (:class:`~g2nav_safe.sim.social_loop.SimSocialStage`), ``None`` for ``none``."""
+    name = options.social_name(settings)
+    if name == "none":
+        return None
+    from g2nav_safe.sim.social_loop import SimSocialStage
+    from g2nav_safe.social.registry import make_backend
+
+    spec = sim.camera.spec if sim.camera is not None else None
+    backend = make_backend(name, settings, camera=spec.model() if spec is not None else None,
+                           field="RunOptions.social" if options.social is not None else "social.backend")
+    rate = settings.social.rate_hz if options.social_rate_hz is None else options.social_rate_hz
+    latency = options.social_latency_s
+    if latency is None:
+        latency = float(getattr(backend, "nominal_latency_s", 0.0))
+    return SimSocialStage(backend, settings, rate_hz=rate, latency_s=latency, camera_spec=spec, audit=audit)
+
+
 def run_episode(scenario: Scenario, settings: StackSettings | None = None, options: RunOptions | None = None,
                 audit: AuditSink | None = None) -> EpisodeResult:
     """Run ``scenario`` in closed loop until the goal, the time limit, or the end of ``max_time_s``.
@@ -699,8 +804,9 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     sim = Simulation(scenario, settings, options)
     perception = make_perception(options.perception, settings, field="RunOptions.perception",
                                  **_perception_options(options, settings, sim))
+    social = _social_stage(options, settings, sim, audit)
     # the stand-in for the social stage's traversable region (see the module docstring)
-    attach_ground = not isinstance(perception, GroundTruthPerception)
+    attach_ground = social is None and not isinstance(perception, GroundTruthPerception)
     tracking: list[TrackingFrame] | None = None if isinstance(perception, GroundTruthPerception) else []
     stack = ControlStack(settings, audit=audit)
     schedule = PlanSchedule(options.plan_rate_hz, options.plan_latency_s)
@@ -719,6 +825,8 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     frames: list[Frame_] = []
     cycle_ms: list[float] = []
     snapshot = provisional = None
+    snap_objects: tuple[SnapshotObject, ...] = ()
+    prov_objects: tuple[SnapshotObject, ...] = ()
     snap_t = options.snapshot_time_s
     statuses: list[CycleStatus] = []
     reached = False
@@ -760,6 +868,10 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
             if tracking is not None:
                 tracking.append(_tracking_frame(frame.truth, perceived, ran))
             goal_odom = sim.robot.world_to_odom(goal_xy)
+            if social is not None:
+                ts = time.perf_counter()
+                perceived = social.step(t, frame, perceived, perception, ran, goal_odom, stack.cycle)
+                timings["social"] = timings.get("social", 0.0) + time.perf_counter() - ts
             t1 = time.perf_counter()
             inp = CycleInput(time_s=t, pose=frame.pose, measured=frame.measured, odom_stamp_s=frame.odom_stamp_s,
                              goal=Pose2D(float(goal_odom[0]), float(goal_odom[1]), 0.0, Frame.ODOM),
@@ -792,6 +904,9 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
                     snapshot = (out.costmap, sim.robot.pose)
                 elif provisional is None and t >= 2.0:
                     provisional = (out.costmap, sim.robot.pose)
+                    prov_objects = _snapshot_objects(perceived, sim.robot.pose)
+                if snapshot is not None:
+                    snap_objects = _snapshot_objects(perceived, sim.robot.pose)
             if options.record_frames:
                 pts = frame.points_xyz
                 keep = pts[(pts[:, 2] > cm.min_height_m) & (pts[:, 2] < cm.max_height_m), :2][::8]
@@ -816,7 +931,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     finally:
         bar.close()
     if snapshot is None:
-        snapshot = provisional
+        snapshot, snap_objects = provisional, prov_objects
     t3 = time.perf_counter()
     ep = EpisodeLog(
         dt_s=dt, t_s=np.array(rows["t"]), robot_xy=np.array(rows["xy"]), robot_theta=np.array(rows["th"]),
@@ -826,6 +941,7 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
         clearance_drops_m=np.array(rows["cd"]) if scenario.world.drops else None,
         off_traversable=np.array(rows["off"], dtype=bool), goal_xy=goal_xy, goal_tolerance_m=0.5,
         tracking=None if tracking is None else tracking[:len(rows["t"])],
+        social=None if social is None else social.counts,
         time_limit_s=scenario.time_limit_s, interventions=interventions, start_xy=scenario.start.xy,
         termination=decide_termination(
             statuses, goal_reached=reached, sim_error=sim_error, end_xy=np.asarray(rows["xy"][-1]),
@@ -844,4 +960,5 @@ def run_episode(scenario: Scenario, settings: StackSettings | None = None, optio
     return EpisodeResult(scenario, metrics, ep, people_xy, snapshot, frames, timings, wall,
                          np.array(cycle_ms), settings.planner.name, tuple(settings.guards.stages),
                          np.array(iv_xy).reshape(-1, 2), options.perception,
-                         options.detector_name(settings) if options.perception != "ground-truth" else None)
+                         options.detector_name(settings) if options.perception != "ground-truth" else None,
+                         options.social_name(settings), snap_objects)

@@ -1,0 +1,334 @@
+"""The social-context stage in the simulator's closed loop (issue 12), in simulated time.
+
+One :class:`SimSocialStage` per episode sits between perception and the control stack. Every
+control cycle (:meth:`SimSocialStage.step`):
+
+1. the objects' image boxes of this frame go into a ring buffer (per frame ``{id: box}``, the
+   last :data:`BOX_HISTORY_S` seconds); with the ground-truth perception (which reports no
+   boxes) each tracked person gets the simulated camera's box of its shape;
+2. when :class:`~g2nav_safe.social.worker.SocialSchedule` says a request is due (``rate_hz``,
+   none while one is in flight) a :class:`~g2nav_safe.social.types.SocialRequest` is built from
+   this cycle's perception result: its objects with their boxes, the box history, the robot's
+   measured velocity, the goal in the robot frame, the camera model and the camera's label image
+   (rendered once per request by :func:`g2nav_safe.sim.camera_image.render_camera`); the RGB
+   images (the last ``social.history_images``) only for a backend that reads images (the model
+   backends: ``needs_images``); the backend is asked at once and its reply held back
+   ``latency_s`` of simulated time;
+3. the replies due now are offered to :class:`~g2nav_safe.social.context.SocialState`; the
+   verification actions of an applied reply are carried out on perception (depth: the stack
+   perception's ``reregister``; heading: its tracker's ``inflate_velocity``; the ground truth has
+   neither: skipped and counted), each written to the audit sink as its own record of guard
+   ``social`` (:func:`verification_record`; not a guard intervention: the episode's
+   ``intervention_cycles`` count the guard chain's results only);
+4. the applied context is written into the perception result (:meth:`SocialState.apply`):
+   scores only, and the traversable mask of the camera's labels
+   (:class:`~g2nav_safe.social.traversability.TraversabilityMemory`, updated at the social rate
+   from the label image alone); the ground-truth mask is never handed on.
+
+Everything is deterministic per seed: the backend runs synchronously in the cycle its request
+is due, and only the simulated clock decides when its reply counts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from g2nav_safe.config import StackSettings
+from g2nav_safe.errors import InputError
+from g2nav_safe.geometry import to_robot_frame
+from g2nav_safe.perception.types import PerceptionResult
+from g2nav_safe.sim.metrics import WRONG_DEPTH_ERROR_M, SocialCounts
+from g2nav_safe.social.context import SocialState, VerificationAction
+from g2nav_safe.social.types import LEADER_SCORE, SocialBackend, SocialRequest
+from g2nav_safe.social.worker import SocialSchedule
+from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask
+
+log = logging.getLogger(__name__)
+
+__all__ = ["AUDIT_GUARD", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage", "needs_images", "verification_record"]
+
+#: how long the ring buffer of per-frame boxes reaches back [s] (short: the embedded reasoner's heading
+#: check assumes the robot turned little over the history)
+BOX_HISTORY_S = 0.5
+#: the traversable memory remembers this much more than the costmap's side [m]
+MEMORY_MARGIN_M = 4.0
+#: the camera image is rendered (rays cast) at this fraction of the camera's size, then upsampled
+RENDER_SCALE = 0.5
+#: the guard name of the social stage's audit records (not a guard: its records are no interventions)
+AUDIT_GUARD = "social"
+#: the audit record's action per verification kind
+_AUDIT_ACTION = {"depth": "REREGISTER", "heading": "WIDEN_VELOCITY"}
+
+Box = tuple[float, float, float, float]
+
+
+def needs_images(backend: Any) -> bool:
+    """Whether ``backend`` reads the RGB images (its ``needs_images``; default: all but the embedded reasoner)."""
+    flag = getattr(backend, "needs_images", None)
+    if isinstance(flag, bool):
+        return flag
+    return str(getattr(backend, "name", "")) != "embedded"
+
+
+def verification_record(time_s: float, cycle: int, action: VerificationAction, outcome: str,
+                        done: bool) -> dict[str, Any]:
+    """The audit record of one verification action (guard :data:`AUDIT_GUARD`; commands zero: it sets none).
+
+    Args:
+        time_s: the cycle's time [s].
+        cycle: the control stack's cycle counter.
+        action: what the applied reply asked for.
+        outcome: what perception did (``"reregistered"``, ``"velocity widened"``, or why not).
+        done: whether perception acted on it.
+    """
+    from guards.audit import pipeline_record
+
+    return pipeline_record(time_s, cycle, AUDIT_GUARD, _AUDIT_ACTION[action.kind], f"{action.kind}_mismatch",
+                           None, None, {**action.as_record(), "outcome": outcome, "done": bool(done)})
+
+
+def _same_box(a: Box | None, b: Box | None) -> bool:
+    return a is not None and b is not None and all(abs(float(x) - float(y)) < 1e-6 for x, y in zip(a, b))
+
+
+class SimSocialStage:
+    """The social stage of one simulated episode (see the module docstring).
+
+    Args:
+        backend: the social backend (from :func:`~g2nav_safe.social.registry.make_backend`).
+        settings: the stack settings (``social`` and ``costmap`` are read).
+        rate_hz: requests per second of simulated time [Hz].
+        latency_s: the modelled reply time [s].
+        camera_spec: the simulated camera (:class:`~g2nav_safe.sim.camera.CameraSpec`), or ``None``:
+            no boxes, no label image, no traversable mask from the labels.
+        audit: the run's audit sink (``write(record)``), or ``None``.
+
+    Attributes:
+        counts: what the stage did (the episode's :class:`~g2nav_safe.sim.metrics.SocialCounts`).
+        state: the applied context.
+        schedule: when requests go out and replies arrive.
+        last_result: the perception result of the last :meth:`step`, scores applied.
+    """
+
+    def __init__(self, backend: SocialBackend, settings: StackSettings, *, rate_hz: float, latency_s: float,
+                 camera_spec: Any = None, audit: Any = None) -> None:
+        self.backend = backend
+        self.settings = settings
+        self.schedule = SocialSchedule(rate_hz, latency_s)
+        self.state = SocialState(settings)
+        self.counts = SocialCounts(leader=[])
+        self.camera_spec = camera_spec
+        self.camera = camera_spec.model() if camera_spec is not None else None
+        self.audit = audit
+        self.images_needed = needs_images(backend) and settings.social.history_images > 0
+        self._boxes: deque[tuple[float, dict[int, Box]]] = deque()
+        self._images: deque[tuple[float, np.ndarray]] = deque(maxlen=max(1, settings.social.history_images))
+        self._misregistered: set[int] = set()
+        self._positives: dict[float, frozenset[int]] = {}
+        self._memory = self._make_memory()
+        self._audit_failed = False
+        self.last_result: PerceptionResult | None = None
+
+    # ------------------------------------------------------------------ the cycle
+
+    def step(self, time_s: float, frame: Any, perceived: PerceptionResult, perception: Any,
+             ran: list[tuple[Any, tuple[Any, ...]]], goal_odom: np.ndarray, cycle: int) -> PerceptionResult:
+        """This cycle's perception result with the applied social context (see the module docstring).
+
+        Args:
+            time_s: the cycle's time [s].
+            frame: the cycle's :class:`~g2nav_safe.perception.SensorFrame` (its ``truth`` a ``SimTruth``).
+            perceived: the perception result handed to the stack this cycle.
+            perception: the run's perception (for the verification actions).
+            ran: each ``(frame, observations)`` perception ran on this cycle (the truth of wrong depths).
+            goal_odom: ``(2,)`` the goal in the odom frame [m].
+            cycle: the control stack's cycle counter (for the audit records).
+        """
+        truth = frame.truth
+        if perceived.valid:
+            perceived = self._with_boxes(perceived, truth)
+            self._remember_boxes(time_s, perceived.objects)
+            self._note_registration_errors(perceived.objects, ran)
+            if self.schedule.due(time_s):
+                self.schedule.submit(time_s, self._request(time_s, frame, perceived, goal_odom), self.backend)
+        for reply in self.schedule.arrived(time_s):
+            self._offer(reply, time_s)
+        result = self.state.apply(dataclasses.replace(perceived, traversable=None) if perceived.valid else perceived,
+                                  time_s, traversable=self._current_mask(frame.pose))
+        for action in self.state.verification_actions():
+            self._verify(time_s, cycle, action, perception)
+        leader = result.valid and any(o.score is not None and o.score <= LEADER_SCORE for o in result.objects)
+        self.counts.leader.append(bool(leader))  # type: ignore[union-attr]
+        self.last_result = result
+        return result
+
+    # ------------------------------------------------------------------ request
+
+    def _with_boxes(self, perceived: PerceptionResult, truth: Any) -> PerceptionResult:
+        """Objects without a box (the ground truth's) get the camera box of their shape (matched by owner id)."""
+        boxes = getattr(truth, "boxes", ())
+        if not boxes or all(o.box_xyxy is not None for o in perceived.objects):
+            return perceived
+        owner = truth.shapes.owner
+        by_owner = {int(owner[b.shape_index]): b.box_xyxy for b in boxes if not b.wrong_depth}
+        objects = tuple(o if o.box_xyxy is not None or int(o.object_id) not in by_owner
+                        else dataclasses.replace(o, box_xyxy=tuple(float(v) for v in by_owner[int(o.object_id)]))
+                        for o in perceived.objects)
+        return dataclasses.replace(perceived, objects=objects)
+
+    def _remember_boxes(self, time_s: float, objects: tuple[TrackedObject, ...]) -> None:
+        fresh = {int(o.object_id): o.box_xyxy for o in objects if o.box_xyxy is not None
+                 and (o.stamp_s is None or abs(float(o.stamp_s) - time_s) < 1e-6)}
+        self._boxes.append((time_s, fresh))  # type: ignore[arg-type]
+        while self._boxes and self._boxes[0][0] < time_s - BOX_HISTORY_S - 1e-9:
+            self._boxes.popleft()
+
+    def _note_registration_errors(self, objects: tuple[TrackedObject, ...],
+                                  ran: list[tuple[Any, tuple[Any, ...]]]) -> None:
+        """Which objects' observations of this cycle were registration errors (the truth, for the recall)."""
+        if not ran:
+            return
+        bad: set[int] = set()
+        for old, observations in ran:
+            t = old.truth
+            c, s = math.cos(t.pose.theta), math.sin(t.pose.theta)
+            rot = np.array([[c, s], [-s, c]])
+            for obs in observations:
+                i = int(getattr(obs, "detection_index", -1))
+                if not 0 <= i < len(t.boxes) or not t.boxes[i].wrong_depth:
+                    continue
+                true_xy = rot @ (t.shapes.xy[t.boxes[i].shape_index] - t.pose.xy)
+                if float(np.hypot(*(np.asarray(obs.position) - true_xy))) <= WRONG_DEPTH_ERROR_M:
+                    continue
+                bad.update(int(o.object_id) for o in objects if _same_box(o.box_xyxy, obs.box_xyxy))
+        self._misregistered = bad
+
+    def _request(self, time_s: float, frame: Any, perceived: PerceptionResult, goal_odom: np.ndarray
+                 ) -> SocialRequest:
+        labels, names = self._render(time_s, frame)
+        ids = {int(o.object_id) for o in perceived.objects}
+        if self.images_needed:
+            stamps = [s for s, _ in self._images]
+            frames = [(s, b) for s, b in self._boxes if any(abs(s - x) < 1e-6 for x in stamps)]
+        else:
+            frames = list(self._boxes)
+        history: dict[int, list[tuple[float, Box]]] = {}
+        for s, boxes in frames:
+            for oid, box in boxes.items():
+                if oid in ids:
+                    history.setdefault(oid, []).append((s, box))
+        self._positives[time_s] = frozenset(self._misregistered & ids)
+        m = frame.measured
+        goal = to_robot_frame(frame.pose, np.asarray(goal_odom, dtype=float).reshape(2))
+        return SocialRequest(
+            stamp_s=time_s, objects=tuple(perceived.objects),
+            images=tuple(im for _, im in self._images) if self.images_needed else (),
+            image_stamps_s=tuple(s for s, _ in self._images) if self.images_needed else (),
+            box_history={k: tuple(v) for k, v in history.items()},
+            robot_velocity=np.array([float(m.v), float(m.vy)]), goal=np.asarray(goal, dtype=float),
+            camera=self.camera, labels=labels, label_names=names)
+
+    def _render(self, time_s: float, frame: Any) -> tuple[Any, tuple[str, ...]]:
+        """The camera's label image (and, for a model backend, its RGB image into the history); the
+        traversable memory is updated from the labels here, at the social rate."""
+        if self.camera_spec is None:
+            return None, ()
+        from g2nav_safe.sim.camera_image import render_camera
+
+        truth = frame.truth
+        view = render_camera(truth.world, truth.pose, truth.shapes, self.camera_spec, scale=RENDER_SCALE,
+                             stamp_s=time_s)
+        if self.images_needed:
+            self._images.append((time_s, view.rgb))
+        self._update_mask(view.labels, tuple(view.names), frame.pose, time_s)
+        return view.labels, tuple(view.names)
+
+    # ------------------------------------------------------------------ traversability
+
+    def _make_memory(self) -> Any:
+        if self.camera_spec is None:
+            return None
+        from g2nav_safe.social.traversability import TraversabilityMemory
+
+        cm = self.settings.costmap
+        return TraversabilityMemory(resolution_m=cm.resolution_m, window_m=cm.size_m + MEMORY_MARGIN_M)
+
+    def _update_mask(self, labels: Any, names: tuple[str, ...], pose: Pose2D, time_s: float) -> None:
+        if self._memory is not None and labels is not None:
+            self._memory.update(pose, labels, names, self.camera, time_s)
+
+    def _current_mask(self, pose: Pose2D) -> TraversableMask | None:
+        """The remembered labels as the mask at ``pose`` (the applied reply's labels, else the settings')."""
+        if self._memory is None:
+            return None
+        cm, so = self.settings.costmap, self.settings.social
+        reply = self.state.applied
+        trav = reply.traversable_labels if reply is not None and reply.traversable_labels else so.traversable_labels
+        non = (reply.non_traversable_labels if reply is not None and reply.non_traversable_labels
+               else so.non_traversable_labels)
+        non = tuple(dict.fromkeys(non))
+        trav = tuple(x for x in trav if x not in non)  # a label in both lists is kept off
+        try:
+            return self._memory.mask(pose, cm.size_m, cm.resolution_m, trav, non)
+        except InputError:  # a reply's labels the memory refuses: the settings' lists
+            return self._memory.mask(pose, cm.size_m, cm.resolution_m, so.traversable_labels,
+                                     so.non_traversable_labels)
+
+    # ------------------------------------------------------------------ replies and verification
+
+    def _offer(self, reply: Any, time_s: float) -> None:
+        c = self.counts
+        c.replies += 1
+        if not reply.ok:
+            c.failed += 1
+        applied, _ = self.state.offer(reply, time_s)
+        positives = self._positives.pop(float(reply.request_stamp_s), frozenset())
+        if not applied:
+            return
+        c.applied += 1
+        flags = {int(k) for k, a in reply.assessments.items() if not a.depth_ok}
+        c.depth_flags += len(flags)
+        c.depth_positives += len(positives)
+        c.depth_true_flags += len(flags & positives)
+        c.heading_flags += sum(1 for a in reply.assessments.values() if not a.heading_ok)
+
+    def _verify(self, time_s: float, cycle: int, action: VerificationAction, perception: Any) -> None:
+        done, outcome = False, ""
+        if action.kind == "depth":
+            if callable(getattr(perception, "reregister", None)):
+                obs = perception.reregister(action.object_id)
+                done = obs is not None
+                outcome = "reregistered" if done else "left as is (no other cluster, or no camera detection)"
+            else:
+                outcome = f"not supported by perception {type(perception).__name__}"
+            if done:
+                self.counts.reregistrations += 1
+            else:
+                self.counts.reregistrations_skipped += 1
+        else:
+            tracker = getattr(perception, "tracker", None)
+            if callable(getattr(tracker, "inflate_velocity", None)):
+                try:
+                    tracker.inflate_velocity(action.object_id)
+                    done, outcome = True, "velocity widened"
+                except Exception as exc:  # noqa: BLE001 - a gone track: nothing to widen
+                    outcome = f"left as is ({type(exc).__name__}: {exc})"
+            else:
+                outcome = f"not supported by perception {type(perception).__name__}"
+        self._write(verification_record(time_s, cycle, action, outcome, done))
+
+    def _write(self, record: dict[str, Any]) -> None:
+        if self.audit is None:
+            return
+        try:
+            self.audit.write(record)
+        except Exception as exc:  # noqa: BLE001 - the stack stops on its own write failure; log this one once
+            if not self._audit_failed:
+                log.warning("social audit record not written: %s: %s", type(exc).__name__, exc)
+                self._audit_failed = True
