@@ -6,7 +6,9 @@ its label is the label image's value at the pixel containing that point (nearest
 cells behind the camera or outside the image are unknown (-1). A pixel shows the first
 surface along its ray, so a person or a wall in front of the ground gives that cell the
 person's or the wall's label: the memory keeps only ground labels (``GROUND_KINDS``), so an
-occluder never erases the ground remembered under it.
+occluder never erases the ground remembered under it. Far away a pixel row covers much
+ground (:func:`ground_footprint_m`), so the memory writes only cells where it covers little;
+nearer views refine the far ones as the robot moves on (the newest label wins).
 
 :class:`TraversabilityMemory` keeps, in the ``odom`` frame, each seen cell's newest ground
 label over a rolling square window around the robot, and turns it into a robot-frame
@@ -35,7 +37,8 @@ from g2nav_safe.geometry import to_odom_frame, to_robot_frame
 from g2nav_safe.social.segment import GROUND_KINDS
 from g2nav_safe.types import FloatArray, Frame, Pose2D, TraversableMask
 
-__all__ = ["TraversabilityMemory", "check_label_image", "ground_labels_at", "ground_labels_on_grid"]
+__all__ = ["TraversabilityMemory", "check_label_image", "ground_footprint_m", "ground_labels_at",
+           "ground_labels_on_grid"]
 
 logger = logging.getLogger(__name__)
 
@@ -67,11 +70,31 @@ def check_label_image(labels: Any, names: Sequence[str], camera: Any, field: str
     return arr.astype(np.int16, copy=False)
 
 
-def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray) -> NDArray[np.int16]:
-    """Label of the pixel seeing each ground point ``(x, y, 0)`` (robot frame), -1 where none does."""
+def ground_footprint_m(camera: Any, x: Any, y: Any) -> FloatArray:
+    """The ground length one pixel row covers along the line of sight at ground points ``(x, y, 0)`` [m].
+
+    With ``h`` the camera's height and ``d`` the horizontal distance from it, the ray's angle
+    below the horizon is ``atan(h / d)`` and one pixel spans ``1 / fy`` [rad], so a pixel covers
+    ``(d^2 + h^2) / (h fy)`` of ground (pitch neglected): a label read there is uncertain by
+    half of that. ``inf`` for a camera at or below the ground.
+    """
+    c = camera.position_robot
+    h = float(c[2])
+    if not h > 0.0:
+        return np.full(np.shape(x), np.inf)
+    d2 = (np.asarray(x) - c[0]) ** 2 + (np.asarray(y) - c[1]) ** 2
+    return (d2 + h * h) / (h * camera.fy)
+
+
+def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray,
+            max_footprint_m: float = math.inf) -> NDArray[np.int16]:
+    """Label of the pixel seeing each ground point ``(x, y, 0)`` (robot frame), -1 where none does
+    or where a pixel covers more than ``max_footprint_m`` of ground there."""
     P = camera.P
     w = P[2, 0] * x + P[2, 1] * y + P[2, 3]  # the optical-axis depth
     front = w > 1e-6
+    if math.isfinite(max_footprint_m):
+        front &= ground_footprint_m(camera, x, y) <= max_footprint_m
     wz = np.where(front, w, 1.0)
     u = (P[0, 0] * x + P[0, 1] * y + P[0, 3]) / wz
     v = (P[1, 0] * x + P[1, 1] * y + P[1, 3]) / wz
@@ -168,16 +191,21 @@ class TraversabilityMemory:
         window_m: side of the remembered square, centred on the robot [m].
         ground_labels: the labels remembered (others, such as ``person`` or ``wall``, occlude
             the ground and leave the cell as it was).
+        max_footprint_m: cells where one pixel row covers more ground than this
+            (:func:`ground_footprint_m`; far away, near the horizon) are not written [m]: their
+            label could belong to ground half a footprint nearer or farther. 0.3 m is about
+            8.7 m ahead for the simulator's camera (0.4 m up, fy = 640 px).
 
     Raises:
-        InputError: a resolution or window that is not a positive number, or more than
-            20000 cells a side.
+        InputError: a resolution, window or footprint that is not a positive number, or
+            more than 20000 cells a side.
     """
 
     def __init__(self, resolution_m: float = 0.1, window_m: float = 20.0,
-                 ground_labels: Sequence[str] = GROUND_KINDS) -> None:
+                 ground_labels: Sequence[str] = GROUND_KINDS, max_footprint_m: float = 0.3) -> None:
         self.resolution_m = _positive("resolution_m", resolution_m, 10.0)
         self.window_m = _positive("window_m", window_m, 1000.0)
+        self.max_footprint_m = _positive("max_footprint_m", max_footprint_m, math.inf)
         n = math.ceil(self.window_m / self.resolution_m - 1e-9)
         if n > _MAX_CELLS:
             raise InputError("window_m", f"at most {_MAX_CELLS} cells a side at {self.resolution_m} m",
@@ -223,8 +251,8 @@ class TraversabilityMemory:
         """Remember what the camera sees of the ground from ``pose``.
 
         Every cell of the window around the robot is projected through ``camera``; cells
-        seen with a ground label take it unless the memory holds a label newer than
-        ``stamp_s``.
+        seen with a ground label, where a pixel covers at most ``max_footprint_m``, take it
+        unless the memory holds a label newer than ``stamp_s``.
 
         Args:
             pose: the robot's pose in ``odom`` when the image was taken.
@@ -255,7 +283,7 @@ class TraversabilityMemory:
         gx, gy = np.meshgrid(gxs, gys, indexing="ij")
         odom = (np.stack([gx, gy], axis=-1) + 0.5) * self.resolution_m
         local = to_robot_frame(p, odom)
-        seen = _lookup(lab, camera, local[..., 0], local[..., 1])
+        seen = _lookup(lab, camera, local[..., 0], local[..., 1], self.max_footprint_m)
         mem_id = self._vocabulary_ids(names)[seen]  # seen == -1 picks the trailing -1
         sx, sy = gx % self._n, gy % self._n
         write = (mem_id >= 0) & (self._stamp[sx, sy] <= stamp)
