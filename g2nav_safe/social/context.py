@@ -35,10 +35,12 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.perception.types import PerceptionResult
-from g2nav_safe.social.types import DEFAULT_SCORE, SCORE_MAX, SocialReply, clamp_score
+from g2nav_safe.social.types import DEFAULT_SCORE, SCORE_MAX, ObjectAssessment, SocialReply, clamp_score
 from g2nav_safe.types import TrackedObject, TraversableMask
 
 logger = logging.getLogger(__name__)
@@ -49,7 +51,7 @@ __all__ = ["OFFER_REASONS", "SocialState", "VerificationAction"]
 FUTURE_TOLERANCE_S = 1e-6
 
 #: the counter keys of :attr:`SocialState.counts`, one per outcome of :meth:`SocialState.offer`
-OFFER_REASONS: tuple[str, ...] = ("applied", "failed", "older", "too_old", "future", "bad_stamp")
+OFFER_REASONS: tuple[str, ...] = ("applied", "failed", "older", "too_old", "future", "bad_stamp", "malformed")
 
 _VERIFY_KINDS = ("depth", "heading")
 
@@ -148,7 +150,9 @@ class SocialState:
         Returns:
             ``(True, "applied")``, or ``(False, reason)``: ``"failed: <error>"``, ``"older than the
             applied reply"``, ``"too old: 7.2 s > 5 s"``, ``"from the future: ..."`` or
-            ``"bad stamp: ..."``; the outcome is counted in :attr:`counts`.
+            ``"bad stamp: ..."``, ``"malformed: ..."`` (an assessment that is not an
+            :class:`~g2nav_safe.social.types.ObjectAssessment` filed under its own id); the
+            outcome is counted in :attr:`counts`.
 
         Raises:
             InputError: ``reply`` is not a :class:`SocialReply` or ``now_s`` is not a finite time.
@@ -163,6 +167,9 @@ class SocialState:
             return self._refuse("bad_stamp", f"bad stamp: {stamp!r}")
         if stamp > now + FUTURE_TOLERANCE_S:
             return self._refuse("future", f"from the future: stamp {stamp:.3f} s > now {now:.3f} s")
+        problem = _malformed(reply)
+        if problem:
+            return self._refuse("malformed", f"malformed: {problem}")
         if stamp <= self._last_stamp_s:
             return self._refuse("older", "older than the applied reply")
         age = now - stamp
@@ -277,6 +284,19 @@ class SocialState:
         """The verification actions since the last call (each once per reply; none with ``verify`` off)."""
         out, self._actions = self._actions, []
         return out
+
+
+def _malformed(reply: SocialReply) -> str:
+    """Why ``reply.assessments`` cannot be used ('' when it can): a backend built it by hand."""
+    items = getattr(reply.assessments, "items", None)
+    if not callable(items):
+        return f"assessments is a {type(reply.assessments).__name__}, not a mapping"
+    for key, a in items():
+        if not isinstance(a, ObjectAssessment):
+            return f"assessment for {str(key)[:40]!r} is a {type(a).__name__}"
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or int(key) != a.object_id:
+            return f"assessment of id {a.object_id} filed under {str(key)[:40]!r}"
+    return ""
 
 
 def _finite_time(name: str, value: Any) -> float:

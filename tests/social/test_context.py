@@ -85,6 +85,16 @@ def test_a_reply_from_the_future_or_with_a_nan_stamp_is_refused() -> None:
     assert state.offer(_reply(9.0, ObjectAssessment(1, score=1)), 10.0)[0]
 
 
+def test_a_hand_built_reply_with_malformed_assessments_is_refused() -> None:
+    state = SocialState(_settings())
+    bad = SocialReply(9.0, "test", {1: {"score": -1}})  # type: ignore[dict-item]
+    ok, why = state.offer(bad, 10.0)
+    assert not ok and why.startswith("malformed") and state.counts["malformed"] == 1
+    misfiled = SocialReply(9.0, "test", {2: ObjectAssessment(1, score=-1)})
+    assert state.offer(misfiled, 10.0)[1] == "malformed: assessment of id 1 filed under '2'"
+    assert state.applied is None
+
+
 def test_offer_rejects_what_is_not_a_reply_or_a_time() -> None:
     state = SocialState(_settings())
     with pytest.raises(InputError, match="reply"):
