@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from g2nav_safe.errors import InputError, MissingDependency
 from g2nav_safe.social.parse import LABEL_MAX_CHARS, REASON_MAX_CHARS, clean_text
+from g2nav_safe.social.segment import check_image
 from g2nav_safe.social.types import DEFAULT_SCORE, SCORE_MAX, SCORE_MIN, SocialRequest
 from g2nav_safe.types import TrackedObject
 
@@ -192,16 +193,6 @@ def _cv2() -> Any:
     return cv2
 
 
-def _check_image(image: Any, field: str) -> NDArray[np.uint8]:
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        got = (f"shape {image.shape}, dtype {image.dtype}" if isinstance(image, np.ndarray)
-               else type(image).__name__)
-        raise InputError(field, "an (H, W, 3) uint8 RGB image", got)
-    if image.shape[0] < 1 or image.shape[1] < 1:
-        raise InputError(field, "an (H, W, 3) uint8 RGB image with H, W >= 1", f"shape {image.shape}")
-    return image
-
-
 def _finite_box(box: Any) -> Box | None:
     try:
         b = tuple(float(v) for v in box)
@@ -229,7 +220,7 @@ def annotate_image(image: NDArray[np.uint8], objects: Iterable[TrackedObject],
         InputError: ``image`` is not an ``(H, W, 3)`` uint8 array.
     """
     cv2 = _cv2()
-    out = np.ascontiguousarray(_check_image(image, "image")).copy()
+    out = np.ascontiguousarray(check_image(image, "image")).copy()
     h, w = out.shape[:2]
     thick = max(1, round(max(h, w) / 320))
     font_scale = max(0.35, max(h, w) / 1000.0)
@@ -275,9 +266,7 @@ def _boxes_of_image(request: SocialRequest, index: int, newest: bool, sx: float,
 
 def _encode(request: SocialRequest, settings: SocialSettings) -> tuple[list[bytes], list[float]]:
     """The annotated JPEGs of the last ``settings.history_images`` images and their ages [s]."""
-    images = tuple(request.images)
-    for i, image in enumerate(images):
-        _check_image(image, f"request.images[{i}]")
+    images = tuple(check_image(image, f"request.images[{i}]") for i, image in enumerate(request.images))
     n = min(int(settings.history_images), len(images))
     if n == 0:
         return [], []

@@ -179,7 +179,7 @@ def test_annotate_image_draws_box_and_id_label_and_leaves_the_input_alone():
 @pytest.mark.parametrize("bad, what", [(np.zeros((10, 10), np.uint8), "shape (10, 10)"),
                                        (np.zeros((10, 10, 3), np.float32), "dtype float32"),
                                        (np.zeros((10, 10, 4), np.uint8), "shape (10, 10, 4)"),
-                                       ("not an image", "str"), (np.zeros((0, 10, 3), np.uint8), "(0, 10, 3)")])
+                                       ("not an image", "shape ()"), (np.zeros((0, 10, 3), np.uint8), "(0, 10, 3)")])
 def test_bad_image_raises_input_error_naming_its_index(bad, what):
     images = (_images(1)[0], bad)
     with pytest.raises(InputError) as err:
