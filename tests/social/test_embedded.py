@@ -261,3 +261,14 @@ def test_every_valid_object_gets_a_score_in_range(rows, robot_v):
     reply = EmbeddedReasoner(SETTINGS, camera=CAMERA).assess(request(*objs, robot_v=robot_v))
     assert reply.ok and set(reply.assessments) == set(range(len(rows)))
     assert all(SCORE_MIN <= a.score <= SCORE_MAX for a in reply.assessments.values())
+
+
+def test_the_bench_figure_times_thirty_objects_with_every_check_running():
+    from g2nav_safe import bench
+
+    name, fn, target_s, _, runs = bench.social_case(8)
+    assert name == "social: embedded reasoner, 30 objects" and target_s == 1e-3 and runs == 8
+    reply = fn()
+    assert reply.ok and len(reply.assessments) == 30 and reply.traversable_labels == ("floor",)
+    wrong = {oid for oid, a in reply.assessments.items() if not a.depth_ok}
+    assert wrong and all(oid % 5 == 1 for oid in wrong)  # only the ones registered 3 m too far

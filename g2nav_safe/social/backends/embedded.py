@@ -61,7 +61,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from g2nav_safe.config import StackSettings
+from g2nav_safe.config import CameraSettings, StackSettings
+from g2nav_safe.errors import InputError
+from g2nav_safe.perception.camera_model import CameraModel
 from g2nav_safe.perception.registration import PRIOR_HEIGHTS_M
 from g2nav_safe.social.types import (
     LEADER_SCORE,
@@ -73,7 +75,7 @@ from g2nav_safe.social.types import (
 )
 from g2nav_safe.types import TrackedObject
 
-__all__ = ["EmbeddedReasoner"]
+__all__ = ["EmbeddedReasoner", "bench_embedded_case"]
 
 logger = logging.getLogger(__name__)
 
@@ -135,14 +137,10 @@ class EmbeddedReasoner:
                                       f"got {vr.tolist()!r}"[:200])
         rejected: list[Rejection] = []
         goal = self._goal(request.goal, rejected)
-        objects = self._valid_objects(request.objects, rejected)
+        objects, pos, vel, radius = self._valid_objects(request.objects, rejected)
         trav, non_trav = self._ground_labels(request)
         if not objects:
             return SocialReply(stamp, self.name, {}, trav, non_trav, tuple(rejected), time.perf_counter() - t0)
-
-        pos = np.array([o.position for o in objects], dtype=float)
-        vel = np.array([o.velocity for o in objects], dtype=float)
-        radius = np.array([o.radius_m for o in objects], dtype=float)
         person = np.array([o.label in self._people for o in objects])
         height = np.array([self._heights.get(o.label, self._default_height_m) for o in objects])
 
@@ -151,15 +149,11 @@ class EmbeddedReasoner:
         heading_ok, heading_why = self._heading_check(request, objects, pos, vel, vr, height)
 
         assessments: dict[int, ObjectAssessment] = {}
-        for k, obj in enumerate(objects):
-            parts = [geo["why"][k]]
-            if depth_why[k]:
-                parts.append(depth_why[k])
-            if heading_why[k]:
-                parts.append(heading_why[k])
-            assessments[obj.object_id] = ObjectAssessment(
-                obj.object_id, relevant=bool(geo["relevant"][k]), score=float(geo["score"][k]),
-                depth_ok=bool(depth_ok[k]), heading_ok=bool(heading_ok[k]), reason="; ".join(parts))
+        for obj, rel, score, d_ok, h_ok, *why in zip(objects, geo["relevant"].tolist(), geo["score"].tolist(),
+                                                      depth_ok.tolist(), heading_ok.tolist(), geo["why"], depth_why,
+                                                      heading_why):
+            assessments[obj.object_id] = ObjectAssessment(obj.object_id, relevant=rel, score=score, depth_ok=d_ok,
+                                                          heading_ok=h_ok, reason="; ".join(w for w in why if w))
         return SocialReply(stamp, self.name, assessments, trav, non_trav, tuple(rejected), time.perf_counter() - t0)
 
     @staticmethod
@@ -177,30 +171,42 @@ class EmbeddedReasoner:
         return g
 
     @staticmethod
-    def _valid_objects(objects: Sequence[Any], rejected: list[Rejection]) -> list[TrackedObject]:
-        """The objects that can be assessed; the rest rejected by name."""
-        out: list[TrackedObject] = []
-        seen: set[int] = set()
+    def _valid_objects(objects: Sequence[Any], rejected: list[Rejection]
+                       ) -> tuple[list[TrackedObject], FloatArray, FloatArray, FloatArray]:
+        """The objects that can be assessed with their positions, velocities and radii; the rest rejected by name."""
+        tracked: list[tuple[int, TrackedObject]] = []
         for i, obj in enumerate(objects):
-            what = f"objects[{i}]"
-            if not isinstance(obj, TrackedObject):
-                rejected.append(Rejection(what, f"expected a TrackedObject, got {type(obj).__name__}"))
+            if isinstance(obj, TrackedObject):
+                tracked.append((i, obj))
+            else:
+                rejected.append(Rejection(f"objects[{i}]", f"expected a TrackedObject, got {type(obj).__name__}"))
+        n = len(tracked)
+        pos = np.array([o.position for _, o in tracked], dtype=float).reshape(n, 2)
+        vel = np.array([o.velocity for _, o in tracked], dtype=float).reshape(n, 2)
+        radius = np.full(n, np.nan)
+        for k, (_, obj) in enumerate(tracked):
+            try:
+                radius[k] = float(obj.radius_m)
+            except (TypeError, ValueError):
+                pass
+        good_pos = np.isfinite(pos).all(axis=1)
+        good_vel = np.isfinite(vel).all(axis=1)
+        good_r = np.isfinite(radius) & (radius >= 0.0)
+        keep: list[int] = []
+        seen: set[int] = set()
+        for k, ((i, obj), p_ok, v_ok, r_ok) in enumerate(zip(tracked, good_pos.tolist(), good_vel.tolist(),
+                                                             good_r.tolist())):
+            if p_ok and v_ok and r_ok and obj.object_id not in seen:
+                seen.add(obj.object_id)
+                keep.append(k)
                 continue
             what = f"objects[{i}] (id {obj.object_id})"
-            bad = [n for n, v in (("position", obj.position), ("velocity", obj.velocity))
-                   if not np.isfinite(np.asarray(v, dtype=float)).all()]
-            if not (isinstance(obj.radius_m, (int, float, np.floating)) and math.isfinite(obj.radius_m)
-                    and obj.radius_m >= 0.0):
-                bad.append("radius_m")
-            if bad:
+            if not (p_ok and v_ok and r_ok):
+                bad = [name for name, ok in (("position", p_ok), ("velocity", v_ok), ("radius_m", r_ok)) if not ok]
                 rejected.append(Rejection(what, ", ".join(bad) + " not finite (a radius also >= 0): not assessed"))
-                continue
-            if obj.object_id in seen:
+            else:
                 rejected.append(Rejection(what, "repeated id; the first object with it is assessed"))
-                continue
-            seen.add(obj.object_id)
-            out.append(obj)
-        return out
+        return [tracked[k][1] for k in keep], pos[keep], vel[keep], radius[keep]
 
     def _ground_labels(self, request: SocialRequest) -> tuple[tuple[str, ...], tuple[str, ...]]:
         social = self.settings.social
@@ -275,21 +281,22 @@ class EmbeddedReasoner:
         relevant = relevant | leader
 
         why = []
-        for k in range(len(pos)):
-            if leader[k]:
-                why.append(f"leader: walking the robot's way at {speed[k]:.2f} m/s, {rng[k]:.1f} m ahead")
-            elif not in_range[k]:
-                why.append(f"beyond {e.relevant_range_m:g} m ({rng[k]:.1f} m)")
-            elif contact[k]:
-                why.append(f"contact in {ttc[k]:.1f} s")
-            elif near_path[k]:
-                why.append(f"{'static ' if speed[k] <= e.min_speed_mps else ''}object {d_path[k]:.1f} m from the path")
-            elif thing[k]:
-                why.append(f"object {d_path[k]:.1f} m from the path")
-            elif not relevant[k]:
+        lists = (leader, in_range, contact, near_path, thing, relevant, speed, rng, ttc, d_path, d_star, t_star)
+        for ld, inr, con, near, th, rel, spd, dist, tc, dp, ds, ts in zip(*(x.tolist() for x in lists)):
+            if ld:
+                why.append(f"leader: walking the robot's way at {spd:.2f} m/s, {dist:.1f} m ahead")
+            elif not inr:
+                why.append(f"beyond {e.relevant_range_m:g} m ({dist:.1f} m)")
+            elif con:
+                why.append(f"contact in {tc:.1f} s")
+            elif near:
+                why.append(f"{'static ' if spd <= e.min_speed_mps else ''}object {dp:.1f} m from the path")
+            elif th:
+                why.append(f"object {dp:.1f} m from the path")
+            elif not rel:
                 why.append("not closing in (moving away or keeping pace)")
             else:
-                why.append(f"closest approach {d_star[k]:.1f} m in {t_star[k]:.1f} s")
+                why.append(f"closest approach {ds:.1f} m in {ts:.1f} s")
         return {"score": score, "relevant": relevant, "leader": leader, "why": why}
 
     def _camera(self, request: SocialRequest) -> Any:
@@ -304,13 +311,9 @@ class EmbeddedReasoner:
         if cam is None:
             return ok, why
         width, img_h = float(cam.width_px), float(cam.height_px)
-        boxes = np.full((n, 4), np.nan)
-        for k, obj in enumerate(objects):
-            if obj.box_xyxy is not None:
-                try:
-                    boxes[k] = np.asarray(obj.box_xyxy, dtype=float).reshape(4)
-                except (TypeError, ValueError):
-                    why[k] = "depth not judged: box is not 4 numbers"
+        boxes, malformed = _stack_boxes([o.box_xyxy for o in objects])
+        for k in malformed:
+            why[k] = "depth not judged: box is not 4 numbers"
         good = np.isfinite(boxes).all(axis=1) & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
         for k in np.flatnonzero(~good & np.isfinite(boxes).all(axis=1)):
             why[k] = "depth not judged: empty box"
@@ -328,15 +331,14 @@ class EmbeddedReasoner:
         box_h = boxes[idx, 3] - boxes[idx, 1]
         d_box = float(cam.K[1, 1]) * height[idx] / box_h
         e = self.settings.social.embedded
-        for j, k in enumerate(idx):
-            if not near[j] > 0.0:
-                ok[k] = False
-                why[k] = "depth: registered position not in front of the camera, yet the camera sees it"
-                continue
-            err = abs(near[j] - d_box[j]) / d_box[j]
-            if err > e.depth_tolerance:
-                ok[k] = False
-                why[k] = f"depth: box height says {d_box[j]:.1f} m, registered {near[j]:.1f} m"
+        with np.errstate(invalid="ignore"):
+            behind = ~(near > 0.0)
+            wrong = behind | (np.abs(near - d_box) > e.depth_tolerance * d_box)
+        ok[idx] = ~wrong
+        for j in np.flatnonzero(wrong).tolist():
+            k = int(idx[j])
+            why[k] = ("depth: registered position not in front of the camera, yet the camera sees it" if behind[j]
+                      else f"depth: box height says {d_box[j]:.1f} m, registered {near[j]:.1f} m")
         return ok, why
 
     def _heading_check(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
@@ -347,23 +349,22 @@ class EmbeddedReasoner:
         cam = self._camera(request)
         if cam is None or not request.box_history:
             return ok, why
-        motion = np.full((n, 2), np.nan)
-        dt = np.zeros(n)
+        rows: list[Any] = [None] * n
         for k, obj in enumerate(objects):
             hist = request.box_history.get(obj.object_id)
             if not hist or len(hist) < 2:
                 continue
             try:
-                t_a, box_a = float(hist[0][0]), np.asarray(hist[0][1], dtype=float).reshape(4)
-                t_b, box_b = float(hist[-1][0]), np.asarray(hist[-1][1], dtype=float).reshape(4)
-            except (TypeError, ValueError, IndexError):
+                rows[k] = (hist[0][0], *hist[0][1], hist[-1][0], *hist[-1][1])
+            except (TypeError, IndexError):
                 why[k] = "heading not judged: box history is not (stamp, box) pairs"
-                continue
-            if not (math.isfinite(t_b - t_a) and t_b > t_a and np.isfinite(box_a).all() and np.isfinite(box_b).all()):
-                continue
-            dt[k] = t_b - t_a
-            motion[k] = 0.5 * (box_b[:2] + box_b[2:]) - 0.5 * (box_a[:2] + box_a[2:])
-        idx = np.flatnonzero(np.isfinite(motion).all(axis=1))
+        table, malformed = _stack_boxes(rows, 10)
+        for k in malformed:
+            why[k] = "heading not judged: box history is not (stamp, box) pairs"
+        dt = table[:, 5] - table[:, 0]
+        motion = 0.5 * (table[:, 6:8] + table[:, 8:10]) - 0.5 * (table[:, 1:3] + table[:, 3:5])
+        with np.errstate(invalid="ignore"):
+            idx = np.flatnonzero(np.isfinite(table).all(axis=1) & (dt > 0.0))
         if idx.size == 0:
             return ok, why
         z = self._ground_z_m + 0.5 * height[idx]
@@ -379,9 +380,71 @@ class EmbeddedReasoner:
         judged = np.isfinite(m_proj) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
         cos = np.where(judged, np.einsum("ij,ij->i", img, np.nan_to_num(proj))
                        / np.where(judged, m_img * m_proj, 1.0), 1.0)
-        for j, k in enumerate(idx):
-            if judged[j] and cos[j] < cos_tol:
-                ok[k] = False
-                angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
-                why[k] = f"heading: the box moves {angle:.0f} deg off the track's projected velocity"
+        wrong = judged & (cos < cos_tol)
+        ok[idx] = ~wrong
+        for j in np.flatnonzero(wrong).tolist():
+            angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
+            why[int(idx[j])] = f"heading: the box moves {angle:.0f} deg off the track's projected velocity"
         return ok, why
+
+
+def _stack_boxes(rows: Sequence[Any], width: int = 4) -> tuple[FloatArray, list[int]]:
+    """``(n, width)`` floats of ``rows`` (``None``: NaN), and the indices of malformed rows (NaN too).
+
+    One conversion for the usual case of well-formed rows; row by row only when one is not.
+    """
+    n = len(rows)
+    blank = (math.nan,) * width
+    filled = [blank if r is None else r for r in rows]
+    try:
+        out = np.array(filled, dtype=float).reshape(n, width)
+        return out, []
+    except (TypeError, ValueError):
+        pass
+    out = np.full((n, width), np.nan)
+    bad: list[int] = []
+    for k, r in enumerate(filled):
+        try:
+            out[k] = np.asarray(r, dtype=float).reshape(width)
+        except (TypeError, ValueError):
+            bad.append(k)
+    return out, bad
+
+
+def bench_embedded_case(n_objects: int = 30, seed: int = 0) -> tuple[EmbeddedReasoner, SocialRequest]:
+    """A scene for timing :meth:`EmbeddedReasoner.assess`: the simulator's default camera, the robot at
+    0.8 m/s towards a goal 8 m ahead, ``n_objects`` objects 1 - 9 m ahead (a quarter of them bags, the
+    rest walking people) with their image boxes (one in five registered 3 m too far) and a three-box
+    history each, and a label image of floor and grass.
+
+    Raises:
+        InputError: ``n_objects < 1``.
+    """
+    if isinstance(n_objects, bool) or not isinstance(n_objects, int) or n_objects < 1:
+        raise InputError("n_objects", "an integer >= 1", repr(n_objects))
+    rng = np.random.default_rng(seed)
+    camera = CameraModel.from_settings(CameraSettings())
+    settings = StackSettings()
+    bearing = rng.uniform(-0.7, 0.7, n_objects)
+    dist = rng.uniform(1.0, 9.0, n_objects)
+    xy = np.column_stack([dist * np.cos(bearing), dist * np.sin(bearing)])
+    vel = rng.uniform(-1.2, 1.2, (n_objects, 2))
+    robot_v = np.array([0.8, 0.0])
+    objects, history = [], {}
+    for i in range(n_objects):
+        label = "bag" if i % 4 == 0 else "person"
+        r, h = (0.2, 0.5) if label == "bag" else (0.3, 1.7)
+
+        def box(centre: FloatArray, r: float = r, h: float = h) -> tuple[float, float, float, float]:
+            near = np.array([[centre[0] - r, centre[1] - r, 0.0], [centre[0] - r, centre[1] + r, h]])
+            uv, _ = camera.project(near)
+            lo, hi = uv.min(axis=0), uv.max(axis=0)
+            return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+        history[i] = tuple((2.0 - dt, box(xy[i] - (vel[i] - robot_v) * dt)) for dt in (0.2, 0.1, 0.0))
+        registered = xy[i] * (1.0 + 3.0 / dist[i]) if i % 5 == 1 else xy[i]
+        objects.append(TrackedObject(i, registered, vel[i], r, label=label, stamp_s=2.0, box_xyxy=history[i][-1][1]))
+    labels = np.zeros((camera.height_px // 4, camera.width_px // 4), dtype=np.int32)
+    labels[: labels.shape[0] // 3] = 1
+    request = SocialRequest(2.0, tuple(objects), box_history=history, robot_velocity=robot_v,
+                            goal=np.array([8.0, 0.5]), camera=camera, labels=labels, label_names=("floor", "grass"))
+    return EmbeddedReasoner(settings, camera), request
