@@ -333,6 +333,18 @@ def perception_cases(runs: int) -> tuple[list[tuple[str, Callable[[], Any], floa
     return cases, skipped
 
 
+def social_case(runs: int) -> tuple[str, Callable[[], Any], float | None, float | None, int]:
+    """The social stage's figure (issue 12): one embedded-reasoner assessment of 30 objects.
+
+    The scene is :func:`~g2nav_safe.social.backends.embedded.bench_embedded_case` (boxes, box
+    histories, wrong depths, a label image): every check runs. Target 1 ms.
+    """
+    from g2nav_safe.social.backends.embedded import bench_embedded_case
+
+    reasoner, request = bench_embedded_case(30)
+    return ("social: embedded reasoner, 30 objects", lambda: reasoner.assess(request), 1e-3, None, runs)
+
+
 def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> list[Figure]:
     """Measure every target; ``quick`` cuts repeats (for a smoke check)."""
     from tqdm import tqdm
@@ -400,6 +412,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     cases += perception
     for line in skipped:
         logging.getLogger(__name__).warning("bench: %s", line)
+    cases.append(social_case(runs))
 
     # simulator parts, on the corridor the episode figure uses
     from g2nav_safe.sim.crowd import Crowd
