@@ -434,6 +434,14 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
                   max(10, runs // 4)))
     # no target of their own: the episode's real-time factor below is the simulator's target
     cases.append(("sim: crowd step 0.1 s, 50 people, corridor walls", crowd_step, None, None, max(10, runs // 2)))
+    # what a model is shown (issue 12): the corridor's 50 people and walls, rays at half size
+    from g2nav_safe.sim.camera import CameraSpec
+    from g2nav_safe.sim.camera_image import render_camera
+
+    image_spec = CameraSpec(width_px=640, height_px=480, fx=320.0, fy=320.0, cx=320.0, cy=240.0)
+    cases.append(("sim camera image 640x480, scale 0.5, corridor with 50 people",
+                  lambda: render_camera(corridor.world, Pose2D(5.0, 0.0, 0.0, Frame.ODOM), shapes, image_spec,
+                                        scale=0.5), 30e-3, None, max(10, runs // 4)))
 
     results: list[Figure] = []
     ref = None

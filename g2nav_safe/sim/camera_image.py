@@ -35,6 +35,7 @@ shapes cover.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -437,8 +438,12 @@ def example_scene() -> tuple[World, Pose2D, DynamicShapes]:
 
 
 def save_example(path: str | Path, scenario: str | None = None, seed: int = 0, *, t_s: float = 0.0,
-                 spec: CameraSpec | None = None) -> CameraImage:
+                 spec: CameraSpec | None = None, annotate: bool = True) -> CameraImage:
     """Render :func:`example_scene` (or a scenario, as its robot sees it at ``t_s``) and save it as a PNG.
+
+    With ``annotate`` the saved picture is what a model is shown: the camera's boxes
+    (:meth:`~g2nav_safe.sim.camera.Camera.observe`, without noise) with their shape index as the
+    id, drawn by :func:`g2nav_safe.social.prompt.annotate_image`; the returned image is the plain one.
 
     Args:
         path: output file (``.png``).
@@ -447,9 +452,10 @@ def save_example(path: str | Path, scenario: str | None = None, seed: int = 0, *
         seed: the scenario's seed.
         t_s: the time of the crowd's shapes [s] (the robot at its start pose).
         spec: the camera (default :data:`EXAMPLE_SPEC`).
+        annotate: draw the boxes and ids on the saved picture.
 
     Returns:
-        the rendered image.
+        the rendered image (without the boxes).
 
     Raises:
         InputError: an unknown scenario or a file that cannot be written.
@@ -465,9 +471,21 @@ def save_example(path: str | Path, scenario: str | None = None, seed: int = 0, *
         sc = build_scenario(scenario, seed)
         world, pose = sc.world, sc.start
         shapes = Crowd(sc.agents, sc.world, rng=np.random.default_rng(seed)).shapes(t_s)
-    img = render_camera(world, pose, shapes, spec or EXAMPLE_SPEC, stamp_s=t_s)
+    spec = spec or EXAMPLE_SPEC
+    img = render_camera(world, pose, shapes, spec, stamp_s=t_s)
+    picture = img.rgb
+    if annotate:
+        from g2nav_safe.sim.camera import Camera
+        from g2nav_safe.social.prompt import annotate_image
+        from g2nav_safe.types import TrackedObject
+
+        boxes = Camera(dataclasses.replace(spec, pixel_noise_px=0.0, wrong_depth_prob=0.0),
+                       np.random.default_rng(0)).observe(world, pose, shapes)
+        objects = [TrackedObject(b.shape_index, np.asarray(shapes.xy[b.shape_index], dtype=float), np.zeros(2),
+                                 label=b.label, box_xyxy=b.box_xyxy) for b in boxes]
+        picture = annotate_image(img.rgb, objects)
     out = Path(path)
-    if not cv2.imwrite(str(out), np.ascontiguousarray(img.rgb[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+    if not cv2.imwrite(str(out), np.ascontiguousarray(picture[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
         raise InputError("path", "a writable .png file", f"could not write {out}")
     logger.info("camera image of %s saved to %s", scenario or "the example scene", out)
     return img

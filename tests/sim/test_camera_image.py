@@ -261,9 +261,17 @@ def test_bad_inputs_are_refused_naming_the_field() -> None:
 def test_save_example_writes_a_small_png_of_the_rendered_image(tmp_path) -> None:
     cv2 = pytest.importorskip("cv2")
     path = tmp_path / "camera.png"
-    img = save_example(path)
+    img = save_example(path, annotate=False)
     assert path.stat().st_size < 200_000
     back = cv2.imread(str(path))[..., ::-1]
     assert np.array_equal(back, img.rgb)
+    # annotated: the same picture with the three boxes drawn on it (pixels change only near them)
+    save_example(path)
+    drawn = np.abs(cv2.imread(str(path))[..., ::-1].astype(int) - img.rgb).sum(axis=2) > 0
+    shapes = img.mask("person") | img.mask("object")
+    rows, cols = np.nonzero(drawn)
+    assert rows.size > 100
+    assert rows.max() <= np.flatnonzero(shapes.any(axis=1)).max() + 5
+    assert cols.min() >= np.flatnonzero(shapes.any(axis=0)).min() - 5
     for name in ("floor", "path", "grass", "road", "car-park", "wall", "person", "object", "sky"):
         assert img.mask(name).any(), name
