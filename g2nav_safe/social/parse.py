@@ -3,8 +3,9 @@
 Accepted forms, tried in this order:
 
 1. a JSON object in a code fence (```` ```json {...} ``` ````), 2. the whole text as JSON, 3. the first JSON
-object inside prose (each ``{`` is tried, at most :data:`MAX_JSON_STARTS` of them), 4. free-text score lines,
-one object a line: ``person_3: 4``, ``id 3: score 4``, ``3 -> 4``, ``- track 3 = -1``.
+object inside prose that has the reply's keys (at most :data:`MAX_JSON_STARTS` ``{`` are tried), 4. free-text score lines,
+one object a line: ``person_3: 4``, ``id 3: score 4``, ``3 -> 4``, ``- track 3 = -1 (leader)``;
+the score ends the line or punctuation follows it (``Step 1: 2 people ahead`` is prose, not a score).
 
 A JSON reply is ``{"objects": [{"id", "relevant", "score", "depth_ok", "heading_ok", "reason"}, ...],
 "traversable": [...], "non_traversable": [...]}`` (:mod:`g2nav_safe.social.schema`); a bare list of object
@@ -70,7 +71,8 @@ _LINE_RE = re.compile(
     r"(\d{1,9})[ \t]*"
     r"(?::|->|=>|=|\u2192)[ \t]*"
     r"(?:score[ \t]*[:=]?[ \t]*)?"
-    r"([-+]?(?:\d{1,6}(?:\.\d{0,6})?|\.\d{1,6})|[-+]?nan|[-+]?inf(?:inity)?)\b",
+    r"([-+]?(?:\d{1,6}(?:\.\d{0,6})?|\.\d{1,6})|[-+]?nan|[-+]?inf(?:inity)?)"
+    r"(?=[ \t]*(?:$|[,;/(\[|\-\u2013\u2014]|\.(?!\d)))",  # the line ends or punctuation follows: not prose
     re.IGNORECASE)
 _LINE_MAX_CHARS = 200
 _ID_RE = re.compile(r"\s*(?:[A-Za-z][A-Za-z ]{0,30}[ _#\-]?|#)?(\d{1,12})\s*")

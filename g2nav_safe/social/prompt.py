@@ -136,6 +136,8 @@ def _object_line(obj: TrackedObject) -> str:
     tags = [_quoted(t, _TAG_MAX_CHARS) for t in tuple(obj.tags)[:_MAX_TAGS]]
     if tags:
         line += " | tags " + ", ".join(tags)
+    if obj.box_xyxy is None:
+        line += " | not in the newest image"  # LiDAR only, or out of the camera's view: judge from the list
     return line
 
 

@@ -70,6 +70,7 @@ def test_scene_dictionary_lists_every_object_with_position_velocity_range_neares
     assert [ln.split(" | ")[0] for ln in lines] == ["id 3", "id 42", "id 11"]  # ranges 2.06, 3.0, 6.08
     assert lines[0] == 'id 3 | label "person" | x 2.00 y -0.50 | vx -0.40 vy 0.10 | range 2.06'
     assert lines[2].endswith('| range 6.08 | tags "carried"')
+    assert lines[1].endswith("| range 3.00 | not in the newest image") and "not in" not in lines[2]
     assert "speed 0.80 m/s" in p.user_text and "14 deg to the left" in p.user_text  # atan2(2, 8)
 
 

@@ -121,6 +121,7 @@ def test_json_reply_is_read_alone_in_prose_and_in_a_fence(text):
     ("id 3: score 4\nid 1: score 0.5", {3: 4.0, 1: 0.5}),
     ("3 -> 4\n2 -> -1", {3: 4.0, 2: -1.0}),
     ("Scores:\n- person 1 = 2\n* track #2: 5\n  obj-3 => 1.5\nthat is all", {1: 2.0, 2: 5.0, 3: 1.5}),
+    ("person_1: -1 (leader, walks my way)\n2 -> 4, close\nid 3: 0.5.", {1: -1.0, 2: 4.0, 3: 0.5}),
 ])
 def test_free_text_score_lines_are_read(text, expected):
     reply = parse_reply(text, _request(), "ollama")
@@ -217,7 +218,8 @@ def test_label_in_both_lists_is_kept_as_non_traversable():
     assert _whys(reply, "traversable") == ["'road' is also non-traversable; kept as non-traversable"]
 
 
-@pytest.mark.parametrize("text", ["", "I cannot help with that.", "{not json at all", "12", "null"])
+@pytest.mark.parametrize("text", ["", "I cannot help with that.", "{not json at all", "12", "null",
+                                  "Step 1: 2 people are ahead\nNote 3: 4 of them walk"])
 def test_reply_with_nothing_usable_fails_with_the_documented_error(text):
     reply = parse_reply(text, _request(), "openai", latency_s=1.5)
     assert reply.error == NO_REPLY_ERROR and reply.assessments == {} and reply.latency_s == 1.5
