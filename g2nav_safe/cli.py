@@ -9,11 +9,13 @@ Sub-commands:
     audit     summarise an audit log, or ``--verify`` its hash chain
     config    print the settings as YAML (``--check``: only validate them, names included)
     perception-check  register the labelled boxes of KITTI / nuScenes frames: error per label (calibration check)
+    vlm-check one rendered scene to a vision-language model server: the parsed reply, latency, rejections
 
 ``demo`` and ``scenes`` (a kinematic loop over four planner-contract scenes) were retired:
 ``run`` is the main job; naming them prints one line that says what to use instead.
 
-Exit status: 0 done; 1 a check failed (``certify``, ``bench --check``, ``audit --verify``);
+Exit status: 0 done; 1 a check failed (``certify``, ``bench --check``, ``audit --verify``, a
+``vlm-check`` call);
 2 a usage or input error, or any unexpected error (one ``error: ...`` line on stderr;
 ``-v`` adds the traceback); 130 interrupted (Ctrl-C); 141 (= 128 + SIGPIPE) the reader of
 stdout went away (``| head``): the rest of the report is dropped quietly, the command still
@@ -495,6 +497,114 @@ def _cmd_perception_check(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the spacing of the images a vlm-check request sends [s] (the newest at --at-s)
+VLM_CHECK_IMAGE_SPACING_S = 0.5
+
+
+def vlm_check_request(scenario: Any, settings: Any, *, seed: int = 0, at_s: float = 2.0) -> Any:
+    """The social request ``vlm-check`` sends: ``scenario`` simulated with the robot standing still until
+    ``at_s``, its rendered camera images (the last ``social.history_images``, 0.5 s apart), the
+    ground-truth tracks seen by the LiDAR with their camera boxes, the label image and the goal."""
+    import dataclasses
+
+    import numpy as np
+
+    from g2nav_safe.geometry import to_robot_frame
+    from g2nav_safe.perception.ground_truth import GroundTruthPerception
+    from g2nav_safe.sim.camera_image import render_camera
+    from g2nav_safe.sim.runner import RunOptions, Simulation, camera_spec_from_settings
+    from g2nav_safe.social.types import SocialRequest
+    from g2nav_safe.types import Twist2D
+
+    spec = camera_spec_from_settings(settings.perception.camera)
+    sim = Simulation(scenario, settings, RunOptions(seed=seed, camera=spec))
+    perception = GroundTruthPerception(settings, rng=sim.track_rng)
+    n = max(1, settings.social.history_images)
+    times = sorted({max(0.0, round(at_s - k * VLM_CHECK_IMAGE_SPACING_S, 6)) for k in range(n)})
+    dt = 1.0 / settings.control_rate_hz
+    images, history, shot, frame = [], {}, None, None
+    for t in times:
+        while sim.time_s < t - 1e-9:
+            sim.advance(Twist2D(0.0, 0.0), min(dt, t - sim.time_s))
+        frame = sim.sense()
+        owners = frame.truth.shapes.owner
+        for box in frame.truth.boxes:
+            history.setdefault(int(owners[box.shape_index]), []).append((sim.time_s, box.box_xyxy))
+        shot = render_camera(scenario.world, sim.robot.pose, sim.shapes, spec, scale=0.5, stamp_s=sim.time_s)
+        images.append(shot.rgb)
+    boxes = {i: h[-1][1] for i, h in history.items() if h[-1][0] == sim.time_s}
+    result = perception.perceive(frame)
+    objects = tuple(dataclasses.replace(o, box_xyxy=boxes.get(int(o.object_id))) for o in result.objects)
+    goal = to_robot_frame(sim.robot.pose, np.asarray(scenario.goal_xy, dtype=float))
+    return SocialRequest(stamp_s=sim.time_s, objects=objects, images=tuple(images), image_stamps_s=tuple(times),
+                         box_history={i: tuple(h) for i, h in history.items()}, robot_velocity=np.zeros(2),
+                         goal=goal, camera=spec.model(), labels=shot.labels, label_names=shot.names)
+
+
+def format_vlm_check(request: Any, reply: Any) -> str:
+    """``vlm-check``'s report: per object of the request what the reply says (or that it keeps the default),
+    the ground labels, the latency and what was rejected."""
+    from g2nav_safe.social.types import DEFAULT_SCORE
+
+    def yes(flag: bool) -> str:
+        return "yes" if flag else "NO"
+
+    lines = [f"{'id':>5}  {'label':<10} {'range_m':>7}  {'score':>5}  relevant  depth_ok  heading_ok  reason"]
+    for obj in request.objects:
+        rng = float((obj.position[0] ** 2 + obj.position[1] ** 2) ** 0.5)
+        head = f"{obj.object_id:>5}  {obj.label[:10]:<10} {rng:7.1f}"
+        a = reply.assessments.get(int(obj.object_id))
+        if a is None:
+            lines.append(f"{head}  {'-':>5}  (not in the reply: keeps its score, {DEFAULT_SCORE:g} if new)")
+        else:
+            lines.append(f"{head}  {a.score:5.1f}  {yes(a.relevant):<8}  {yes(a.depth_ok):<8}  "
+                         f"{yes(a.heading_ok):<10}  {_one_line(a.reason)[:60]}")
+    lines.append(f"traversable: {', '.join(reply.traversable_labels) or '-'}; "
+                 f"non-traversable: {', '.join(reply.non_traversable_labels) or '-'}")
+    lines.append(f"rejected: {len(reply.rejected)}" + "".join(f"\n  {r.what}: {r.why}" for r in reply.rejected))
+    return "\n".join(lines)
+
+
+def _cmd_vlm_check(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from g2nav_safe.config import load_settings
+    from g2nav_safe.sim.scenarios import build_scenario
+    from g2nav_safe.social.registry import make_backend
+
+    check_count("--seed", args.seed, 0)
+    if not math.isfinite(args.at_s) or not 0.0 <= args.at_s <= 60.0:
+        raise ConfigError("--at-s", args.at_s, "a time in [0, 60] [s]")
+    check_output_path("--json", args.json)
+    settings = load_settings(args.config, check_names=False)
+    if not args.vlm_model:
+        raise ConfigError("--vlm-model", args.vlm_model, "the model's name on the server")
+    server = dataclasses.replace(settings.social.server, base_url=args.vlm_url, model=args.vlm_model)
+    settings = dataclasses.replace(settings, social=dataclasses.replace(settings.social, backend=args.backend,
+                                                                        server=server))
+    scenario = build_scenario(args.scenario, seed=args.seed)
+    backend = make_backend(args.backend, settings, field="--backend")  # a missing extra: refused here
+    request = vlm_check_request(scenario, settings, seed=args.seed, at_s=args.at_s)
+    print(f"{scenario.name} (seed {args.seed}) at t = {request.stamp_s:g} s: {len(request.objects)} objects, "
+          f"{len(request.images)} images -> {args.backend} {args.vlm_model} at {args.vlm_url}")
+    reply = backend.assess(request)  # type: ignore[union-attr]
+    if reply.ok:
+        print(f"reply parsed in {reply.latency_s:.2f} s")
+        print(format_vlm_check(request, reply))
+    else:
+        print(f"call failed after {reply.latency_s:.2f} s: {reply.error}")
+    if args.json:
+        write_json_file(args.json, {
+            "scenario": scenario.name, "seed": args.seed, "t_s": request.stamp_s, "backend": args.backend,
+            "model": args.vlm_model, "url": args.vlm_url, "ok": reply.ok, "error": reply.error,
+            "latency_s": reply.latency_s, "objects": [int(o.object_id) for o in request.objects],
+            "assessments": [dataclasses.asdict(a) for a in reply.assessments.values()],
+            "traversable": list(reply.traversable_labels), "non_traversable": list(reply.non_traversable_labels),
+            "rejected": [dataclasses.asdict(r) for r in reply.rejected], "raw_text": reply.raw_text})
+        print(f"reply written to {args.json}")
+    return 0 if reply.ok else 1
+
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Keeps the description's paragraphs; every option's help ends with its default.
 
@@ -687,6 +797,25 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--no-detectors", action="store_true",
                     help="only the registration check (skip the lidar and hog detectors)")
     pc.set_defaults(func=_cmd_perception_check)
+
+    vc = command("vlm-check", "send one rendered scene of a scenario to a vision-language model server and print "
+                              "the parsed reply per object, the latency and what was rejected (exit 1 if the "
+                              "call failed)")
+    vc.add_argument("--vlm-url", required=True, metavar="URL",
+                    help="the server's base URL: OpenAI-compatible http://HOST:8000/v1, Ollama http://HOST:11434 "
+                         "(no default: required)")
+    vc.add_argument("--vlm-model", required=True, metavar="NAME",
+                    help="the model's name on the server (no default: required)")
+    vc.add_argument("--backend", choices=("openai", "ollama"), default="openai",
+                    help="the server's API: openai (chat completions) or ollama (native /api/chat)")
+    vc.add_argument("--scenario", default="crossing", help="scenario name (see `g2nav-safe scenarios`)")
+    vc.add_argument("--seed", type=int, default=0, help="seed of the scenario and the sensors, an integer >= 0")
+    vc.add_argument("--at-s", type=float, default=2.0, metavar="S",
+                    help="the scene after the robot has stood S seconds (0 to 60; the images are 0.5 s apart)")
+    vc.add_argument("--config", metavar="FILE", help="YAML settings file: social.server's key variable, timeout "
+                                                     "and retries, social's prompt (default: the embedded defaults)")
+    vc.add_argument("--json", metavar="FILE", help="write the reply as JSON (default: not written)")
+    vc.set_defaults(func=_cmd_vlm_check)
     return p
 
 

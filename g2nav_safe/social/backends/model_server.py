@@ -28,6 +28,9 @@ from typing import Any
 
 from g2nav_safe.config import ModelServerSettings, StackSettings
 from g2nav_safe.errors import ConfigError
+from g2nav_safe.social.exchange_log import ExchangeLog
+from g2nav_safe.social.parse import parse_reply
+from g2nav_safe.social.prompt import build_prompt
 from g2nav_safe.social.types import SocialReply, SocialRequest
 
 __all__ = ["MAX_REASON_CHARS", "REDACTED", "ModelServerBackend", "ServerCallError", "one_line", "redact",
@@ -120,11 +123,7 @@ class ModelServerBackend:
                               f"the model's name on the server (the {self.name} backend needs one)")
         self.camera = camera
         self._api_key = resolve_api_key(self.server)
-        self._exchange_log: Any = None
-        if settings.social.exchange_log:
-            from g2nav_safe.social.exchange_log import ExchangeLog
-
-            self._exchange_log = ExchangeLog(settings.social.exchange_log)
+        self._exchange_log = ExchangeLog.from_settings(settings)  # it redacts the key's value as well
         self._last_error: str | None = None
 
     def __repr__(self) -> str:  # never the key
@@ -152,9 +151,6 @@ class ModelServerBackend:
         t0 = time.perf_counter()
         prompt = None
         try:
-            from g2nav_safe.social.parse import parse_reply
-            from g2nav_safe.social.prompt import build_prompt
-
             prompt = build_prompt(request, self.settings.social)
             text = self._call(prompt)
             latency = time.perf_counter() - t0
@@ -165,7 +161,8 @@ class ModelServerBackend:
         except Exception as exc:  # noqa: BLE001 - assess never raises: a bug is a failed reply too
             reply = self._failed(request, f"{type(exc).__name__}: {exc}", t0)
         self._note(reply)
-        self._log_exchange(request, reply, prompt)
+        if self._exchange_log is not None:
+            self._exchange_log.write(request, reply, prompt=prompt)  # never raises
         return reply
 
     def _failed(self, request: SocialRequest, reason: str, t0: float, raw_text: str = "") -> SocialReply:
@@ -180,11 +177,3 @@ class ModelServerBackend:
         elif reply.error is None and self._last_error is not None:
             logger.info("%s backend (%s): replies again (%.2f s)", self.name, self.model, reply.latency_s)
         self._last_error = reply.error
-
-    def _log_exchange(self, request: SocialRequest, reply: SocialReply, prompt: Any) -> None:
-        if self._exchange_log is None:
-            return
-        try:
-            self._exchange_log.write(request, reply, prompt=prompt)
-        except Exception as exc:  # noqa: BLE001 - a full disk must not stop the social stage
-            logger.warning("%s backend: exchange log not written: %s", self.name, one_line(exc))

@@ -19,7 +19,6 @@ goes as ``Authorization: Bearer`` (a hosted Ollama); without one no header is se
 
 from __future__ import annotations
 
-import base64
 import email.utils
 import http.client
 import json
@@ -31,6 +30,7 @@ from typing import Any
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.social.backends.model_server import ModelServerBackend, ServerCallError, one_line
+from g2nav_safe.social.prompt import b64
 
 __all__ = ["OllamaBackend", "chat_body", "retry_after_s"]
 
@@ -43,7 +43,7 @@ _MAX_ERROR_BYTES = 4096
 def chat_body(prompt: Any, model: str, schema: dict[str, Any], temperature: float, max_tokens: int
               ) -> dict[str, Any]:
     """The JSON body of ``/api/chat`` for ``prompt`` (see the module docstring)."""
-    images = [base64.b64encode(jpeg).decode("ascii") for jpeg in prompt.images_jpeg]
+    images = [b64(jpeg) for jpeg in prompt.images_jpeg]
     user: dict[str, Any] = {"role": "user", "content": prompt.user_text}
     if images:
         user["images"] = images

@@ -19,12 +19,12 @@ fail at once. ``social.server.backoff_s`` is the ``ollama`` backend's; this clie
 
 from __future__ import annotations
 
-import base64
 from typing import Any
 
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import MissingDependency
 from g2nav_safe.social.backends.model_server import ModelServerBackend, ServerCallError, one_line
+from g2nav_safe.social.prompt import data_url
 
 __all__ = ["NO_KEY_PLACEHOLDER", "OpenAIBackend", "chat_messages"]
 
@@ -35,9 +35,7 @@ NO_KEY_PLACEHOLDER = "EMPTY"
 def chat_messages(prompt: Any) -> list[dict[str, Any]]:
     """The chat messages of ``prompt``: the system text, then the user text and every image as a data URL."""
     content: list[dict[str, Any]] = [{"type": "text", "text": prompt.user_text}]
-    for jpeg in prompt.images_jpeg:
-        url = "data:image/jpeg;base64," + base64.b64encode(jpeg).decode("ascii")
-        content.append({"type": "image_url", "image_url": {"url": url}})
+    content += [{"type": "image_url", "image_url": {"url": data_url(jpeg)}} for jpeg in prompt.images_jpeg]
     return [{"role": "system", "content": prompt.system}, {"role": "user", "content": content}]
 
 
