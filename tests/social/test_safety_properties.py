@@ -19,6 +19,7 @@ costmap and the chain run per example).
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 
@@ -216,19 +217,40 @@ GUARD_SETTINGS = from_mapping(StackSettings, {"planner": {"name": "straight", "f
 CYCLES = 4
 
 
-def _plan(t: float) -> Plan:
-    """A straight plan at 0.9 m/s along x (through the standing person and the box: the guards act)."""
+def _plan(t: float, heading: float = 0.05, speed: float = 0.9) -> Plan:
+    """A straight 4 s plan from the robot along ``heading`` [rad] at ``speed`` [m/s].
+
+    The default runs through the standing person and the box: the guards act.
+    """
     k = np.arange(41)[:, None] * DT
-    traj = Trajectory.from_xy(np.hstack([0.9 * k, 0.05 * k]), DT)
+    xy = np.hstack([np.cos(heading) * speed * k, np.sin(heading) * speed * k])
+    traj = Trajectory.from_xy(xy, DT) if speed > 0 else Trajectory(np.zeros((1, 3)), np.zeros(1), np.zeros(1))
     return Plan(t, ORIGIN, traj, np.zeros(len(traj)), None, "test", None, False, "ok")
 
 
-def _drive(state: SocialState | None) -> tuple[list[tuple], list[str]]:
-    """``CYCLES`` follow steps on the fixed scene (through ``state`` when given); decisions and audit lines."""
+#: evidence the CBF stage measures on the wall clock (differs run to run), and the hash chain over it
+WALL_CLOCK_EVIDENCE = ("solve_time_s",)
+
+
+def _comparable(line: str) -> dict:
+    """An audit line without its wall-clock timings (and so without the hashes that cover them)."""
+    rec = json.loads(line)
+    rec.pop("hash", None)
+    rec.pop("prev", None)
+    ev = rec.get("evidence", {})
+    for key in WALL_CLOCK_EVIDENCE:
+        ev.pop(key, None)
+    return rec
+
+
+def _drive(state: SocialState | None, heading: float = 0.05, speed: float = 0.9,
+           v0: float = 0.6) -> tuple[list[tuple], list[dict]]:
+    """``CYCLES`` follow steps on the fixed scene (through ``state`` when given): decisions, audit records
+    (as written, less the wall-clock timings)."""
     sink = MemoryAuditSink(key=b"test-key")
     stack = ControlStack(GUARD_SETTINGS, audit=sink)
-    stack.plans.offer(Stamped(_plan(T0), T0, T0))
-    measured = Twist2D(0.6, 0.0, 0.0)
+    stack.plans.offer(Stamped(_plan(T0, heading, speed), T0, T0))
+    measured = Twist2D(v0, 0.0, 0.0)
     decisions = []
     for i in range(CYCLES):
         t = T0 + i * DT
@@ -240,7 +262,7 @@ def _drive(state: SocialState | None) -> tuple[list[tuple], list[str]]:
         decisions.append((g.action, g.guard, g.reason, g.command, out.command, out.reason,
                           tuple((r.guard, r.action, r.reason, r.command) for r in g.results)))
         measured = out.command
-    return decisions, list(sink.lines)
+    return decisions, [_comparable(line) for line in sink.lines]
 
 
 BASE_DECISIONS, BASE_LINES = _drive(None)
@@ -259,6 +281,42 @@ def test_no_reply_changes_a_guard_decision_or_an_audit_line(replies: list[Social
     decisions, lines = _drive(_state(replies))
     assert decisions == BASE_DECISIONS
     assert lines == BASE_LINES
+
+
+@PROFILE
+@given(replies=st.lists(_reply(), min_size=1, max_size=3), heading=st.floats(-1.2, 1.2),
+       speed=st.floats(0.0, 1.0), v0=st.floats(0.0, 1.0))
+@example(replies=_leaders_everywhere(), heading=0.6, speed=1.0, v0=1.0)
+def test_no_reply_changes_the_chain_on_any_plan(replies: list[SocialReply], heading: float, speed: float,
+                                               v0: float) -> None:
+    """The same over plans in every direction (pass, limit, brake, CBF-filtered), against a fresh baseline."""
+    assert _drive(_state(replies), heading, speed, v0) == _drive(None, heading, speed, v0)
+
+
+def test_the_chain_decisions_over_plans_are_varied() -> None:
+    """The plan property above sees more than one kind of decision."""
+    kinds = {_drive(None, h, 0.9, 0.6)[0][0][:3] for h in (-1.2, -0.6, 0.05, 0.6, 1.2)}
+    assert len(kinds) >= 2
+
+
+@PROFILE
+@given(replies=st.lists(_reply(), min_size=1, max_size=3))
+@example(replies=_leaders_everywhere())
+def test_the_planning_stage_costmap_keeps_its_obstacles(replies: list[SocialReply]) -> None:
+    """The costmap the pipeline's planning stage builds (obstacle memory included), with and without."""
+    state = _state(replies)
+    maps = []
+    for social in (False, True):
+        stack = ControlStack(GUARD_SETTINGS)
+        res = _scene(T0)
+        plan = stack.plan(CycleInput(T0, ORIGIN, Twist2D(0.5, 0.0, 0.0), T0, GOAL,
+                                     state.apply(res, T0) if social else res))
+        assert plan.costmap is not None
+        maps.append(plan.costmap)
+    base, cm = maps
+    np.testing.assert_array_equal(cm.layers["obs"], base.layers["obs"])
+    np.testing.assert_array_equal(cm.lethal, base.lethal)
+    assert float(cm.cost[cm.lethal].min()) >= FLOOR
 
 
 if __name__ == "__main__":  # pragma: no cover - a quick look at the scene's decisions
