@@ -166,7 +166,7 @@ def _labels_seen(request: SocialRequest) -> list[str]:
 def _user_text(request: SocialRequest, settings: SocialSettings, n_images: int, image_ages: list[float]) -> str:
     lines = [_robot_line(request)]
     if n_images:
-        ages = ", ".join(f"{a:+.1f}" for a in image_ages) if image_ages else "unknown"
+        ages = ", ".join(f"{a:+.1f}" if math.isfinite(a) else "unknown" for a in image_ages) or "unknown"
         lines.append(f"Images: {n_images}, oldest first, taken at t = {ages} s relative to the scene.")
     else:
         lines.append("Images: none this time; judge from the scene list.")

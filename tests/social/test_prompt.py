@@ -107,6 +107,22 @@ def test_no_label_or_tag_adds_a_line(label, tags):
         SocialRequest(stamp_s=0.0, objects=(TrackedObject(1, [1.0, 0.0], [0.0, 0.0]),)), SETTINGS).user_text.count("\n")
 
 
+_coord = st.floats(allow_nan=True, allow_infinity=True) | st.floats(-2000, 2000)
+
+
+@given(st.lists(st.tuples(st.integers(-(2 ** 40), 2 ** 40), st.tuples(_coord, _coord, _coord, _coord),
+                          st.tuples(_coord, _coord)), max_size=6),
+       st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=2, max_size=2))
+@example([(1, (1e300, -1e300, -1e300, 1e300), (0.0, 0.0))], [0.0, 0.0])
+def test_any_boxes_positions_and_stamps_give_a_prompt(rows, stamps):
+    objects = tuple(TrackedObject(i, pos, [0.0, 0.0], box_xyxy=box) for i, box, pos in rows)
+    request = SocialRequest(stamp_s=stamps[-1], objects=objects, images=_images(2, 48, 64),
+                            image_stamps_s=tuple(stamps), box_history={i: ((stamps[0], box),) for i, box, _ in rows})
+    p = build_prompt(request, SETTINGS)
+    assert len(p.images_jpeg) == 2 and all(_decode(j).shape == (48, 64, 3) for j in p.images_jpeg)
+    assert "nan" not in p.user_text.lower() and "inf " not in p.user_text.lower()
+
+
 def test_non_finite_values_print_as_unknown_not_nan():
     obj = TrackedObject(1, [np.nan, 0.0], [np.inf, 0.0])
     p = build_prompt(SocialRequest(stamp_s=0.0, objects=(obj,), goal=np.array([np.nan, 1.0])), SETTINGS)
