@@ -275,3 +275,12 @@ def test_save_example_writes_a_small_png_of_the_rendered_image(tmp_path) -> None
     assert cols.min() >= np.flatnonzero(shapes.any(axis=0)).min() - 5
     for name in ("floor", "path", "grass", "road", "car-park", "wall", "person", "object", "sky"):
         assert img.mask(name).any(), name
+
+
+def test_the_palette_segmenter_reads_the_labels_back_from_the_colours() -> None:
+    segment = pytest.importorskip("g2nav_safe.social.segment")
+    world, pose, shapes = example_scene()
+    img = render_camera(world, pose, shapes, SMALL)
+    labels, names = segment.PaletteSegmenter().segment(img.rgb)
+    assert names == img.names
+    assert np.array_equal(labels, img.labels)
