@@ -32,7 +32,7 @@ from g2nav_safe.config import ModelServerSettings, StackSettings
 from g2nav_safe.social.types import SocialRequest
 from g2nav_safe.types import TrackedObject
 
-__all__ = ["FakeModelServer", "Recorded", "Scripted", "closed_port", "ollama_chat", "openai_completion",
+__all__ = ["FakeModelServer", "Recorded", "Scripted", "closed_port", "ollama_chat", "one_exchange", "openai_completion",
            "people_request", "server_settings"]
 
 OPENAI_PATH = "/v1/chat/completions"
@@ -111,6 +111,17 @@ def people_request(ids: tuple[int, ...] = (3, 7), n_images: int = 2, stamp_s: fl
     images = tuple(np.full((60, 80, 3), 100 + 20 * k, dtype=np.uint8) for k in range(n_images))
     return SocialRequest(stamp_s=stamp_s, objects=objects, images=images,
                          image_stamps_s=tuple(stamp_s - 0.5 * (n_images - 1 - k) for k in range(n_images)))
+
+
+def one_exchange(backend_cls: Any, request: SocialRequest, text: str, *, api: str = "openai", **server: Any
+                 ) -> tuple[StackSettings, Recorded, Any]:
+    """One ``assess`` of ``request`` by ``backend_cls`` against a server that answers ``text``, on the
+    ``api`` (``"openai"``: ``.../v1``; ``"ollama"``: the root); (the settings, the one request, the reply)."""
+    with FakeModelServer(default=Scripted(text=text)) as srv:
+        settings = server_settings(srv.openai_url if api == "openai" else srv.url, **server)
+        reply = backend_cls(settings).assess(request)
+    (rec,) = srv.requests
+    return settings, rec, reply
 
 
 def closed_port() -> int:

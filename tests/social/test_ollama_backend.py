@@ -12,7 +12,7 @@ import pytest
 from g2nav_safe.social.backends.ollama import OllamaBackend, retry_after_s
 from g2nav_safe.social.prompt import build_prompt
 from g2nav_safe.social.schema import reply_json_schema
-from tests.social.fake_server import FakeModelServer, Scripted, people_request, server_settings
+from tests.social.fake_server import FakeModelServer, Scripted, one_exchange, people_request, server_settings
 
 REPLY = json.dumps({"objects": [{"id": 7, "relevant": True, "score": 5, "depth_ok": True, "heading_ok": False,
                                  "reason": "running at the robot"}], "traversable": ["floor"]})
@@ -20,10 +20,7 @@ REPLY = json.dumps({"objects": [{"id": 7, "relevant": True, "score": 5, "depth_o
 
 def test_body_is_the_native_chat_request() -> None:
     request = people_request(n_images=3)
-    with FakeModelServer(default=Scripted(text=REPLY)) as srv:
-        settings = server_settings(srv.url, temperature=0.2, max_tokens=300)
-        OllamaBackend(settings).assess(request)
-    (rec,) = srv.requests
+    settings, rec, _ = one_exchange(OllamaBackend, request, REPLY, api="ollama", temperature=0.2, max_tokens=300)
     assert rec.path == "/api/chat" and "authorization" not in rec.headers
     body = rec.body
     prompt = build_prompt(request, settings.social)

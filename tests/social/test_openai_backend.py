@@ -15,7 +15,7 @@ from g2nav_safe.social.backends.model_server import REDACTED
 from g2nav_safe.social.backends.openai_backend import NO_KEY_PLACEHOLDER, OpenAIBackend
 from g2nav_safe.social.prompt import build_prompt
 from g2nav_safe.social.schema import reply_json_schema
-from tests.social.fake_server import FakeModelServer, Scripted, people_request, server_settings
+from tests.social.fake_server import FakeModelServer, Scripted, one_exchange, people_request, server_settings
 
 pytest.importorskip("openai")
 
@@ -29,10 +29,7 @@ GOOD_REPLY = json.dumps({"objects": [
 
 def test_request_carries_model_prompt_images_and_schema() -> None:
     request = people_request(n_images=2)
-    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
-        settings = server_settings(srv.openai_url, temperature=0.3, max_tokens=500)
-        OpenAIBackend(settings).assess(request)
-    (rec,) = srv.requests
+    settings, rec, _ = one_exchange(OpenAIBackend, request, GOOD_REPLY, temperature=0.3, max_tokens=500)
     assert rec.path == "/v1/chat/completions"
     body = rec.body
     assert body["model"] == "fake-vlm" and body["temperature"] == 0.3 and body["max_tokens"] == 500
@@ -51,14 +48,12 @@ def test_request_carries_model_prompt_images_and_schema() -> None:
 
 
 def test_vllm_structured_outputs_sends_the_schema_in_the_body() -> None:
-    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
-        OpenAIBackend(server_settings(srv.openai_url, vllm_structured_outputs=True)).assess(people_request())
-    assert srv.requests[0].body["structured_outputs"] == {"json": reply_json_schema()}
+    _, rec, _ = one_exchange(OpenAIBackend, people_request(), GOOD_REPLY, vllm_structured_outputs=True)
+    assert rec.body["structured_outputs"] == {"json": reply_json_schema()}
 
 
 def test_reply_is_parsed_into_assessments_and_labels() -> None:
-    with FakeModelServer(default=Scripted(text=GOOD_REPLY)) as srv:
-        reply = OpenAIBackend(server_settings(srv.openai_url)).assess(people_request())
+    _, _, reply = one_exchange(OpenAIBackend, people_request(), GOOD_REPLY)
     assert reply.ok and reply.backend == "openai" and reply.model == "fake-vlm"
     assert reply.request_stamp_s == 12.5 and reply.latency_s > 0.0
     assert reply.assessments[3].score == -1.0 and reply.assessments[3].depth_ok
