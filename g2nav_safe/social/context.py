@@ -28,6 +28,7 @@ obstacle layer and every guard decision are the same with or without this stage.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import math
@@ -213,10 +214,8 @@ class SocialState:
         if a is None:
             return min(DEFAULT_SCORE + self.bump, SCORE_MAX) if flagged else None
         # the irrelevant-without-a-score rule (score 0) is the parser's, which knows whether one was given
-        score = clamp_score(a.score)
-        if flagged:
-            score = min(score + self.bump, SCORE_MAX)
-        return clamp_score(score)
+        score = clamp_score(a.score)  # again: a backend may have built the assessment past its clamp
+        return min(score + self.bump, SCORE_MAX) if flagged else score
 
     def apply(self, result: PerceptionResult, now_s: float,
               traversable: TraversableMask | None = None) -> PerceptionResult:
@@ -269,7 +268,9 @@ class SocialState:
         score = self.score_of(obj.object_id)
         if score is None or score == obj.score:
             return obj
-        return dataclasses.replace(obj, score=score)
+        out = copy.copy(obj)  # the same position/velocity arrays: only the score differs
+        object.__setattr__(out, "score", score)
+        return out
 
     def _forget_gone(self, present: set[int]) -> None:
         """Drop flags, pending actions and assessments about ids not in ``present``."""
