@@ -9,7 +9,7 @@ the score ends the line or punctuation follows it (``Step 1: 2 people ahead`` is
 
 A JSON reply is ``{"objects": [{"id", "relevant", "score", "depth_ok", "heading_ok", "reason"}, ...],
 "traversable": [...], "non_traversable": [...]}`` (:mod:`g2nav_safe.social.schema`); a bare list of object
-entries is taken as ``objects``. Per entry: an id not in the request, a repeated id (the first is kept), a
+entries is taken as ``objects``, and so is a mapping ``{"3": {...}}`` or ``{"3": 4}``. Per entry: an id not in the request, a repeated id (the first is kept), a
 missing, non-numeric or non-finite score reject the entry; a score outside [-1, 5] is clamped and noted; a
 flag that is not a boolean keeps its default (``True``: no verification action) and is noted; the reason is
 cut to :data:`REASON_MAX_CHARS`. A ground label must be a short plain word (:data:`LABEL_RE`, at most
@@ -320,6 +320,14 @@ def _labels(name: str, value: Any, notes: _Notes) -> list[str]:
     return out
 
 
+def _by_id(entries: Any) -> Any:
+    """A mapping ``{id: entry}`` or ``{id: score}`` (a form models like) as the list form; anything else as is."""
+    if not isinstance(entries, dict):
+        return entries
+    return [{**v, "id": v.get("id", k)} if isinstance(v, dict) else {"id": k, "score": v}
+            for k, v in list(entries.items())[: MAX_ENTRIES + 1]]
+
+
 def _from_json(data: dict[str, Any] | list[Any], acc: _Assessments,
                notes: _Notes) -> tuple[list[str], list[str], bool]:
     """Fill ``acc`` from a JSON reply; the two label lists, and whether the reply had an object list."""
@@ -328,7 +336,7 @@ def _from_json(data: dict[str, Any] | list[Any], acc: _Assessments,
         trav: list[str] = []
         non: list[str] = []
     else:
-        entries = _key(data, "objects")
+        entries = _by_id(_key(data, "objects"))
         trav = _labels("traversable", _key(data, "traversable"), notes)
         non = _labels("non_traversable", _key(data, "non_traversable"), notes)
     has_objects = isinstance(entries, list)

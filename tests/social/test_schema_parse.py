@@ -143,6 +143,14 @@ def test_a_bare_list_of_entries_is_the_object_list():
     assert reply.ok and reply.assessments[1].score == 2.0
 
 
+def test_objects_keyed_by_id_are_read_like_the_list():
+    reply = parse_reply('{"objects": {"person_1": {"score": 4, "heading_ok": false}, "2": -1, "9": 1}}',
+                        _request(), "openai")
+    assert reply.ok and {k: a.score for k, a in reply.assessments.items()} == {1: 4.0, 2: -1.0}
+    assert reply.assessments[1].heading_ok is False
+    assert _whys(reply, "objects[2].id") == ["id 9 was not in the request"]
+
+
 def test_irrelevant_object_without_score_is_ignored_with_score_zero():
     reply = parse_reply(_reply([{"id": 1, "relevant": False}]), _request(), "openai")
     assert reply.ok and reply.assessments[1].score == 0.0 and reply.assessments[1].relevant is False
