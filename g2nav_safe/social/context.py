@@ -46,7 +46,7 @@ from g2nav_safe.types import TrackedObject, TraversableMask
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["OFFER_REASONS", "SocialState", "VerificationAction"]
+__all__ = ["OFFER_REASONS", "SocialState", "VerificationAction", "carry_out"]
 
 #: a reply stamped this far after ``now_s`` [s] is still taken as "now" (rounding of stamps)
 FUTURE_TOLERANCE_S = 1e-6
@@ -64,7 +64,7 @@ class VerificationAction:
     ``"depth"``: the registered depth disagrees with the images; the caller re-registers the
     object (``StackPerception.reregister(object_id)``). ``"heading"``: the tracked heading
     disagrees; the caller widens its velocity uncertainty (``tracker.inflate_velocity(object_id)``).
-    Audited as its own record (not a guard intervention): :meth:`as_record`.
+    :func:`carry_out` does either. Audited as its own record (not a guard intervention): :meth:`as_record`.
 
     Attributes:
         kind: ``"depth"`` or ``"heading"``.
@@ -285,6 +285,34 @@ class SocialState:
         """The verification actions since the last call (each once per reply; none with ``verify`` off)."""
         out, self._actions = self._actions, []
         return out
+
+
+def carry_out(action: VerificationAction, perception: Any) -> str:
+    """Perform ``action`` on ``perception`` (a :class:`~g2nav_safe.perception.stack.StackPerception`);
+    the outcome, for the action's audit record. Never raises.
+
+    ``"depth"``: ``perception.reregister(object_id)``; ``"heading"``:
+    ``perception.tracker.inflate_velocity(object_id)`` (velocity kept, its uncertainty widened).
+
+    Returns:
+        ``"reregistered"``, ``"kept"`` (no other cluster there: the track is left as it is),
+        ``"velocity widened"``, ``"unsupported"`` (a perception without the method: the
+        ground truth), or ``"failed: <error>"`` (e.g. the track is gone by now).
+    """
+    try:
+        if action.kind == "depth":
+            rereg = getattr(perception, "reregister", None)
+            if not callable(rereg):
+                return "unsupported"
+            return "reregistered" if rereg(action.object_id) is not None else "kept"
+        inflate = getattr(getattr(perception, "tracker", None), "inflate_velocity", None)
+        if not callable(inflate):
+            return "unsupported"
+        inflate(action.object_id)
+        return "velocity widened"
+    except Exception as exc:  # noqa: BLE001 - verification is advisory: it never stops the loop
+        logger.warning("social verification %s of %d failed: %s", action.kind, action.object_id, exc)
+        return f"failed: {type(exc).__name__}: {str(exc)[:160]}"
 
 
 def _malformed(reply: SocialReply) -> str:

@@ -10,7 +10,7 @@ import pytest
 from g2nav_safe.config import StackSettings, from_mapping
 from g2nav_safe.errors import InputError
 from g2nav_safe.perception.types import PerceptionResult
-from g2nav_safe.social.context import SocialState, VerificationAction
+from g2nav_safe.social.context import SocialState, VerificationAction, carry_out
 from g2nav_safe.social.parse import parse_reply
 from g2nav_safe.social.types import DEFAULT_SCORE, SCORE_MAX, ObjectAssessment, SocialReply, SocialRequest
 from g2nav_safe.types import TrackedObject, TraversableMask
@@ -247,3 +247,44 @@ def test_with_verify_off_there_are_no_actions_and_no_bump() -> None:
 def test_a_verification_action_of_an_unknown_kind_is_refused() -> None:
     with pytest.raises(InputError, match="verification.kind"):
         VerificationAction("colour", 1, 0.0)
+
+
+# -- carry_out -------------------------------------------------------------------------------------
+
+
+class _Perception:
+    """A stand-in for StackPerception: reregister finds another cluster for id 1 only."""
+
+    def __init__(self) -> None:
+        from g2nav_safe.config import PerceptionSettings
+        from g2nav_safe.perception.tracking import Tracker
+
+        self.tracker = Tracker(PerceptionSettings().tracking)
+        self.reregistered: list[int] = []
+
+    def reregister(self, track_id: int) -> object | None:
+        self.reregistered.append(track_id)
+        return object() if track_id == 1 else None
+
+
+def test_carry_out_reregisters_and_widens_a_real_tracks_velocity() -> None:
+    from g2nav_safe.perception.types import Observation
+    from g2nav_safe.types import Pose2D
+
+    perception = _Perception()
+    (track,) = perception.tracker.update([Observation(np.array([3.0, 0.0]), 0.3, "person")], Pose2D(0, 0, 0), 1.0)
+    before = np.diag(track.velocity_cov).copy()
+    assert carry_out(VerificationAction("heading", track.track_id, 1.0), perception) == "velocity widened"
+    (after,) = perception.tracker.tracks
+    assert np.all(np.diag(after.velocity_cov) > before)
+    np.testing.assert_array_equal(after.velocity, track.velocity)  # widened, not zeroed
+    assert carry_out(VerificationAction("depth", 1, 1.0), perception) == "reregistered"
+    assert carry_out(VerificationAction("depth", 2, 1.0), perception) == "kept"
+    assert perception.reregistered == [1, 2]
+
+
+def test_carry_out_never_raises_for_a_gone_track_or_a_perception_without_the_methods() -> None:
+    outcome = carry_out(VerificationAction("heading", 99, 1.0), _Perception())
+    assert outcome.startswith("failed: InputError")
+    assert carry_out(VerificationAction("depth", 1, 1.0), object()) == "unsupported"
+    assert carry_out(VerificationAction("heading", 1, 1.0), object()) == "unsupported"
