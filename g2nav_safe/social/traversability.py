@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from g2nav_safe.errors import InputError
-from g2nav_safe.geometry import to_odom_frame, to_robot_frame
+from g2nav_safe.geometry import to_odom_frame
 from g2nav_safe.social.segment import GROUND_KINDS
 from g2nav_safe.types import FloatArray, Frame, Pose2D, TraversableMask
 
@@ -86,22 +86,51 @@ def ground_footprint_m(camera: Any, x: Any, y: Any) -> FloatArray:
     return (d2 + h * h) / (h * camera.fy)
 
 
-def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray,
-            max_footprint_m: float = math.inf) -> NDArray[np.int16]:
-    """Label of the pixel seeing each ground point ``(x, y, 0)`` (robot frame), -1 where none does
-    or where a pixel covers more than ``max_footprint_m`` of ground there."""
-    P = camera.P
-    w = P[2, 0] * x + P[2, 1] * y + P[2, 3]  # the optical-axis depth
-    front = w > 1e-6
-    if math.isfinite(max_footprint_m):
-        front &= ground_footprint_m(camera, x, y) <= max_footprint_m
+def _pixels(labels: NDArray[np.int16], camera: Any, r0: FloatArray, r1: FloatArray, w: FloatArray,
+            front: NDArray[np.bool_]) -> NDArray[np.int16]:
+    """The labels at homogeneous image points ``(r0, r1, w)`` (``u = r0 / w``, ``v = r1 / w``) where
+    ``front``, and inside the image; -1 elsewhere."""
     wz = np.where(front, w, 1.0)
-    u = (P[0, 0] * x + P[0, 1] * y + P[0, 3]) / wz
-    v = (P[1, 0] * x + P[1, 1] * y + P[1, 3]) / wz
+    u = r0 / wz
+    v = r1 / wz
     ok = front & (u >= 0.0) & (u < camera.width_px) & (v >= 0.0) & (v < camera.height_px)
-    out = np.full(x.shape, -1, dtype=np.int16)
+    out = np.full(w.shape, -1, dtype=np.int16)
     out[ok] = labels[v[ok].astype(np.intp), u[ok].astype(np.intp)]
     return out
+
+
+def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray) -> NDArray[np.int16]:
+    """Label of the pixel seeing each ground point ``(x, y, 0)`` (robot frame), -1 where none does."""
+    P = camera.P
+    w = P[2, 0] * x + P[2, 1] * y + P[2, 3]  # the optical-axis depth
+    return _pixels(labels, camera, P[0, 0] * x + P[0, 1] * y + P[0, 3], P[1, 0] * x + P[1, 1] * y + P[1, 3], w,
+                   w > 1e-6)
+
+
+def _lookup_grid(labels: NDArray[np.int16], camera: Any, ax: FloatArray, ay: FloatArray, c: float, s: float,
+                 max_footprint_m: float = math.inf) -> NDArray[np.int16]:
+    """:func:`_lookup` on the grid of ground points ``(ax[j], ay[i])`` of a frame rotated from the
+    robot frame: robot ``x = c ax + s ay``, ``y = -s ax + c ay``; ``(len(ay), len(ax))``.
+
+    Every homogeneous image coordinate is affine in ``(ax, ay)``, so it is an outer sum of two
+    1-D arrays: no per-cell transform. Cells where a pixel covers more than ``max_footprint_m``
+    of ground (:func:`ground_footprint_m`) are -1.
+    """
+    P = camera.P
+    rows = []
+    for k in range(3):
+        a, b = P[k, 0] * c - P[k, 1] * s, P[k, 0] * s + P[k, 1] * c
+        rows.append((a * ax)[None, :] + (b * ay + P[k, 3])[:, None])
+    front = rows[2] > 1e-6
+    if math.isfinite(max_footprint_m):
+        cam = camera.position_robot
+        h = float(cam[2])
+        if not h > 0.0:
+            return np.full(rows[2].shape, -1, dtype=np.int16)
+        cx, cy = c * cam[0] - s * cam[1], s * cam[0] + c * cam[1]  # the camera in the (ax, ay) frame
+        d2 = ((ax - cx) ** 2)[None, :] + ((ay - cy) ** 2)[:, None]
+        front &= d2 <= max_footprint_m * h * camera.fy - h * h
+    return _pixels(labels, camera, rows[0], rows[1], rows[2], front)
 
 
 def ground_labels_at(labels: Any, names: Sequence[str], camera: Any, xy: Any) -> NDArray[np.int16]:
@@ -146,8 +175,7 @@ def ground_labels_on_grid(labels: Any, names: Sequence[str], camera: Any, xs: An
         if a.ndim != 1 or not np.isfinite(a).all():
             raise InputError(field, "a finite 1-D array of cell centres [m]", f"shape {a.shape}")
         axes.append(a)
-    gx, gy = np.meshgrid(axes[0], axes[1])
-    return _lookup(lab, camera, gx, gy)
+    return _lookup_grid(lab, camera, axes[0], axes[1], 1.0, 0.0)
 
 
 def _check_pose(pose: Any) -> Pose2D:
@@ -179,10 +207,10 @@ def _label_set(field: str, value: Any) -> frozenset[str]:
 class TraversabilityMemory:
     """The newest ground label of each cell seen, in ``odom``, over a rolling window around the robot.
 
-    Storage is a ring buffer of ``N x N`` cells (``N = ceil(window_m / resolution_m)``): the
-    odom cell ``(gx, gy) = floor(p / resolution_m)`` lives in slot ``(gx mod N, gy mod N)``
-    with its key, so the ``N`` consecutive cells of any window map to distinct slots and the
-    robot's motion costs nothing. After each update, slots whose cell has left the window
+    Storage is a ring buffer of ``M x M`` cells (``M`` the power of two >= ``N = ceil(window_m
+    / resolution_m)``): the odom cell ``(gx, gy) = floor(p / resolution_m)`` lives in slot
+    ``(gx mod M, gy mod M)`` with its key, so the ``N`` consecutive cells of any window map to
+    distinct slots and the robot's motion costs nothing. After each update, slots whose cell has left the window
     centred on the robot are cleared: the memory forgets ground more than ``window_m / 2``
     away along x or y.
 
@@ -211,11 +239,15 @@ class TraversabilityMemory:
             raise InputError("window_m", f"at most {_MAX_CELLS} cells a side at {self.resolution_m} m",
                              f"{self.window_m} m -> {n} cells")
         self._n = max(n, 1)
+        # the ring's side: a power of two >= N, so ``g & (M - 1)`` is ``g mod M`` (negative g too)
+        self._m = 1 << (self._n - 1).bit_length()
         self.ground_labels = _label_set("ground_labels", ground_labels)
         self.names: list[str] = []  # the memory's own label vocabulary (id order)
-        self._label = np.full((self._n, self._n), -1, dtype=np.int16)
-        self._key = np.zeros((self._n, self._n, 2), dtype=np.int64)
-        self._stamp = np.full((self._n, self._n), -np.inf)
+        # slot [gy mod M, gx mod M] holds odom cell (kx, ky)'s label and the stamp of its image
+        self._label = np.full((self._m, self._m), -1, dtype=np.int16)
+        self._kx = np.zeros((self._m, self._m), dtype=np.int64)
+        self._ky = np.zeros((self._m, self._m), dtype=np.int64)
+        self._stamp = np.full((self._m, self._m), -np.inf)
         self._robot_cell: tuple[int, int] | None = None
 
     # ------------------------------------------------------------------ geometry
@@ -228,10 +260,10 @@ class TraversabilityMemory:
         h = self._n // 2
         return np.arange(centre[0] - h, centre[0] - h + self._n), np.arange(centre[1] - h, centre[1] - h + self._n)
 
-    def _in_window(self, g: NDArray[np.int64], centre: tuple[int, int]) -> NDArray[np.bool_]:
+    def _in_window(self, gx: NDArray[np.int64], gy: NDArray[np.int64], centre: tuple[int, int]) -> NDArray[np.bool_]:
         h = self._n // 2
-        return ((g[..., 0] >= centre[0] - h) & (g[..., 0] < centre[0] - h + self._n)
-                & (g[..., 1] >= centre[1] - h) & (g[..., 1] < centre[1] - h + self._n))
+        return ((gx >= centre[0] - h) & (gx < centre[0] - h + self._n)
+                & (gy >= centre[1] - h) & (gy < centre[1] - h + self._n))
 
     # ------------------------------------------------------------------ update
 
@@ -280,25 +312,28 @@ class TraversabilityMemory:
         self._forget_outside(centre)
         self._robot_cell = centre
         gxs, gys = self._window_cells(centre)
-        gx, gy = np.meshgrid(gxs, gys, indexing="ij")
-        odom = (np.stack([gx, gy], axis=-1) + 0.5) * self.resolution_m
-        local = to_robot_frame(p, odom)
-        seen = _lookup(lab, camera, local[..., 0], local[..., 1], self.max_footprint_m)
+        c, s = math.cos(p.theta), math.sin(p.theta)
+        # robot frame = odom rotated by -theta about the robot: x = c dx + s dy, y = -s dx + c dy
+        seen = _lookup_grid(lab, camera, (gxs + 0.5) * self.resolution_m - p.x,
+                            (gys + 0.5) * self.resolution_m - p.y, c, s, self.max_footprint_m)
         mem_id = self._vocabulary_ids(names)[seen]  # seen == -1 picks the trailing -1
-        sx, sy = gx % self._n, gy % self._n
-        write = (mem_id >= 0) & (self._stamp[sx, sy] <= stamp)
-        sx, sy = sx[write], sy[write]
-        self._label[sx, sy] = mem_id[write]
-        self._key[sx, sy, 0] = gx[write]
-        self._key[sx, sy, 1] = gy[write]
-        self._stamp[sx, sy] = stamp
+        # the window's N <= M consecutive cells a side land in distinct slots
+        sy, sx = np.ix_(gys & (self._m - 1), gxs & (self._m - 1))
+        gy, gx = np.broadcast_arrays(gys[:, None], gxs[None, :])
+        write = (mem_id >= 0) & (self._stamp[sy, sx] <= stamp)
+        rows, cols = np.broadcast_arrays(sy, sx)
+        rows, cols = rows[write], cols[write]
+        self._label[rows, cols] = mem_id[write]
+        self._kx[rows, cols] = gx[write]
+        self._ky[rows, cols] = gy[write]
+        self._stamp[rows, cols] = stamp
         return int(write.sum())
 
     def _forget_outside(self, centre: tuple[int, int]) -> None:
         """Clear the slots whose cell is outside the window around ``centre``."""
         if self._robot_cell == centre:
             return
-        stale = (self._label >= 0) & ~self._in_window(self._key, centre)
+        stale = (self._label >= 0) & ~self._in_window(self._kx, self._ky, centre)
         self._label[stale] = -1
         self._stamp[stale] = -np.inf
 
@@ -308,16 +343,17 @@ class TraversabilityMemory:
         """The remembered label at robot-frame points ``xy`` ``(N, 2)`` [m] of ``pose`` (``None`` = unseen)."""
         p = _check_pose(pose)
         pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-        ids = self._ids_at(p, to_odom_frame(p, pts))
+        g = self._cell(to_odom_frame(p, pts))
+        ids = self._ids_at(p, g[:, 0], g[:, 1])
         return [self.names[i] if i >= 0 else None for i in ids.tolist()]
 
-    def _ids_at(self, pose: Pose2D, odom_xy: FloatArray) -> NDArray[np.int16]:
-        g = self._cell(odom_xy)
-        sx, sy = g[..., 0] % self._n, g[..., 1] % self._n
-        hit = (self._key[sx, sy, 0] == g[..., 0]) & (self._key[sx, sy, 1] == g[..., 1])
+    def _ids_at(self, pose: Pose2D, gx: NDArray[np.int64], gy: NDArray[np.int64]) -> NDArray[np.int16]:
+        """The memory's label id of odom cells ``(gx, gy)`` (-1 = unseen or outside the window)."""
+        sx, sy = gx & (self._m - 1), gy & (self._m - 1)
+        hit = (self._kx[sy, sx] == gx) & (self._ky[sy, sx] == gy)
         centre = tuple(int(c) for c in self._cell(np.array([pose.x, pose.y])))
-        hit &= self._in_window(g, centre)
-        return np.where(hit, self._label[sx, sy], np.int16(-1)).astype(np.int16)
+        hit &= self._in_window(gx, gy, centre)
+        return np.where(hit, self._label[sy, sx], np.int16(-1)).astype(np.int16)
 
     def mask(self, pose: Pose2D, size_m: float, resolution_m: float, traversable_labels: Sequence[str],
              non_traversable_labels: Sequence[str]) -> TraversableMask | None:
@@ -358,8 +394,11 @@ class TraversabilityMemory:
             return None
         origin = (-n * res / 2.0, -n * res / 2.0)
         centres = origin[0] + (np.arange(n) + 0.5) * res
-        gx, gy = np.meshgrid(centres, centres)  # rows along y, columns along x
-        ids = self._ids_at(p, to_odom_frame(p, np.stack([gx, gy], axis=-1)))
+        c, s = math.cos(p.theta), math.sin(p.theta)
+        # odom x = px + c x - s y, y = py + s x + c y: outer sums over columns (x) and rows (y)
+        gx = np.floor(((p.x + c * centres)[None, :] + (-s * centres)[:, None]) / self.resolution_m)
+        gy = np.floor(((p.y + s * centres)[None, :] + (c * centres)[:, None]) / self.resolution_m)
+        ids = self._ids_at(p, gx.astype(np.int64), gy.astype(np.int64))
         off = bad[ids]  # -1 picks the trailing False
         if not off.any():
             return None
@@ -370,3 +409,28 @@ class TraversabilityMemory:
         self._label.fill(-1)
         self._stamp.fill(-np.inf)
         self._robot_cell = None
+
+
+def bench_traversability_case(window_m: float = 20.0, resolution_m: float = 0.1) -> Any:
+    """A callable for the bench: one memory update from a 1280 x 720 label image (the simulator's
+    camera) and one robot-frame mask of ``window_m`` a side at ``resolution_m``, as the loop does
+    each social cycle. The image shows floor with a road across it 3-5 m ahead."""
+    from g2nav_safe.config import CameraSettings
+    from g2nav_safe.perception.camera_model import CameraModel
+    from g2nav_safe.social.segment import LABEL_NAMES, label_id
+
+    camera = CameraModel.from_settings(CameraSettings())
+    labels = np.full((camera.height_px, camera.width_px), label_id("sky"), np.int16)
+    horizon = int(camera.K[1, 2])
+    labels[horizon:] = label_id("floor")
+    labels[horizon + 50: horizon + 85] = label_id("road")  # rows seeing the ground ~3-5 m ahead
+    memory = TraversabilityMemory(resolution_m=resolution_m, window_m=window_m)
+    state = {"k": 0}
+
+    def cycle() -> TraversableMask | None:
+        state["k"] += 1
+        pose = Pose2D(0.01 * state["k"], 0.0, 0.0, Frame.ODOM)
+        memory.update(pose, labels, LABEL_NAMES, camera, float(state["k"]))
+        return memory.mask(pose, window_m, resolution_m, ("floor",), ("road",))
+
+    return cycle
