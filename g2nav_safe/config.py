@@ -681,6 +681,8 @@ class EmbeddedReasonerSettings(_Validated):
     object_near_path_score: float = _num(4.0, 1.0, 5.0, doc="the least score of a non-person object near the "
                                          "path (a bag can swing into it)")
     leader_corridor_m: float = _num(1.5, 0.1, 20.0, doc="a leader is within this distance of the path")
+    personal_space_m: float = _num(2.0, 0.0, 20.0, doc="a person moving away nearer than this is not relevant "
+                                   "but keeps score 1 (its personal space); farther it scores 0")
     slow_speed_mps: float = _num(0.2, 0.0, 5.0, doc="below this speed the robot stands: the leader rule "
                                  "takes the goal direction and robot.max_speed_mps")
     #: labels of people (the leader rule; any other label is an object such as a bag or a pole)

@@ -55,6 +55,13 @@ def test_a_person_far_away_walking_away_is_not_relevant_and_scores_low():
     assert not beyond.relevant and beyond.score <= 1.0 and "beyond" in beyond.reason
 
 
+def test_a_near_person_moving_away_keeps_score_1_for_its_personal_space():
+    reply = assess(person(1, (1.2, 0.9), (1.0, 0.6)), person(2, (4.0, 3.0), (1.0, 0.6)), robot_v=(0.5, 0.0))
+    near, far = reply.assessments[1], reply.assessments[2]
+    assert not near.relevant and near.score == 1.0 and "personal space" in near.reason
+    assert not far.relevant and far.score == 0.0
+
+
 def test_a_nearer_contact_scores_higher_and_a_near_miss_lower_than_a_hit():
     reply = assess(person(1, (7.5, 0.0), (-0.3, 0.0)), person(2, (5.0, 0.0), (-0.3, 0.0)),
                    person(3, (5.0, 2.5), (-0.3, 0.0)), robot_v=(0.5, 0.0))

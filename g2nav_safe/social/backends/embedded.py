@@ -17,8 +17,9 @@ a contact scores ``f(ttc)`` (5 within ``ttc_critical_s``, falling to 1 at ``ttc_
 near miss ``1 + (f(t*) - 1) exp(-((d* - R) / miss_scale_m)^2)``; an object walking at the robot
 adds ``approach_bump * max(0, cos a)`` (``a`` the angle between ``v`` and ``-p``); relevant
 scores are clipped to ``[1, 5]``. An object moving away (``p.w >= 0``, outside ``R``) or farther
-than ``relevant_range_m`` is not relevant (score 0), except a non-person object (a bag, a pole, a
-stroller) within ``relevant_range_m``: it stays relevant with at least 1, and at least
+than ``relevant_range_m`` is not relevant: score 0, or 1 for a person within ``personal_space_m`` (its
+personal space is kept). A non-person object (a bag, a pole, a stroller) within ``relevant_range_m``
+stays relevant with at least 1, and at least
 ``object_near_path_score`` (4) within ``object_path_distance_m`` of the path (the segment robot ->
 goal; along the robot's heading without a goal): the paper's swinging bag.
 
@@ -145,8 +146,8 @@ class EmbeddedReasoner:
         height = np.array([self._heights.get(o.label, self._default_height_m) for o in objects])
 
         geo = self._geometry(pos, vel, radius, person, vr, goal)
-        depth_ok, depth_why = self._depth_check(request, objects, pos, radius, height)
-        heading_ok, heading_why = self._heading_check(request, objects, pos, vel, vr, height)
+        depth_ok, depth_why, heading_ok, heading_why = self._camera_checks(request, objects, pos, vel, radius, height,
+                                                                           vr)
 
         assessments: dict[int, ObjectAssessment] = {}
         for obj, rel, score, d_ok, h_ok, *why in zip(objects, geo["relevant"].tolist(), geo["score"].tolist(),
@@ -277,12 +278,14 @@ class EmbeddedReasoner:
                   & (cos_lead >= math.cos(math.radians(e.leader_angle_deg)))
                   & (np.abs(speed - ref_speed) <= e.leader_speed_ratio * ref_speed) & (speed > 0.0)
                   & ~collision_course)
-        score = np.where(leader, LEADER_SCORE, score)
+        personal = person & ~relevant & ~leader & (rng <= e.personal_space_m)
+        score = np.where(leader, LEADER_SCORE, np.where(personal, 1.0, score))
         relevant = relevant | leader
 
         why = []
-        lists = (leader, in_range, contact, near_path, thing, relevant, speed, rng, ttc, d_path, d_star, t_star)
-        for ld, inr, con, near, th, rel, spd, dist, tc, dp, ds, ts in zip(*(x.tolist() for x in lists)):
+        lists = (leader, in_range, contact, near_path, thing, relevant, personal, speed, rng, ttc, d_path, d_star,
+                 t_star)
+        for ld, inr, con, near, th, rel, pers, spd, dist, tc, dp, ds, ts in zip(*(x.tolist() for x in lists)):
             if ld:
                 why.append(f"leader: walking the robot's way at {spd:.2f} m/s, {dist:.1f} m ahead")
             elif not inr:
@@ -294,98 +297,106 @@ class EmbeddedReasoner:
             elif th:
                 why.append(f"object {dp:.1f} m from the path")
             elif not rel:
-                why.append("not closing in (moving away or keeping pace)")
+                why.append("not closing in (moving away or keeping pace)" + (", within personal space" if pers else ""))
             else:
                 why.append(f"closest approach {ds:.1f} m in {ts:.1f} s")
         return {"score": score, "relevant": relevant, "leader": leader, "why": why}
 
-    def _camera(self, request: SocialRequest) -> Any:
-        return request.camera if request.camera is not None else self.camera
+    def _camera_checks(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
+                       vel: FloatArray, radius: FloatArray, height: FloatArray, vr: FloatArray
+                       ) -> tuple[NDArray[np.bool_], list[str], NDArray[np.bool_], list[str]]:
+        """The depth and the heading checks: ``(depth_ok, depth_why, heading_ok, heading_why)``.
 
-    def _depth_check(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
-                     radius: FloatArray, height: FloatArray) -> tuple[NDArray[np.bool_], list[str]]:
+        One projection serves both: each object's position at half its height (the depth check's
+        registered depth, the heading check's end point) and where its relative motion puts it at the
+        first box of its history (the heading check's start point).
+        """
         n = len(objects)
-        ok = np.ones(n, dtype=bool)
-        why = [""] * n
-        cam = self._camera(request)
+        depth_ok, heading_ok = np.ones(n, dtype=bool), np.ones(n, dtype=bool)
+        depth_why, heading_why = [""] * n, [""] * n
+        cam = request.camera if request.camera is not None else self.camera
         if cam is None:
-            return ok, why
+            return depth_ok, depth_why, heading_ok, heading_why
+        dt, motion = self._box_motion(request, objects, heading_why)
+        centre = np.empty((2 * n, 3))
+        centre[:n, :2] = pos
+        centre[n:, :2] = pos - (vel - vr) * np.where(np.isfinite(dt), dt, 0.0)[:, None]
+        centre[:n, 2] = centre[n:, 2] = self._ground_z_m + 0.5 * height
+        uv, depth = cam.project(centre)
+        self._depth_check(cam, objects, radius, height, np.asarray(depth[:n], dtype=float), depth_ok, depth_why)
+        self._heading_check(uv[:n] - uv[n:], dt, motion, heading_ok, heading_why)
+        return depth_ok, depth_why, heading_ok, heading_why
+
+    def _depth_check(self, cam: Any, objects: list[TrackedObject], radius: FloatArray, height: FloatArray,
+                     depth: FloatArray, ok: NDArray[np.bool_], why: list[str]) -> None:
+        """Box height against the registered depth (in place in ``ok`` and ``why``)."""
         width, img_h = float(cam.width_px), float(cam.height_px)
         boxes, malformed = _stack_boxes([o.box_xyxy for o in objects])
         for k in malformed:
             why[k] = "depth not judged: box is not 4 numbers"
-        good = np.isfinite(boxes).all(axis=1) & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
-        for k in np.flatnonzero(~good & np.isfinite(boxes).all(axis=1)):
+        finite = np.isfinite(boxes).all(axis=1)
+        good = finite & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+        for k in np.flatnonzero(finite & ~good).tolist():
             why[k] = "depth not judged: empty box"
         clipped = good & ((boxes[:, 0] <= _BORDER_PX) | (boxes[:, 1] <= _BORDER_PX)
                           | (boxes[:, 2] >= width - _BORDER_PX) | (boxes[:, 3] >= img_h - _BORDER_PX))
-        for k in np.flatnonzero(clipped):
+        for k in np.flatnonzero(clipped).tolist():
             why[k] = "depth not judged: box clipped at the image border"
-        judge = good & ~clipped
-        if not judge.any():
-            return ok, why
-        idx = np.flatnonzero(judge)
-        pts = np.column_stack([pos[idx], self._ground_z_m + 0.5 * height[idx]])
-        _, depth = cam.project(pts)
-        near = np.asarray(depth, dtype=float) - radius[idx]
-        box_h = boxes[idx, 3] - boxes[idx, 1]
-        d_box = float(cam.K[1, 1]) * height[idx] / box_h
-        e = self.settings.social.embedded
-        with np.errstate(invalid="ignore"):
-            behind = ~(near > 0.0)
-            wrong = behind | (np.abs(near - d_box) > e.depth_tolerance * d_box)
+        idx = np.flatnonzero(good & ~clipped)
+        if idx.size == 0:
+            return
+        near = depth[idx] - radius[idx]
+        d_box = float(cam.K[1, 1]) * height[idx] / (boxes[idx, 3] - boxes[idx, 1])
+        tol = self.settings.social.embedded.depth_tolerance
+        behind = ~(near > 0.0)  # NaN compares False without a warning
+        wrong = behind | (np.abs(near - d_box) > tol * d_box)
         ok[idx] = ~wrong
         for j in np.flatnonzero(wrong).tolist():
-            k = int(idx[j])
-            why[k] = ("depth: registered position not in front of the camera, yet the camera sees it" if behind[j]
-                      else f"depth: box height says {d_box[j]:.1f} m, registered {near[j]:.1f} m")
-        return ok, why
+            why[int(idx[j])] = ("depth: registered position not in front of the camera, yet the camera sees it"
+                                if behind[j] else f"depth: box height says {d_box[j]:.1f} m, registered "
+                                f"{near[j]:.1f} m")
 
-    def _heading_check(self, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
-                       vel: FloatArray, vr: FloatArray, height: FloatArray) -> tuple[NDArray[np.bool_], list[str]]:
+    @staticmethod
+    def _box_motion(request: SocialRequest, objects: list[TrackedObject], why: list[str]
+                    ) -> tuple[FloatArray, FloatArray]:
+        """Per object, the span of its box history [s] and its box centre's motion over it ``(n, 2)`` [px]
+        (NaN without a usable history)."""
         n = len(objects)
-        ok = np.ones(n, dtype=bool)
-        why = [""] * n
-        cam = self._camera(request)
-        if cam is None or not request.box_history:
-            return ok, why
         rows: list[Any] = [None] * n
-        for k, obj in enumerate(objects):
-            hist = request.box_history.get(obj.object_id)
-            if not hist or len(hist) < 2:
-                continue
-            try:
-                rows[k] = (hist[0][0], *hist[0][1], hist[-1][0], *hist[-1][1])
-            except (TypeError, IndexError):
-                why[k] = "heading not judged: box history is not (stamp, box) pairs"
+        history = request.box_history
+        if history:
+            for k, obj in enumerate(objects):
+                hist = history.get(obj.object_id)
+                if not hist or len(hist) < 2:
+                    continue
+                try:
+                    rows[k] = (hist[0][0], *hist[0][1], hist[-1][0], *hist[-1][1])
+                except (TypeError, IndexError):
+                    why[k] = "heading not judged: box history is not (stamp, box) pairs"
         table, malformed = _stack_boxes(rows, 10)
         for k in malformed:
             why[k] = "heading not judged: box history is not (stamp, box) pairs"
         dt = table[:, 5] - table[:, 0]
-        motion = 0.5 * (table[:, 6:8] + table[:, 8:10]) - 0.5 * (table[:, 1:3] + table[:, 3:5])
-        with np.errstate(invalid="ignore"):
-            idx = np.flatnonzero(np.isfinite(table).all(axis=1) & (dt > 0.0))
-        if idx.size == 0:
-            return ok, why
-        z = self._ground_z_m + 0.5 * height[idx]
-        end = np.column_stack([pos[idx], z])
-        start = np.column_stack([pos[idx] - (vel[idx] - vr) * dt[idx, None], z])
-        uv, _ = cam.project(np.vstack([start, end]))
-        proj = uv[idx.size:] - uv[:idx.size]
+        dt[~(np.isfinite(table).all(axis=1) & (dt > 0.0))] = np.nan
+        motion = 0.5 * (table[:, 6:8] + table[:, 8:10] - table[:, 1:3] - table[:, 3:5])
+        return dt, motion
+
+    def _heading_check(self, proj: FloatArray, dt: FloatArray, motion: FloatArray, ok: NDArray[np.bool_],
+                       why: list[str]) -> None:
+        """Box motion against the projected track motion ``proj`` ``(n, 2)`` [px] (in place)."""
         e = self.settings.social.embedded
-        cos_tol = math.cos(math.radians(e.heading_tolerance_deg))
-        img = motion[idx]
-        m_img = np.hypot(img[:, 0], img[:, 1])
+        m_img = np.hypot(motion[:, 0], motion[:, 1])
         m_proj = np.hypot(proj[:, 0], proj[:, 1])
-        judged = np.isfinite(m_proj) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
-        cos = np.where(judged, np.einsum("ij,ij->i", img, np.nan_to_num(proj))
-                       / np.where(judged, m_img * m_proj, 1.0), 1.0)
-        wrong = judged & (cos < cos_tol)
-        ok[idx] = ~wrong
+        judged = np.isfinite(dt) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
+        idx = np.flatnonzero(judged)
+        if idx.size == 0:
+            return
+        cos = np.einsum("ij,ij->i", motion[idx], proj[idx]) / (m_img[idx] * m_proj[idx])
+        wrong = cos < math.cos(math.radians(e.heading_tolerance_deg))
+        ok[idx[wrong]] = False
         for j in np.flatnonzero(wrong).tolist():
             angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
             why[int(idx[j])] = f"heading: the box moves {angle:.0f} deg off the track's projected velocity"
-        return ok, why
 
 
 def _stack_boxes(rows: Sequence[Any], width: int = 4) -> tuple[FloatArray, list[int]]:
