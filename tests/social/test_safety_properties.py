@@ -1,7 +1,8 @@
 """Safety properties of the social stage (issue 12): no reply, whatever it says, weakens safety.
 
 For arbitrary replies (any ids, unknown ones too; scores NaN, inf, huge; every flag; huge
-strings and prompt-injection text in reasons and labels; bad stamps, failed calls) offered
+strings and prompt-injection text in reasons and labels; bad stamps, failed calls; built by
+hand or parsed from a model's text by :func:`~g2nav_safe.social.parse.parse_reply`) offered
 to a :class:`SocialState` and applied to one fixed perception result (a cloud with a wall,
 a box and several tracked people; the people's points registered):
 
@@ -33,7 +34,15 @@ from g2nav_safe.costmap.builder import CostmapBuilder
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.pipeline import ControlStack, CycleInput
 from g2nav_safe.social.context import SocialState
-from g2nav_safe.social.types import SCORE_MAX, SCORE_MIN, ObjectAssessment, Rejection, SocialReply
+from g2nav_safe.social.parse import parse_reply
+from g2nav_safe.social.types import (
+    SCORE_MAX,
+    SCORE_MIN,
+    ObjectAssessment,
+    Rejection,
+    SocialReply,
+    SocialRequest,
+)
 from g2nav_safe.stack.planning import Plan
 from g2nav_safe.stack.stamped import Stamped
 from g2nav_safe.types import Frame, Pose2D, TrackedObject, Trajectory, TraversableMask, Twist2D
@@ -120,6 +129,21 @@ def _reply(draw: st.DrawFn) -> SocialReply:
                        raw_text=draw(_text), model=draw(_text))
 
 
+@st.composite
+def _reply_text(draw: st.DrawFn) -> SocialReply:
+    """A reply as a model would send it (JSON, prose, score lines, injection text), through the parser."""
+    entry = st.fixed_dictionaries({"id": st.one_of(_ids, _text), "score": st.one_of(_scores, _text, st.none())},
+                                  optional={"relevant": st.booleans(), "depth_ok": st.one_of(st.booleans(), _text),
+                                            "heading_ok": st.booleans(), "reason": _text})
+    body = {"objects": draw(st.lists(entry, max_size=6)), "traversable": draw(st.lists(_text, max_size=3)),
+            "non_traversable": draw(st.lists(_text, max_size=3))}
+    text = draw(st.one_of(st.just(json.dumps(body, allow_nan=True)),
+                          st.builds(lambda pre, post: f"{pre}\n```json\n{json.dumps(body)}\n```\n{post}", _text, _text),
+                          st.builds(lambda i, v, t: f"{t}\nperson_{i}: {v}\n", _ids, _scores, _text), _text))
+    request = SocialRequest(draw(st.floats(T0 - 4.5, T0)), _scene(T0).objects)
+    return parse_reply(text, request, "openai", model=draw(_text))
+
+
 def _leaders_everywhere() -> list[SocialReply]:
     """Every person a leader, no flag: the most attraction a reply can give."""
     return [SocialReply(T0 - 0.5, "embedded", {i: ObjectAssessment(i, score=-1.0) for i in IDS})]
@@ -164,7 +188,7 @@ def test_the_fixed_scene_has_lethal_cells_and_people_near_them() -> None:
 
 
 @PROFILE
-@given(replies=st.lists(_reply(), min_size=1, max_size=4), mask=_masks())
+@given(replies=st.lists(st.one_of(_reply(), _reply_text()), min_size=1, max_size=4), mask=_masks())
 @example(replies=_leaders_everywhere(), mask=None)
 @example(replies=_flags_everywhere(), mask=None)
 def test_no_reply_changes_the_obstacle_layer_or_the_lethal_floor(replies: list[SocialReply],
@@ -178,7 +202,7 @@ def test_no_reply_changes_the_obstacle_layer_or_the_lethal_floor(replies: list[S
 
 
 @PROFILE
-@given(replies=st.lists(_reply(), min_size=1, max_size=4), now_s=st.floats(T0, T0 + 10.0))
+@given(replies=st.lists(st.one_of(_reply(), _reply_text()), min_size=1, max_size=4), now_s=st.floats(T0, T0 + 10.0))
 @example(replies=_leaders_everywhere(), now_s=T0)
 @example(replies=_flags_everywhere(), now_s=T0)
 def test_every_applied_score_is_in_range_and_nothing_else_changes(replies: list[SocialReply], now_s: float) -> None:
@@ -274,7 +298,7 @@ def test_the_chain_acts_in_the_fixed_scene() -> None:
 
 
 @PROFILE
-@given(replies=st.lists(_reply(), min_size=1, max_size=4))
+@given(replies=st.lists(st.one_of(_reply(), _reply_text()), min_size=1, max_size=4))
 @example(replies=_leaders_everywhere())
 @example(replies=_flags_everywhere())
 def test_no_reply_changes_a_guard_decision_or_an_audit_line(replies: list[SocialReply]) -> None:
