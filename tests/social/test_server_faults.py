@@ -8,11 +8,13 @@ lists the rest in ``rejected``. Each test waits well under 2 s.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
 from typing import Any
 
+import numpy as np
 import pytest
 
 from g2nav_safe.social.backends.ollama import OllamaBackend
@@ -158,3 +160,18 @@ def test_failures_are_logged_on_change_only(kind: str, caplog: pytest.LogCapture
     assert [r.ok for r in replies] == [False, False, False, True]
     messages = [r.getMessage() for r in caplog.records]
     assert sum("HTTP 400" in m for m in messages) == 1 and sum("replies again" in m for m in messages) == 1
+
+
+@pytest.mark.parametrize("body", [{"choices": "nope", "message": 5}, {"choices": [], "message": {"content": 7}},
+                                  {"error": "model 'fake-vlm' not found"}, [1, 2]])
+def test_a_200_body_of_the_wrong_shape_fails(kind: str, body: Any) -> None:
+    reply, _, _ = ask(kind, [Scripted(body=body)])
+    assert_nothing_applied(reply)
+
+
+def test_a_request_the_prompt_cannot_take_fails_without_a_call(kind: str) -> None:
+    bad = dataclasses.replace(people_request(), images=(np.zeros((10, 10), dtype=np.float32),))
+    with FakeModelServer() as srv:
+        reply = BACKENDS[kind](server_settings(base_url(kind, srv))).assess(bad)
+    assert_nothing_applied(reply)
+    assert "images" in reply.error and srv.requests == []

@@ -116,7 +116,13 @@ class OpenAIBackend(ModelServerBackend):
         """The text of the first choice; a refusal, no choice or an empty reply is a failed call."""
         choices = getattr(completion, "choices", None)
         if not isinstance(choices, list):
-            raise ServerCallError(f"the server's response is not a chat completion: {one_line(completion, 120)}")
+            extra = getattr(completion, "model_extra", None) or {}
+            err = extra.get("error")
+            if err:  # an error body sent with status 200
+                err = err.get("message", err) if isinstance(err, dict) else err
+                raise ServerCallError(f"the server says: {one_line(err, 200)}")
+            shown = one_line(completion, 120) if isinstance(completion, str | list) else f"choices = {choices!r}"
+            raise ServerCallError(f"the server's response is not a chat completion: {shown}")
         if not choices:
             raise ServerCallError("the server returned no choices")
         message = choices[0].message
