@@ -237,3 +237,34 @@ def _wait_for(worker: SocialWorker, n: int, timeout_s: float = 5.0) -> list[Soci
         time.sleep(0.01)
     assert len(out) == n, f"expected {n} replies, got {len(out)}"
     return out
+
+
+def test_the_embedded_reasoner_through_the_schedule_and_the_state() -> None:
+    """The registry's embedded backend at 1 Hz with 1.5 s of modelled latency: its scores appear
+    1.5 s after each snapshot, never earlier, and the same in two runs."""
+    import dataclasses
+
+    from g2nav_safe.social.backends.embedded import bench_embedded_case
+    from g2nav_safe.social.registry import make_backend
+
+    _, request0 = bench_embedded_case(8)
+
+    def run() -> list[tuple[float, tuple]]:
+        backend = make_backend("embedded", StackSettings(), camera=request0.camera)
+        sched, state, seen = SocialSchedule(1.0, 1.5), SocialState(StackSettings()), []
+        for k in range(40):
+            t = 2.0 + k * 0.1
+            if sched.due(t):
+                sched.submit(t, dataclasses.replace(request0, stamp_s=t), backend)
+            for reply in sched.arrived(t):
+                assert state.offer(reply, t) == (True, "applied")
+            res = state.apply(PerceptionResult.of_points(np.zeros((1, 3)), t, request0.objects), t)
+            seen.append((round(t, 6), tuple(o.score for o in res.objects)))
+        return seen
+
+    seen = run()
+    assert all(all(s is None for s in scores) for t, scores in seen if t < 3.5 - 1e-6)
+    first = next(t for t, scores in seen if any(s is not None for s in scores))
+    assert first == 3.5
+    assert any(s is not None and s != 3.0 for _, scores in seen for s in scores)
+    assert seen == run()
