@@ -122,6 +122,14 @@ def _cell_centres(size_m: float, res: float) -> FloatArray:
     return -n * res / 2 + (np.arange(n) + 0.5) * res
 
 
+def _seen_cells(memory: TraversabilityMemory, pose: Pose2D, size_m: float) -> np.ndarray:
+    """Which cells of the robot-frame mask grid the memory holds a label for."""
+    xs = _cell_centres(size_m, RES)
+    gx, gy = np.meshgrid(xs, xs)
+    labels = memory.labels_at(pose, np.stack([gx, gy], -1).reshape(-1, 2))
+    return np.array([label is not None for label in labels]).reshape(gx.shape)
+
+
 def test_mask_is_in_the_costmaps_geometry_and_marks_the_road_seen_ahead() -> None:
     cam = _camera()
     memory = TraversabilityMemory()
@@ -246,10 +254,7 @@ def test_memory_agrees_with_the_worlds_ground_truth_mask_on_seen_ground() -> Non
     mask = memory.mask(pose, 16.0, RES, settings.traversable_labels, settings.non_traversable_labels)
     truth = world.traversable_mask(pose, 16.0, RES)
     assert mask is not None and mask.mask.shape == truth.mask.shape and mask.origin_xy == truth.origin_xy
-    xs = _cell_centres(16.0, RES)
-    gx, gy = np.meshgrid(xs, xs)
-    seen = np.array([label is not None for label in memory.labels_at(pose, np.stack([gx, gy], -1).reshape(-1, 2))])
-    seen = seen.reshape(mask.mask.shape)
+    seen = _seen_cells(memory, pose, 16.0)
     assert (~truth.mask & seen).sum() > 500  # much of the off-limits ground was seen
     agree = (mask.mask == truth.mask)[seen].mean()
     assert agree > 0.98  # disagreement only along region edges (cell-centre sampling)
@@ -283,3 +288,27 @@ def test_a_20m_grid_at_10cm_is_fast() -> None:
         memory.mask(ORIGIN, 20.0, RES, ("floor",), ("road",))
         best_update, best_mask = min(best_update, t1 - t0), min(best_mask, time.perf_counter() - t1)
     assert best_update < 0.05 and best_mask < 0.05  # a few ms each on one core; loose for a shared CI box
+
+
+def test_the_simulators_rendered_picture_through_the_palette_segmenter_gives_the_worlds_mask() -> None:
+    """End to end: render (sim/camera_image.py), JPEG round trip, segment, remember, mask; compared
+    with the world's own traversable mask on the cells the camera saw."""
+    import cv2
+
+    from g2nav_safe.sim.camera_image import EXAMPLE_SPEC, example_scene, render_camera
+
+    world, pose, shapes = example_scene()
+    pose = Pose2D(pose.x, pose.y, pose.theta, Frame.ODOM)
+    picture = render_camera(world, pose, shapes, EXAMPLE_SPEC, scale=0.5)
+    _, jpeg = cv2.imencode(".jpg", cv2.cvtColor(picture.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 85])
+    rgb = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    labels, names = PaletteSegmenter().segment(rgb)
+    memory = TraversabilityMemory()
+    memory.update(pose, labels, names, EXAMPLE_SPEC.model(), 0.0)
+    settings = SocialSettings()
+    mask = memory.mask(pose, 16.0, RES, settings.traversable_labels, settings.non_traversable_labels)
+    truth = world.traversable_mask(pose, 16.0, RES)
+    assert mask is not None
+    seen = _seen_cells(memory, pose, 16.0)
+    assert (~truth.mask & seen).sum() > 1000  # the grass, the road and the car park, seen
+    assert (mask.mask == truth.mask)[seen].mean() > 0.97
