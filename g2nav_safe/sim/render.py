@@ -30,7 +30,7 @@ import math
 import sys
 import textwrap
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -511,6 +511,7 @@ class EpisodeFigure:
         view: the part of the world shown.
         snapshot: the snapshot moment, ``None`` without a snapshot.
         people: the discs of the people at the snapshot (or at the end, without one).
+        scores: the social score labels at the snapshot (gid ``score``; empty without a social stage).
     """
 
     figure: Any
@@ -521,6 +522,44 @@ class EpisodeFigure:
     view: View
     snapshot: SnapshotState | None
     people: list[Any]
+    scores: list[Any] = field(default_factory=list)
+
+
+#: the ring drawn round a social leader (score -1) and the colour of its score label
+_LEADER_COLOUR = "#1a9850"
+
+
+def _draw_scores(ax: Any, res: EpisodeResult) -> tuple[list[Any], list[Any]]:
+    """Each tracked object's applied social score next to it at the snapshot, the leaders ringed.
+
+    An object not analysed yet shows ``3*`` (the costmap's default). Returns the text artists
+    (gid ``score``) and the legend handles; nothing without a social stage.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    if res.social == "none" or not res.snapshot_objects:
+        return [], []
+    texts: list[Any] = []
+    leaders = 0
+    for o in res.snapshot_objects:
+        text = f"#{o.object_id} " + ("3*" if o.score is None else f"{round(o.score, 1):g}")
+        colour = _LEADER_COLOUR if o.leader else "black"
+        if o.leader:
+            leaders += 1
+            ax.add_patch(Circle(tuple(o.xy), 0.55, fill=False, edgecolor=_LEADER_COLOUR, lw=2.0, zorder=5.3))
+            text = f"#{o.object_id} leader -1"
+        t = ax.annotate(text, tuple(o.xy), xytext=(7, 7), textcoords="offset points", fontsize=7.5, color=colour,
+                        fontweight="bold", zorder=9, bbox={"boxstyle": "round,pad=0.15", "fc": "white",
+                                                           "ec": colour, "lw": 0.6, "alpha": 0.85})
+        t.set_gid("score")
+        texts.append(t)
+    handles = [Line2D([], [], ls="none", marker="$3$", ms=8, color="black",
+                      label=f"#track id, social score ({res.social}; 3* = not analysed yet)")]
+    if leaders:
+        handles.append(Line2D([], [], ls="none", marker="o", ms=11, mfc="none", mec=_LEADER_COLOUR, mew=2.0,
+                              label="social leader (score -1)"))
+    return texts, handles
 
 
 def _title_lines(res: EpisodeResult, snap: SnapshotState | None, title: str | None) -> list[str]:
@@ -540,7 +579,8 @@ def _title_lines(res: EpisodeResult, snap: SnapshotState | None, title: str | No
     line1 = (f"{res.scenario.name}: {outcome}, {col} collision{'' if col == 1 else 's'}, "
              f"{n_iv} guard intervention cycle{'' if n_iv == 1 else 's'}")
     when = f"costmap and people shown at t = {snap.time_s:.1f} s" if snap else "no costmap snapshot; people at the end"
-    lines = [line1, f"planner {res.planner}, guards {','.join(res.guards)}; {when}"]
+    social = f", social {res.social}" if res.social != "none" else ""
+    lines = [line1, f"planner {res.planner}, guards {','.join(res.guards)}{social}; {when}"]
     detail = m.get("termination_detail")
     if detail and not m.get("success"):
         lines[1] = f"{detail}; {lines[1]}"
@@ -602,6 +642,7 @@ def build_figure(res: EpisodeResult, title: str | None = None, dpi: float = PNG_
     for i in range(len(b_xy)):
         ax.add_patch(Circle(tuple(b_xy[i]), float(b_r[i]), facecolor=_BAG_FACE, edgecolor=_BAG_EDGE, lw=0.8,
                             zorder=5)).set_gid("bag")
+    score_texts, score_handles = _draw_scores(ax, res)
     # the robot's path coloured by speed, over a white casing
     pts = _robot_path(res)
     if len(pts) > 1:
@@ -650,6 +691,7 @@ def build_figure(res: EpisodeResult, title: str | None = None, dpi: float = PNG_
                               label=f"bag at {when}"))
     if res.people_xy:
         handles.append(hd["people_path"])
+    handles += score_handles
     handles += iv_handles
     if res.snapshot is not None:
         grid = res.snapshot[0]
@@ -668,7 +710,7 @@ def build_figure(res: EpisodeResult, title: str | None = None, dpi: float = PNG_
     legend, cbars = _arrange(fig, ax, map_w, map_h, mode, _PNG_SIZES, bars, handles, _title_lines(res, snap, title))
     cost_bar = cbars[0] if cost_im is not None else None
     speed_bar = cbars[-1] if len(pts) > 1 else None
-    return EpisodeFigure(fig, ax, legend, cost_bar, speed_bar, view, snap, people)
+    return EpisodeFigure(fig, ax, legend, cost_bar, speed_bar, view, snap, people, score_texts)
 
 
 def render_png(res: EpisodeResult, path: str | Path, title: str | None = None, dpi: float = PNG_DPI) -> Path:

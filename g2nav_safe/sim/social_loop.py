@@ -175,8 +175,10 @@ class SimSocialStage:
         boxes = getattr(truth, "boxes", ())
         if not boxes or all(o.box_xyxy is not None for o in perceived.objects):
             return perceived
-        owner = truth.shapes.owner
-        by_owner = {int(owner[b.shape_index]): b.box_xyxy for b in boxes if not b.wrong_depth}
+        shapes = truth.shapes
+        # a bag shares its carrier's owner id: only the person's own box
+        by_owner = {int(shapes.owner[b.shape_index]): b.box_xyxy for b in boxes
+                    if shapes.kind[b.shape_index] == "person"}
         objects = tuple(o if o.box_xyxy is not None or int(o.object_id) not in by_owner
                         else dataclasses.replace(o, box_xyxy=tuple(float(v) for v in by_owner[int(o.object_id)]))
                         for o in perceived.objects)

@@ -37,10 +37,12 @@ README_END = "<!-- scenario-table:end -->"
 
 @dataclass(frozen=True)
 class Row:
-    """One line of the table: a scenario run with one planner, one set of guard stages and one perception.
+    """One line of the table: a scenario run with one planner, one set of guard stages, one perception
+    and one social-context backend.
 
     ``perception`` ``None``: the runner's default (:data:`~g2nav_safe.sim.runner.DEFAULT_PERCEPTION`);
-    ``detector`` ``None``: the settings' ``perception.detector``.
+    ``detector`` ``None``: the settings' ``perception.detector``; ``social`` ``None``: the runner's
+    default (:data:`~g2nav_safe.sim.runner.DEFAULT_SOCIAL`, ``"none"``).
     """
 
     scenario: str
@@ -48,6 +50,14 @@ class Row:
     guards: tuple[str, ...] = GuardSettings().stages  # the default stack's
     perception: str | None = None
     detector: str | None = None
+    social: str | None = None
+
+    @property
+    def social_label(self) -> str:
+        """The social backend of the row (``none`` for the default)."""
+        from g2nav_safe.sim.runner import DEFAULT_SOCIAL
+
+        return self.social or DEFAULT_SOCIAL
 
     @property
     def guards_label(self) -> str:
@@ -55,13 +65,17 @@ class Row:
         return ",".join(shown) if shown else "none"
 
 
-def default_rows(perception: str | None = None, detector: str | None = None) -> list[Row]:
+def default_rows(perception: str | None = None, detector: str | None = None,
+                 social: Sequence[str | None] = (None,)) -> list[Row]:
     """The README's rows: every scenario on the default stack, then the guard-efficacy pairs,
-    all on ``perception`` (``None``: the runner's default) with ``detector``."""
-    rows = [Row(name, perception=perception, detector=detector) for name in DEFAULT_SCENARIOS]
+    all on ``perception`` (``None``: the runner's default) with ``detector``; with several
+    ``social`` backends, each scenario's rows once per backend, next to each other."""
+    rows = [Row(name, perception=perception, detector=detector, social=so) for name in DEFAULT_SCENARIOS
+            for so in social]
     for name in EFFICACY_SCENARIOS:
-        rows += [Row(name, "straight", ("input",), perception, detector),
-                 Row(name, "straight", perception=perception, detector=detector)]
+        for so in social:
+            rows += [Row(name, "straight", ("input",), perception, detector, so),
+                     Row(name, "straight", perception=perception, detector=detector, social=so)]
     return rows
 
 
@@ -83,8 +97,8 @@ def run_one(row: Row, seed: int) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     try:
-        options = RunOptions(seed=seed, detector=row.detector,
-                             **({"perception": row.perception} if row.perception is not None else {}))
+        chosen = {k: v for k, v in (("perception", row.perception), ("social", row.social)) if v is not None}
+        options = RunOptions(seed=seed, detector=row.detector, **chosen)
         res = run_episode(build_scenario(row.scenario, seed=seed), _settings(row), options)
     except Exception as exc:  # noqa: BLE001 - a crashed episode is recorded as such, never as a pass
         return {"seed": seed, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
@@ -177,6 +191,10 @@ def run_sweep(rows: Sequence[Row], seeds: Iterable[int], jobs: int | None = None
     return out
 
 
+#: social-stage counts :func:`summarise` sums over a row's episodes (``None`` without a social stage)
+SOCIAL_SUMS = ("social_replies", "social_replies_applied", "social_failed", "verify_depth_flags",
+               "verify_depth_true_flags", "verify_depth_positives", "reregistrations", "reregistrations_skipped",
+               "verify_heading_flags")
 #: columns of the table that are means over a row's episodes
 MEAN_KEYS = ("time_s", "distance_m", "svt_s", "intimate_s", "personal_s", "off_traversable_s")
 
@@ -190,7 +208,10 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     ``failed_seeds``: the seeds that did not succeed (or crashed); ``errors``; the tracking
     quality (``None`` on ground-truth perception): mean ``mota``, ``track_position_rmse_m``,
     ``track_velocity_rmse_mps``, and ``id_switches``, ``wrong_depth_observations``,
-    ``wrong_depth_misregistered`` summed. A crashed episode counts in ``episodes`` and ``errors`` only.
+    ``wrong_depth_misregistered`` summed; the social stage (``None`` without one): the counts of
+    :data:`SOCIAL_SUMS` summed, the mean ``social_leader_s``, and the depth verification's
+    ``verify_depth_precision`` / ``verify_depth_recall`` pooled over the episodes. A crashed
+    episode counts in ``episodes`` and ``errors`` only.
     """
     from g2nav_safe.sim.metrics import aggregate
 
@@ -211,8 +232,13 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     # tracking quality (None on ground-truth perception): the mean MOTA and RMSE, the counts summed
     for key in ("mota", "track_position_rmse_m", "track_velocity_rmse_mps"):
         out[key] = agg[key]["mean"] if agg and agg[key]["n"] else None
-    for key in ("id_switches", "wrong_depth_observations", "wrong_depth_misregistered"):
+    for key in ("id_switches", "wrong_depth_observations", "wrong_depth_misregistered", *SOCIAL_SUMS):
         out[key] = round(agg[key]["mean"] * agg[key]["n"]) if agg and agg[key]["n"] else None
+    out["social_leader_s"] = agg["social_leader_s"]["mean"] if agg and agg["social_leader_s"]["n"] else None
+    # pooled over the episodes (not a mean of per-episode ratios): true flags over all flags / positives
+    tp, flags, pos = (out.get(k) for k in ("verify_depth_true_flags", "verify_depth_flags", "verify_depth_positives"))
+    out["verify_depth_precision"] = tp / flags if tp is not None and flags else None
+    out["verify_depth_recall"] = tp / pos if tp is not None and pos else None
     return out
 
 
@@ -221,9 +247,16 @@ def _num(v: float | None, digits: int = 1) -> str:
 
 
 def markdown_table(results: dict[Row, list[dict[str, Any]]]) -> str:
-    """The README table: one line per row, rates as ``k/n``."""
+    """The README table: one line per row, rates as ``k/n``.
+
+    When a row names a social backend (:attr:`Row.social`), the table gains a ``social`` column
+    after ``guards`` and a ``leader [s]`` column (mean time with a social leader) before the last.
+    """
+    with_social = any(r.social is not None for r in results)
     head = ("| scenario | planner | guards | success | episodes with an at-fault collision | T [s] | D [m] "
             "| min clearance [m] | SVT [s] | intimate [s] | personal [s] | off path [s] | not reached: why |")
+    if with_social:
+        head = head.replace("| guards |", "| guards | social |").replace("| not reached", "| leader [s] | not reached")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for row, episodes in results.items():
         s = summarise(episodes)
@@ -232,11 +265,13 @@ def markdown_table(results: dict[Row, list[dict[str, Any]]]) -> str:
         if s["errors"]:
             why["error"] = len(s["errors"])
         why_txt = ", ".join(f"{k} {v}" for k, v in sorted(why.items())) or "-"
+        social = f" `{row.social_label}` |" if with_social else ""
+        leader = f" {_num(s['social_leader_s'])} |" if with_social else ""
         lines.append(
-            f"| `{row.scenario}` | `{row.planner}` | {row.guards_label} | {s['successes']}/{n} "
+            f"| `{row.scenario}` | `{row.planner}` | {row.guards_label} |{social} {s['successes']}/{n} "
             f"| {s['colliding_episodes']}/{n} | {_num(s['time_s'])} | {_num(s['distance_m'])} "
             f"| {_num(s['min_clearance_m'], 2)} | {_num(s['svt_s'])} | {_num(s['intimate_s'])} "
-            f"| {_num(s['personal_s'])} | {_num(s['off_traversable_s'])} | {why_txt} |")
+            f"| {_num(s['personal_s'])} | {_num(s['off_traversable_s'])} |{leader} {why_txt} |")
     return "\n".join(lines)
 
 
@@ -251,14 +286,19 @@ def perception_label(perception: str | None = None, detector: str | None = None)
     return f"perception `{name}` (detector `{detector or PerceptionSettings().detector}`)"
 
 
-def caption(seeds: Sequence[int] | range, perception: str | None = None, detector: str | None = None) -> str:
-    """What the table shows, and the command that made it (the perception: ``None`` the default)."""
+def caption(seeds: Sequence[int] | range, perception: str | None = None, detector: str | None = None,
+            social: Sequence[str] = ()) -> str:
+    """What the table shows, and the command that made it (the perception: ``None`` the default;
+    ``social``: the ``--social`` backends of the rows, none given: the runner's default, ``none``)."""
     seeds = list(seeds)
     span = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
     stages = " + ".join(GuardSettings().stages)
     flags = (f" --perception {perception}" if perception else "") + (f" --detector {detector}" if detector else "")
+    flags += f" --social {','.join(social)}" if social else ""
+    what = (f"; social context: {' vs '.join(f'`{x}`' for x in social)} (a row per backend; leader: mean "
+            f"time with a social leader)") if social else ""
     return (f"`g2nav-safe table --seeds {len(seeds)}{flags}` ({span}; default stack: planner `casadi`, guards "
-            f"{stages}; {perception_label(perception, detector)}; "
+            f"{stages}; {perception_label(perception, detector)}{what}; "
             f"guard-efficacy rows: planner `straight`, guards none or the default's). Success and "
             f"at-fault collisions are counts of episodes; min clearance is the minimum over the episodes; "
             f"the other columns are means. \"not reached: why\" counts the episodes that did not reach the "
@@ -284,5 +324,5 @@ def to_json(results: dict[Row, list[dict[str, Any]]], seeds: Sequence[int]) -> d
     (``g2nav-safe table --json`` writes it with the CLI's rounding of floats)."""
     return {"seeds": list(seeds), "rows": [
         {"scenario": r.scenario, "planner": r.planner, "guards": list(r.guards), "perception": r.perception,
-         "detector": r.detector, "summary": summarise(eps),
+         "detector": r.detector, "social": r.social_label, "summary": summarise(eps),
          "episodes": eps} for r, eps in results.items()]}

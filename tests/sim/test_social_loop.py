@@ -224,3 +224,34 @@ def test_social_none_from_the_settings_and_from_the_options_agree() -> None:
     assert RunOptions(social=None).social_name(off) == "none"
     assert RunOptions(social=None).social_name(s) == s.social.backend
     assert RunOptions().social_name(s) == runner.DEFAULT_SOCIAL == "none"
+
+
+def test_the_picture_shows_each_score_and_rings_the_leader() -> None:
+    import matplotlib.pyplot as plt
+
+    from g2nav_safe.sim.render import build_figure
+    from g2nav_safe.sim.runner import SnapshotObject
+
+    res = short(social="embedded")
+    assert res.snapshot_objects, "no objects kept at the snapshot"
+    ef = build_figure(res)
+    try:
+        texts = [t.get_text() for t in ef.scores]
+        assert len(texts) == len(res.snapshot_objects)
+        for o, text in zip(res.snapshot_objects, texts):
+            assert text.startswith(f"#{o.object_id} ")
+    finally:
+        plt.close(ef.figure)
+    lead = dataclasses.replace(res, snapshot_objects=(SnapshotObject(7, np.array([3.0, 0.0]), -1.0, "person"),
+                                                      SnapshotObject(8, np.array([4.0, 1.0]), None, "person")))
+    ef = build_figure(lead)
+    try:
+        assert [t.get_text() for t in ef.scores] == ["#7 leader -1", "#8 3*"]
+        assert any("leader" in t.get_text() for t in ef.legend.get_texts())
+    finally:
+        plt.close(ef.figure)
+    ef = build_figure(dataclasses.replace(lead, social="none"))
+    try:
+        assert ef.scores == []
+    finally:
+        plt.close(ef.figure)
