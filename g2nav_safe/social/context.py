@@ -287,32 +287,35 @@ class SocialState:
         return out
 
 
-def carry_out(action: VerificationAction, perception: Any) -> str:
+def carry_out(action: VerificationAction, perception: Any) -> tuple[bool, str]:
     """Perform ``action`` on ``perception`` (a :class:`~g2nav_safe.perception.stack.StackPerception`);
-    the outcome, for the action's audit record. Never raises.
+    whether it changed the track, and the outcome for the action's audit record. Never raises.
 
     ``"depth"``: ``perception.reregister(object_id)``; ``"heading"``:
     ``perception.tracker.inflate_velocity(object_id)`` (velocity kept, its uncertainty widened).
 
     Returns:
-        ``"reregistered"``, ``"kept"`` (no other cluster there: the track is left as it is),
-        ``"velocity widened"``, ``"unsupported"`` (a perception without the method: the
-        ground truth), or ``"failed: <error>"`` (e.g. the track is gone by now).
+        ``(True, "reregistered")``, ``(True, "velocity widened")``, or ``(False, why)``:
+        ``"left as is (no other cluster, or no camera detection)"``, ``"not supported by
+        perception <type>"`` (the ground truth has neither method), ``"failed: <error>"``
+        (e.g. the track is gone by now).
     """
     try:
         if action.kind == "depth":
             rereg = getattr(perception, "reregister", None)
             if not callable(rereg):
-                return "unsupported"
-            return "reregistered" if rereg(action.object_id) is not None else "kept"
+                return False, f"not supported by perception {type(perception).__name__}"
+            if rereg(action.object_id) is None:
+                return False, "left as is (no other cluster, or no camera detection)"
+            return True, "reregistered"
         inflate = getattr(getattr(perception, "tracker", None), "inflate_velocity", None)
         if not callable(inflate):
-            return "unsupported"
+            return False, f"not supported by perception {type(perception).__name__}"
         inflate(action.object_id)
-        return "velocity widened"
+        return True, "velocity widened"
     except Exception as exc:  # noqa: BLE001 - verification is advisory: it never stops the loop
         logger.warning("social verification %s of %d failed: %s", action.kind, action.object_id, exc)
-        return f"failed: {type(exc).__name__}: {str(exc)[:160]}"
+        return False, f"failed: {type(exc).__name__}: {str(exc)[:160]}"
 
 
 def _malformed(reply: SocialReply) -> str:

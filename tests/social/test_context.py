@@ -274,17 +274,18 @@ def test_carry_out_reregisters_and_widens_a_real_tracks_velocity() -> None:
     perception = _Perception()
     (track,) = perception.tracker.update([Observation(np.array([3.0, 0.0]), 0.3, "person")], Pose2D(0, 0, 0), 1.0)
     before = np.diag(track.velocity_cov).copy()
-    assert carry_out(VerificationAction("heading", track.track_id, 1.0), perception) == "velocity widened"
+    assert carry_out(VerificationAction("heading", track.track_id, 1.0), perception) == (True, "velocity widened")
     (after,) = perception.tracker.tracks
     assert np.all(np.diag(after.velocity_cov) > before)
     np.testing.assert_array_equal(after.velocity, track.velocity)  # widened, not zeroed
-    assert carry_out(VerificationAction("depth", 1, 1.0), perception) == "reregistered"
-    assert carry_out(VerificationAction("depth", 2, 1.0), perception) == "kept"
+    assert carry_out(VerificationAction("depth", 1, 1.0), perception) == (True, "reregistered")
+    assert carry_out(VerificationAction("depth", 2, 1.0), perception) == (
+        False, "left as is (no other cluster, or no camera detection)")
     assert perception.reregistered == [1, 2]
 
 
 def test_carry_out_never_raises_for_a_gone_track_or_a_perception_without_the_methods() -> None:
-    outcome = carry_out(VerificationAction("heading", 99, 1.0), _Perception())
-    assert outcome.startswith("failed: InputError")
-    assert carry_out(VerificationAction("depth", 1, 1.0), object()) == "unsupported"
-    assert carry_out(VerificationAction("heading", 1, 1.0), object()) == "unsupported"
+    done, outcome = carry_out(VerificationAction("heading", 99, 1.0), _Perception())
+    assert not done and outcome.startswith("failed: InputError")
+    assert carry_out(VerificationAction("depth", 1, 1.0), object()) == (False, "not supported by perception object")
+    assert carry_out(VerificationAction("heading", 1, 1.0), object()) == (False, "not supported by perception object")
