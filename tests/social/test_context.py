@@ -230,6 +230,16 @@ def test_a_heading_mismatch_raises_the_score_until_a_later_reply_clears_it() -> 
     assert _scores(state.apply(_result(), 10.4))[1] == 2.0 and state.heading_flags == frozenset()
 
 
+def test_heading_flags_expire_with_the_reply() -> None:
+    state = SocialState(_settings(max_reply_age_s=1.0))
+    state.offer(_reply(9.8, ObjectAssessment(1, score=2, heading_ok=False)), 10.0)
+    assert _scores(state.apply(_result(), 10.0))[1] == 3.0
+    state.apply(_result(), 11.0)  # 1.2 s old: expired
+    assert state.heading_flags == frozenset()
+    state.offer(_reply(10.9, ObjectAssessment(2, score=4)), 11.0)  # a newer reply, silent about 1
+    assert _scores(state.apply(_result(), 11.0)) == {1: None, 2: 4.0, 3: None}
+
+
 def test_a_heading_flag_and_a_pending_action_go_with_the_id() -> None:
     state = SocialState(_settings())
     state.offer(_reply(9.0, ObjectAssessment(3, heading_ok=False, depth_ok=False)), 10.0)
