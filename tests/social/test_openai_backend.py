@@ -115,11 +115,16 @@ def test_key_never_reaches_reply_logs_or_exchange_log(monkeypatch: pytest.Monkey
 
 def test_every_exchange_goes_to_the_exchange_log(tmp_path) -> None:
     log_path = tmp_path / "ex.jsonl"
+    request = people_request(n_images=2)
     with FakeModelServer([Scripted(text=GOOD_REPLY), Scripted(status=400)]) as srv:
-        backend = OpenAIBackend(server_settings(srv.openai_url, exchange_log=str(log_path)))
-        backend.assess(people_request())
-        backend.assess(people_request())
-    lines = [json.loads(line) for line in log_path.read_text().splitlines()]
-    assert len(lines) == 2
-    text = log_path.read_text()
-    assert "fake-vlm" in text and "openai" in text and "HTTP 400" in text
+        settings = server_settings(srv.openai_url, exchange_log=str(log_path))
+        backend = OpenAIBackend(settings)
+        replies = [backend.assess(request), backend.assess(request)]
+    ok, failed = (json.loads(line) for line in log_path.read_text().splitlines())
+    prompt = build_prompt(request, settings.social)
+    for line, reply in zip((ok, failed), replies, strict=True):
+        assert (line["backend"], line["model"], line["error"]) == ("openai", "fake-vlm", reply.error)
+        assert line["prompt_hash"] == prompt.prompt_hash and line["image_hashes"] == list(prompt.image_hashes)
+        assert line["latency_s"] == pytest.approx(reply.latency_s, rel=1e-3)
+    assert ok["reply_text"] == GOOD_REPLY and [a["object_id"] for a in ok["parsed"]["assessments"]] == [3, 7]
+    assert failed["error"].startswith("HTTP 400") and failed["parsed"]["assessments"] == []
