@@ -213,7 +213,11 @@ class SocialWorker:
                 if self._closed and not self._queue:
                     return
                 request = self._queue.popleft()
-            reply = assess_safely(self.backend, request)
+            try:
+                reply = assess_safely(self.backend, request)
+            except BaseException as exc:  # noqa: BLE001 - SystemExit & co. in a backend: the thread lives on
+                reply = SocialReply.failed(request, _backend_name(self.backend),
+                                           f"backend raised {type(exc).__name__}: {str(exc)[:200]}")
             with self._lock:
                 self._done.append(reply)
                 self._in_flight -= 1

@@ -161,6 +161,20 @@ def test_an_exception_in_the_worker_is_a_failed_reply_not_a_dead_thread() -> Non
         assert not _wait_for(worker, 1)[0].ok
 
 
+def test_a_backend_raising_system_exit_does_not_end_the_worker() -> None:
+    class Exiting(ScoreBackend):
+        def assess(self, request: SocialRequest) -> SocialReply:
+            if request.stamp_s < 1.5:
+                raise SystemExit(3)
+            return super().assess(request)
+
+    with SocialWorker(Exiting()) as worker:
+        assert worker.submit(_request(1.0))
+        assert "SystemExit" in _wait_for(worker, 1)[0].error
+        assert worker.submit(_request(2.0))
+        assert _wait_for(worker, 1)[0].ok
+
+
 def test_a_slow_reply_overtaken_by_a_newer_one_is_not_applied() -> None:
     """A slow model (asked about the snapshot at 1 s) answers after a fast one asked about 2 s."""
     state = SocialState(StackSettings())
