@@ -154,6 +154,14 @@ def test_a_box_clipped_at_the_image_border_is_not_judged():
     assert a.depth_ok and "clipped" in a.reason
 
 
+def test_a_label_without_a_prior_height_is_not_judged():
+    box = person_box((4.0, 0.5))
+    thing = TrackedObject(1, np.array([7.5, 0.9]), np.zeros(2), 0.3, label="sculpture", box_xyxy=box)
+    a = assess(thing, camera=CAMERA).assessments[1]
+    assert a.depth_ok and "no prior height" in a.reason
+    assert not assess(person(1, (7.5, 0.9), box_xyxy=box), camera=CAMERA).assessments[1].depth_ok
+
+
 def test_without_a_camera_depth_and_heading_are_not_judged():
     box = person_box((4.0, 0.5))
     a = assess(person(1, (9.0, 1.2), box_xyxy=box)).assessments[1]
@@ -279,3 +287,36 @@ def test_the_bench_figure_times_thirty_objects_with_every_check_running():
     assert reply.ok and len(reply.assessments) == 30 and reply.traversable_labels == ("floor",)
     wrong = {oid for oid, a in reply.assessments.items() if not a.depth_ok}
     assert wrong and all(oid % 5 == 1 for oid in wrong)  # only the ones registered 3 m too far
+
+
+def test_on_the_simulators_camera_boxes_the_depth_check_finds_the_wrong_depths_nearby():
+    """Boxes of the simulated camera (a third attached to the background's depth), registered where
+    their depth puts them: within the relevant range every wrong depth is found and no right one."""
+    from g2nav_safe.sim.camera import Camera, CameraSpec
+    from g2nav_safe.sim.crowd import Crowd
+    from g2nav_safe.sim.scenarios import build_scenario
+
+    spec = CameraSpec(wrong_depth_prob=0.3)
+    model = spec.model()
+    reasoner = EmbeddedReasoner(SETTINGS, model)
+    counts = {(True, True): 0, (True, False): 0, (False, True): 0, (False, False): 0}
+    for name in ("corridor", "head-on-group", "swinging-bag", "crossing"):
+        scenario = build_scenario(name, 0)
+        crowd = Crowd(scenario.agents, scenario.world, rng=np.random.default_rng(0))
+        camera = Camera(spec, np.random.default_rng(1))
+        for k in range(0, 100, 10):
+            shapes = crowd.shapes(0.1 * k)
+            boxes = camera.observe(scenario.world, scenario.start, shapes)
+            objs = []
+            for i, b in enumerate(boxes):
+                x0, y0, x1, y1 = b.box_xyxy
+                xyz = model.point_at_depth(np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]]), b.depth_m)[0]
+                objs.append(TrackedObject(i, xyz[:2], np.zeros(2), float(shapes.radius_m[b.shape_index]),
+                                          label=b.label, box_xyxy=b.box_xyxy))
+            reply = reasoner.assess(SocialRequest(0.1 * k, tuple(objs)))
+            start = np.array([scenario.start.x, scenario.start.y])
+            for i, b in enumerate(boxes):
+                if np.hypot(*(shapes.xy[b.shape_index] - start)) <= SETTINGS.social.embedded.relevant_range_m:
+                    counts[(b.wrong_depth, not reply.assessments[i].depth_ok)] += 1
+    assert counts[(True, True)] >= 10  # the scenes had wrong depths to find
+    assert counts[(True, False)] == 0 and counts[(False, True)] == 0, counts

@@ -35,7 +35,8 @@ of an object of prior height ``H`` (the registrar's :data:`PRIOR_HEIGHTS_M`) imp
 optical depth ``fy H / h`` of the object's near side; the registered one is the optical depth of
 the object's position at half its height minus its radius. ``depth_ok`` is False when they differ
 by more than ``depth_tolerance`` of the box's depth. A box touching the image border is clipped:
-its height says nothing, and it is not judged.
+its height says nothing, and it is not judged; nor is a label without a prior height (a wrong
+guess of the height would call a right depth wrong, and a re-registration is not free).
 
 Heading check: the box centre's motion over ``request.box_history[id]`` (first to last box,
 ``dt``) against the image motion of the track's relative velocity, projected (the position and
@@ -342,7 +343,10 @@ class EmbeddedReasoner:
                           | (boxes[:, 2] >= width - _BORDER_PX) | (boxes[:, 3] >= img_h - _BORDER_PX))
         for k in np.flatnonzero(clipped).tolist():
             why[k] = "depth not judged: box clipped at the image border"
-        idx = np.flatnonzero(good & ~clipped)
+        prior = np.array([o.label in self._heights for o in objects])
+        for k in np.flatnonzero(good & ~clipped & ~prior).tolist():
+            why[k] = f"depth not judged: no prior height for {objects[k].label!r}"
+        idx = np.flatnonzero(good & ~clipped & prior)
         if idx.size == 0:
             return
         near = depth[idx] - radius[idx]
