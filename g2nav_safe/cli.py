@@ -195,6 +195,50 @@ def _perception_choice(args: argparse.Namespace, settings: Any, timing: bool = T
     return out
 
 
+def _social_choice(args: argparse.Namespace, settings: Any, timing: bool = True) -> tuple[Any, dict[str, Any]]:
+    """The run's social stage (RunOptions keywords) from ``--social`` and, with ``timing``,
+    ``--social-rate-hz`` / ``--social-latency-s``; ``--vlm-url`` / ``--vlm-model`` replace
+    ``social.server.base_url`` / ``model`` in the returned settings. The backend is built once
+    here (a missing extra, an unknown name: refused before any episode runs).
+
+    Raises:
+        ConfigError: an unknown backend (listing the available ones), a missing extra, a bad URL,
+            a rate or latency out of range (naming the option).
+    """
+    import dataclasses
+
+    from g2nav_safe.sim.runner import check_social_timing
+    from g2nav_safe.social.registry import make_backend
+
+    server = settings.social.server
+    for option, key in (("vlm_url", "base_url"), ("vlm_model", "model")):
+        value = getattr(args, option, None)
+        if value is None:
+            continue
+        try:
+            server = dataclasses.replace(server, **{key: value})
+        except ConfigError as exc:
+            raise ConfigError("--" + option.replace("_", "-"), value, exc.expected) from None
+    settings = dataclasses.replace(settings, social=dataclasses.replace(settings.social, server=server))
+    name = args.social
+    make_backend(name, settings, field="--social")  # an unknown name or a missing extra: refused here
+    out: dict[str, Any] = {"social": name}
+    if timing:
+        check_social_timing(args.social_rate_hz, args.social_latency_s, "--social-rate-hz", "--social-latency-s")
+        out.update(social_rate_hz=args.social_rate_hz, social_latency_s=args.social_latency_s)
+    return settings, out
+
+
+def _social_names(text: str | None) -> list[str]:
+    """``--social a,b`` of ``table``: the backends, each once, in order (``None``: none given)."""
+    if text is None:
+        return []
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError("--social", text, "one or more backend names, comma-separated")
+    return list(dict.fromkeys(names))
+
+
 def _perception_label(options: dict[str, Any], settings: Any) -> str:
     """``perception stack (detector sim)`` or ``perception ground-truth``, for the printed title."""
     name = options["perception"]
@@ -253,13 +297,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings, timing = _plan_timing(args, settings)
     perception = _perception_choice(args, settings)
     timing.update(perception)
+    settings, social = _social_choice(args, settings)
+    timing.update(social)
     render = args.render or ""
     progress = sys.stderr.isatty() and not args.quiet
     header = (f"planner {settings.planner.name}, guards {','.join(settings.guards.stages)}, "
-              f"{_perception_label(perception, settings)}")
+              f"{_perception_label(perception, settings)}, social {social['social']}")
     described = {"perception": perception["perception"],
                  "detector": None if perception["perception"] == "ground-truth"
-                 else perception["detector"] or settings.perception.detector}
+                 else perception["detector"] or settings.perception.detector, "social": social["social"]}
     if args.seeds > 1:
         from tqdm import tqdm
 
@@ -403,7 +449,12 @@ def _cmd_table(args: argparse.Namespace) -> int:
     from g2nav_safe.config import StackSettings
 
     _perception_choice(args, StackSettings(), timing=False)  # an unknown detector: refused before the sweep
-    rows = sweep.default_rows(args.perception, args.detector)
+    socials = _social_names(args.social)
+    from g2nav_safe.social.registry import make_backend
+
+    for name in socials:  # an unknown backend or a missing extra: refused before the sweep
+        make_backend(name, StackSettings(), field="--social")
+    rows = sweep.default_rows(args.perception, args.detector, social=socials or (None,))
     if args.scenario:
         known = {r.scenario for r in rows}
         for name in args.scenario:
@@ -415,7 +466,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     seeds = range(args.seed, args.seed + args.seeds)
     results = sweep.run_sweep(rows, seeds, jobs=args.jobs, progress=not args.quiet, label="table")
     table = sweep.markdown_table(results)
-    caption = sweep.caption(seeds, args.perception, args.detector)
+    caption = sweep.caption(seeds, args.perception, args.detector, socials)
     print(caption + "\n\n" + table)
     if args.out:
         Path(args.out).write_text(caption + "\n\n" + table + "\n")
@@ -717,6 +768,23 @@ def build_parser() -> argparse.ArgumentParser:
                                      "(default: 0)")
 
     perception_flags(r, default=RUN_PERCEPTION)
+    from g2nav_safe.sim.runner import RUN_SOCIAL
+    from g2nav_safe.social.registry import known_backends
+
+    r.add_argument("--social", choices=known_backends(), default=RUN_SOCIAL,
+                   help="the social-context stage: embedded (the geometric reasoner), openai (an OpenAI-compatible "
+                        "model server), ollama (the native Ollama API) or none (every object keeps the default "
+                        "score 3); with a backend the camera's rendered labels give the traversable mask")
+    r.add_argument("--vlm-url", metavar="URL",
+                   help="the model server's base URL for --social openai|ollama (default: the settings' "
+                        "social.server.base_url)")
+    r.add_argument("--vlm-model", metavar="NAME",
+                   help="the model's name on the server (default: the settings' social.server.model)")
+    r.add_argument("--social-rate-hz", type=float, metavar="R",
+                   help="social requests per second of simulated time (default: the settings' social.rate_hz)")
+    r.add_argument("--social-latency-s", type=float, metavar="L",
+                   help="each social reply arrives L s after its request, in simulated time (default: the "
+                        "backend's nominal latency: 0 for embedded, 1.5 for the model servers)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 
@@ -762,6 +830,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress (default: a bar on a terminal, "
                                                         "else a line every tenth of the episodes)")
     perception_flags(t, timing=False)
+    t.add_argument("--social", metavar="NAMES",
+                   help="social-context backends, comma-separated (e.g. none,embedded): each scenario's rows "
+                        "once per backend, a social column in the table (default: none, no column)")
     t.set_defaults(func=_cmd_table)
 
     a = command("audit", "summarise or verify an audit log")

@@ -255,3 +255,66 @@ def test_the_picture_shows_each_score_and_rings_the_leader() -> None:
         assert ef.scores == []
     finally:
         plt.close(ef.figure)
+
+
+def _fake_episode(args: tuple[Any, int]) -> tuple[Any, dict[str, Any]]:
+    """A sweep job without a simulation: the social rows lead one person for 2 s."""
+    from g2nav_safe.sim import metrics as M
+    from tests.sim.test_metrics import make_log
+
+    row, seed = args
+    social = None if row.social_label == "none" else M.SocialCounts(replies=3, applied=3, depth_flags=2,
+                                                                     depth_true_flags=1, depth_positives=4,
+                                                                     leader=[True] * 20)
+    return row, {"seed": seed, **M.compute_metrics(make_log(social=social))}
+
+
+def test_table_gets_a_row_per_social_backend(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+                                             tmp_path: Any) -> None:
+    from g2nav_safe import cli
+    from g2nav_safe.sim import sweep
+
+    real = sweep.run_sweep
+    monkeypatch.setattr(sweep, "run_sweep", lambda rows, seeds, **kw: real(rows, seeds, jobs=1, runner=_fake_episode))
+    out = tmp_path / "t.json"
+    assert cli.main(["table", "--seeds", "2", "--scenario", "crossing", "--social", "none,embedded", "--quiet",
+                     "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    lines = [ln for ln in text.splitlines() if ln.startswith("| `crossing` | `casadi`")]
+    assert len(lines) == 2 and "| `none` |" in lines[0] and "| `embedded` |" in lines[1]
+    assert "| leader [s] |" in text and "--social none,embedded" in text
+    import json
+
+    rows = [r for r in json.loads(out.read_text())["rows"] if r["planner"] == "casadi"]
+    assert [r["social"] for r in rows] == ["none", "embedded"]
+    assert rows[1]["summary"]["verify_depth_recall"] == pytest.approx(2 / 8)  # pooled: 1+1 true of 4+4
+    assert rows[1]["summary"]["verify_depth_precision"] == pytest.approx(2 / 4)
+    assert rows[0]["summary"]["verify_depth_recall"] is None
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--social", "embedded", "--social-rate-hz", "0"], "--social-rate-hz"),
+    (["run", "--social", "embedded", "--social-latency-s", "-2"], "--social-latency-s"),
+    (["run", "--social", "openai", "--vlm-url", "ftp://host"], "--vlm-url"),
+    (["table", "--social", "embedded,gpt-7"], "--social"),
+    (["table", "--social", ","], "--social"),
+])
+def test_bad_social_flags_are_refused_before_any_episode(argv: list[str], message: str,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from g2nav_safe import cli
+
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {message}")
+
+
+def test_vlm_flags_replace_the_server_settings() -> None:
+    from g2nav_safe import cli
+    from g2nav_safe.config import StackSettings
+
+    args = cli.build_parser().parse_args(["run", "--social", "openai", "--vlm-url", "http://127.0.0.1:9/v1",
+                                          "--vlm-model", "tiny-vlm", "--social-latency-s", "2"])
+    settings, options = cli._social_choice(args, StackSettings())
+    assert (settings.social.server.base_url, settings.social.server.model) == ("http://127.0.0.1:9/v1", "tiny-vlm")
+    assert options == {"social": "openai", "social_rate_hz": None, "social_latency_s": 2.0}
+    assert RunOptions(**options).social == "openai"
