@@ -128,3 +128,10 @@ def test_every_exchange_goes_to_the_exchange_log(tmp_path) -> None:
         assert line["latency_s"] == pytest.approx(reply.latency_s, rel=1e-3)
     assert ok["reply_text"] == GOOD_REPLY and [a["object_id"] for a in ok["parsed"]["assessments"]] == [3, 7]
     assert failed["error"].startswith("HTTP 400") and failed["parsed"]["assessments"] == []
+
+
+def test_a_base_url_without_v1_gets_a_hint_on_404() -> None:
+    with FakeModelServer() as srv:
+        reply = OpenAIBackend(server_settings(srv.url)).assess(people_request())  # the root, not .../v1
+    assert not reply.ok and "HTTP 404" in reply.error and "/v1" in reply.error
+    assert srv.requests[0].path == "/chat/completions"

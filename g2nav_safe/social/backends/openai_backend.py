@@ -102,7 +102,10 @@ class OpenAIBackend(ModelServerBackend):
         except oa.APIResponseValidationError as exc:
             raise ServerCallError(f"the server's response is not a chat completion: {one_line(exc)}") from exc
         except oa.APIStatusError as exc:
-            raise ServerCallError(f"HTTP {exc.status_code}: {one_line(exc.message)}{self._retries()}") from exc
+            hint = ""
+            if exc.status_code == 404 and not self.server.base_url.rstrip("/").endswith("/v1"):
+                hint = " (an OpenAI-compatible base URL usually ends in /v1)"
+            raise ServerCallError(f"HTTP {exc.status_code}: {one_line(exc.message)}{self._retries()}{hint}") from exc
         except oa.OpenAIError as exc:
             raise ServerCallError(f"{type(exc).__name__}: {one_line(exc)}") from exc
         return self._reply_text(completion)
