@@ -250,6 +250,21 @@ class TraversabilityMemory:
         self._stamp = np.full((self._m, self._m), -np.inf)
         self._robot_cell: tuple[int, int] | None = None
 
+    @classmethod
+    def from_settings(cls, settings: Any) -> TraversabilityMemory:
+        """The memory for a stack: cells of ``costmap.resolution_m``, a window large enough that
+        the costmap's square (``costmap.size_m`` a side, any heading) lies inside it.
+
+        Raises:
+            InputError: ``settings`` is not a :class:`~g2nav_safe.config.StackSettings`.
+        """
+        costmap = getattr(settings, "costmap", None)
+        if costmap is None or not hasattr(costmap, "size_m") or not hasattr(costmap, "resolution_m"):
+            raise InputError("settings", "a StackSettings (with a costmap section)", type(settings).__name__)
+        # the mask's corners are size / sqrt(2) from the robot; one cell more for the robot's own cell
+        window = math.ceil(costmap.size_m * math.sqrt(2.0) / costmap.resolution_m + 2.0) * costmap.resolution_m
+        return cls(resolution_m=costmap.resolution_m, window_m=window)
+
     # ------------------------------------------------------------------ geometry
 
     def _cell(self, xy: FloatArray) -> NDArray[np.int64]:

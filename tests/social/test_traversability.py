@@ -312,3 +312,27 @@ def test_the_simulators_rendered_picture_through_the_palette_segmenter_gives_the
     seen = _seen_cells(memory, pose, 16.0)
     assert (~truth.mask & seen).sum() > 1000  # the grass, the road and the car park, seen
     assert (mask.mask == truth.mask)[seen].mean() > 0.97
+
+
+def test_from_settings_remembers_the_whole_costmap_square_at_any_heading() -> None:
+    from g2nav_safe.config import StackSettings, from_mapping
+
+    settings = from_mapping(StackSettings, {"costmap": {"size_m": 12.0, "resolution_m": 0.1}})
+    memory = TraversabilityMemory.from_settings(settings)
+    assert memory.resolution_m == 0.1 and memory.window_m >= 12.0 * math.sqrt(2.0)
+    just_the_square = TraversabilityMemory(resolution_m=0.1, window_m=12.0)
+    cam = _camera()
+    road = _label_image(cam, ORIGIN, lambda xy: np.full(len(xy), ROAD))
+    sky = np.full_like(road, SKY)
+    # the road seen at odom (5.5, 0) is the corner cell (5.8, 5.8) of the mask at B, 8.2 m along odom y
+    b = Pose2D(5.5, -5.8 * math.sqrt(2.0), math.pi / 4, Frame.ODOM)
+    for m in (memory, just_the_square):
+        m.update(ORIGIN, road, LABEL_NAMES, cam, 0.0)
+        m.update(b, sky, LABEL_NAMES, cam, 1.0)
+    assert memory.labels_at(b, np.array([[5.8, 5.8]])) == ["road"]
+    assert just_the_square.labels_at(b, np.array([[5.8, 5.8]])) == [None]  # forgotten: 8.2 m > 6 m along y
+    mask = memory.mask(b, 12.0, 0.1, ("floor",), ("road",))
+    assert mask is not None and not mask.mask[-3, -3]  # the row/column of (5.75, 5.75)
+    with pytest.raises(InputError) as err:
+        TraversabilityMemory.from_settings(SocialSettings())
+    assert err.value.field == "settings"
