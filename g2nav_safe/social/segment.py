@@ -159,6 +159,9 @@ class SamSegmenter:
     highest predicted IoU is kept, up-sampled to the input's size. That region is labelled
     ``floor`` (traversable ground) and every other pixel -1 (unknown): SAM knows shapes, not
     classes, so it can say where the robot's ground continues but not what the rest is.
+    Alone it therefore marks no ground non-traversable (the traversability memory only
+    penalises labels in ``social.non_traversable_labels``); it refines, for a model reply or
+    a later classifier, which pixels belong to the ground the robot is on.
 
     Args:
         model_dir: a directory holding a ``SamModel`` and a ``SamProcessor`` (``save_pretrained``

@@ -8,6 +8,9 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from g2nav_safe.config import CameraSettings, SocialSettings
 from g2nav_safe.errors import InputError
@@ -336,3 +339,30 @@ def test_from_settings_remembers_the_whole_costmap_square_at_any_heading() -> No
     with pytest.raises(InputError) as err:
         TraversabilityMemory.from_settings(SocialSettings())
     assert err.value.field == "settings"
+
+
+_SMALL_CAM = _camera(96, 54)
+
+
+@settings(max_examples=40)
+@given(blocks=hnp.arrays(np.int16, (6, 8), elements=st.integers(-1, len(LABEL_NAMES) - 1)),
+       x=st.floats(-20.0, 20.0), y=st.floats(-20.0, 20.0), theta=st.floats(-4.0, 4.0),
+       dx=st.floats(-3.0, 3.0), dtheta=st.floats(-3.2, 3.2),
+       banned=st.sets(st.sampled_from(("grass", "road", "car-park", "person")), max_size=3))
+def test_only_cells_remembered_with_a_banned_label_are_ever_non_traversable(
+        blocks: np.ndarray, x: float, y: float, theta: float, dx: float, dtheta: float, banned: set[str]) -> None:
+    labels = np.kron(blocks, np.ones((9, 12), np.int16))  # 54 x 96
+    memory = TraversabilityMemory(max_footprint_m=2.0)
+    pose = Pose2D(x, y, theta, Frame.ODOM)
+    memory.update(pose, labels, LABEL_NAMES, _SMALL_CAM, 0.0)
+    later = Pose2D(x + dx, y, theta + dtheta, Frame.ODOM)
+    mask = memory.mask(later, 8.0, 0.2, ("floor", "path"), tuple(banned))
+    xs = -4.0 + (np.arange(40) + 0.5) * 0.2
+    gx, gy = np.meshgrid(xs, xs)
+    remembered = np.array(memory.labels_at(later, np.stack([gx, gy], -1).reshape(-1, 2)), dtype=object)
+    is_banned = np.array([label in banned for label in remembered]).reshape(gx.shape)
+    assert "person" not in set(remembered.tolist())  # an occluder is never remembered as ground
+    if mask is None:
+        assert not is_banned.any()
+    else:
+        assert np.array_equal(~mask.mask, is_banned)
