@@ -416,7 +416,7 @@ def run_bench(runs: int = 200, quick: bool = False, progress: bool = True) -> li
     from g2nav_safe.social.traversability import bench_traversability_case
 
     # one social cycle's traversability: a 1280x720 label image into the odom memory, then the mask
-    cases.append(("social: traversability update 1280x720 labels + mask 20 m at 0.1 m",
+    cases.append(("social: traversability, 1280x720 labels + 20 m mask at 0.1 m",
                   bench_traversability_case(20.0, 0.1), 10e-3, None, max(10, runs // 4)))
 
     # simulator parts, on the corridor the episode figure uses
