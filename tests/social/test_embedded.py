@@ -202,6 +202,18 @@ def test_the_robots_own_motion_is_taken_out_of_the_box_motion():
     assert reply.assessments[1].heading_ok and not reply.assessments[2].heading_ok
 
 
+def test_a_box_clipped_at_the_border_is_read_only_along_the_free_axis():
+    # a near person walking at the camera: its box is cut at the top, so the box centre moves down as
+    # the bottom edge comes down, while the person's centre rises in the image
+    def cut(box):
+        return (box[0], max(box[1], 0.0), box[2], min(box[3], float(CAMERA.height_px)))
+    xy, v = np.array([1.6, 0.0]), np.array([-1.0, 0.0])
+    hist = {1: tuple((t, cut(person_box(xy - v * (2.0 - t)))) for t in (1.6, 1.8, 2.0))}
+    assert hist[1][0][1][1] == 0.0  # cut at the top indeed
+    a = assess(person(1, xy, v), robot_v=(0.0, 0.0), camera=CAMERA, box_history=hist).assessments[1]
+    assert a.heading_ok
+
+
 def test_a_box_that_barely_moves_is_not_judged():
     xy = (5.0, 0.0)
     still = {1: ((1.4, person_box(xy)), (2.0, person_box(xy)))}

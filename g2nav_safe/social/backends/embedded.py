@@ -318,14 +318,15 @@ class EmbeddedReasoner:
         cam = request.camera if request.camera is not None else self.camera
         if cam is None:
             return depth_ok, depth_why, heading_ok, heading_why
-        dt, motion = self._box_motion(request, objects, heading_why)
+        dt, motion, axes = self._box_motion(request, objects, (float(cam.width_px), float(cam.height_px)),
+                                            heading_why)
         centre = np.empty((2 * n, 3))
         centre[:n, :2] = pos
         centre[n:, :2] = pos - (vel - vr) * np.where(np.isfinite(dt), dt, 0.0)[:, None]
         centre[:n, 2] = centre[n:, 2] = self._ground_z_m + 0.5 * height
         uv, depth = cam.project(centre)
         self._depth_check(cam, objects, radius, height, np.asarray(depth[:n], dtype=float), depth_ok, depth_why)
-        self._heading_check(uv[:n] - uv[n:], dt, motion, heading_ok, heading_why)
+        self._heading_check(uv[:n] - uv[n:], dt, motion, axes, heading_ok, heading_why)
         return depth_ok, depth_why, heading_ok, heading_why
 
     def _depth_check(self, cam: Any, objects: list[TrackedObject], radius: FloatArray, height: FloatArray,
@@ -361,10 +362,12 @@ class EmbeddedReasoner:
                                 f"{near[j]:.1f} m")
 
     @staticmethod
-    def _box_motion(request: SocialRequest, objects: list[TrackedObject], why: list[str]
-                    ) -> tuple[FloatArray, FloatArray]:
-        """Per object, the span of its box history [s] and its box centre's motion over it ``(n, 2)`` [px]
-        (NaN without a usable history)."""
+    def _box_motion(request: SocialRequest, objects: list[TrackedObject], size_px: tuple[float, float],
+                    why: list[str]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Per object, the span of its box history [s] (NaN without a usable history), its box centre's
+        motion over it ``(n, 2)`` [px], and which image axes ``(n, 2)`` that motion can be read along
+        (not along an axis where either box touches the image border: a clipped box's centre moves
+        with the clipping)."""
         n = len(objects)
         rows: list[Any] = [None] * n
         history = request.box_history
@@ -383,12 +386,18 @@ class EmbeddedReasoner:
         dt = table[:, 5] - table[:, 0]
         dt[~(np.isfinite(table).all(axis=1) & (dt > 0.0))] = np.nan
         motion = 0.5 * (table[:, 6:8] + table[:, 8:10] - table[:, 1:3] - table[:, 3:5])
-        return dt, motion
+        lo = np.minimum(table[:, 1:3], table[:, 6:8])
+        hi = np.maximum(table[:, 3:5], table[:, 8:10])
+        axes = (lo > _BORDER_PX) & (hi < np.asarray(size_px) - _BORDER_PX)
+        return dt, motion, axes
 
-    def _heading_check(self, proj: FloatArray, dt: FloatArray, motion: FloatArray, ok: NDArray[np.bool_],
-                       why: list[str]) -> None:
-        """Box motion against the projected track motion ``proj`` ``(n, 2)`` [px] (in place)."""
+    def _heading_check(self, proj: FloatArray, dt: FloatArray, motion: FloatArray, axes: NDArray[np.bool_],
+                       ok: NDArray[np.bool_], why: list[str]) -> None:
+        """Box motion against the projected track motion ``proj`` ``(n, 2)`` [px], along the readable
+        ``axes`` (in place)."""
         e = self.settings.social.embedded
+        motion = np.where(axes, motion, 0.0)
+        proj = np.where(axes, proj, 0.0)
         m_img = np.hypot(motion[:, 0], motion[:, 1])
         m_proj = np.hypot(proj[:, 0], proj[:, 1])
         judged = np.isfinite(dt) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
