@@ -479,6 +479,10 @@ class BlindZoneSettings(_Validated):
                                            "any obstacle on the floor, so the disc grows by it (README)")
     people_vouch_max_radius_m: float = _num(0.5, 0.0, 2.0, doc="the disc a tracked person vouches for has at "
                                             "most this radius")
+    people_vouch_min_body_radius_m: float = _num(
+        0.25, 0.0, 0.5, doc="assumed: a tracked person's body is at least this wide (radius; an adult's half "
+        "shoulder width) when their disc is drawn: the radius perception measures on a person's visible side comes "
+        "out short (0.22 m median for the simulator's 0.25 m people); 0 = the measured radius")
     creep_after_s: float = _num(
         3.0, 0.0, 1e6, doc="after braking this long for unobserved cells, let the robot creep into them at "
         "creep_speed_mps (LIMIT unobserved_cells_creep, audited): occlusion by walls and people otherwise holds "

@@ -228,8 +228,9 @@ class ControlStack:
         """The documented people assumption: the ground under each person tracked in this frame is free.
 
         :func:`~g2nav_safe.memory.blind_zone.people_footprints` picks the tracks that vouch
-        (label ``person``, updated by this frame); their discs (radius + ``people_vouch_clearance_m``
-        - ``people_vouch_shrink_m``), moved to odom with ``pose``
+        (label ``person``, updated by this frame); their discs (radius, at least
+        ``people_vouch_min_body_radius_m``, + ``people_vouch_clearance_m`` - ``people_vouch_shrink_m``),
+        moved to odom with ``pose``
         (the pose the memory took the cloud with), are marked seen free at ``stamp_s``
         (``blind_zone.people_vouch``; README, "Sensor assumptions and the blind zone").
         """
@@ -239,7 +240,8 @@ class ControlStack:
         from g2nav_safe.memory.blind_zone import people_footprints
 
         centres, radii = people_footprints(perception.objects, perception.stamp_s, s.people_vouch_shrink_m,
-                                           s.people_vouch_max_radius_m, s.people_vouch_clearance_m)
+                                           s.people_vouch_max_radius_m, s.people_vouch_clearance_m,
+                                           s.people_vouch_min_body_radius_m)
         c, sn = math.cos(pose.theta), math.sin(pose.theta)
         for (px, py), r in zip(centres, radii, strict=True):
             self.memory.mark_free_disc((pose.x + c * px - sn * py, pose.y + sn * px + c * py), float(r), stamp_s)

@@ -258,8 +258,8 @@ def _points(xy: Any) -> NDArray[np.float64]:
 PERSON_LABELS = frozenset({"person"})
 
 
-def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_m: float, clearance_m: float = 0.0
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_m: float, clearance_m: float = 0.0,
+                      min_body_radius_m: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(centres (K, 2), radii (K,))``: the discs of ground that the tracked people of one perception
     result stand on, robot frame at ``stamp_s``; they count as seen free at ``stamp_s``.
 
@@ -271,8 +271,10 @@ def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_
     the label is ``person`` (:data:`PERSON_LABELS`; bags and other objects never vouch), the
     track was updated by this frame (``stamp_s`` equal to the result's; a coasting track
     does not vouch), and the position and radius are finite with a radius > 0. The disc is the
-    person's radius plus ``clearance_m`` less ``shrink_m`` (the tracker's position error), at
-    most ``max_radius_m``; a disc of radius <= 0 vouches for nothing. Malformed objects are skipped.
+    person's radius (at least ``min_body_radius_m``: a person's body is at least that wide, while
+    a radius measured on the visible side of a person comes out short) plus ``clearance_m`` less
+    ``shrink_m`` (the tracker's position error), at most ``max_radius_m``; a disc of radius <= 0
+    vouches for nothing. Malformed objects are skipped.
     """
     centres: list[NDArray[np.float64]] = []
     radii: list[float] = []
@@ -289,7 +291,7 @@ def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_
             continue
         if p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0:
             continue
-        r = min(r + float(clearance_m) - float(shrink_m), float(max_radius_m))
+        r = min(max(r, float(min_body_radius_m)) + float(clearance_m) - float(shrink_m), float(max_radius_m))
         if r <= 0.0:
             continue
         centres.append(p)

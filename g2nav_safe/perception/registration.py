@@ -53,6 +53,7 @@ from numpy.typing import NDArray
 from g2nav_safe.config import CameraSettings, RegistrationSettings
 from g2nav_safe.errors import InputError, MissingDependency
 from g2nav_safe.perception.camera_model import CameraModel, _points
+from g2nav_safe.perception.footprint import fit_person_footprint
 from g2nav_safe.perception.types import Detection, Observation
 
 logger = logging.getLogger(__name__)
@@ -412,10 +413,17 @@ class Registrar:
                      index: int) -> Observation:
         p = points_xyz[members]
         centre = _median(p[:, :2])
-        if self.settings.surface_completion:
-            centre = completed_centre(p[:, :2], self.camera.position_robot[:2], detection.label, centre)
-        dist = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
-        radius = float(np.clip(np.partition(dist, _rank(len(dist), 0.9))[_rank(len(dist), 0.9)], *RADIUS_RANGE_M))
+        fitted = None
+        if self.settings.surface_completion and detection.label == "person":
+            fitted = fit_person_footprint(p[:, :2], self.camera.position_robot[:2])  # a circle on the visible arc
+        if fitted is not None:
+            centre, radius = fitted[0], float(np.clip(fitted[1], *RADIUS_RANGE_M))
+        else:
+            if self.settings.surface_completion:
+                centre = completed_centre(p[:, :2], self.camera.position_robot[:2], detection.label, centre)
+            dist = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
+            radius = float(np.clip(np.partition(dist, _rank(len(dist), 0.9))[_rank(len(dist), 0.9)],
+                                   *RADIUS_RANGE_M))
         height = float(p[:, 2].max() - self.settings.ground_z_m)
         return Observation(centre, radius, detection.label, detection.confidence, "cluster", detection.box_xyxy,
                            np.sort(members).astype(np.intp), height, index, detection.tags)

@@ -132,3 +132,7 @@ def test_people_footprints_keeps_only_people_of_this_frame_with_the_documented_d
     centres, radii = people_footprints([obj("person", radius=0.04)], 1.0, 0.05, 0.5)
     assert centres.shape == (0, 2) and radii.shape == (0,)
     assert people_footprints((), 1.0, 0.05, 0.5)[0].shape == (0, 2)
+    # the body-width assumption: a radius measured short is taken as at least min_body_radius_m
+    _, radii = people_footprints([obj("person", radius=0.18), obj("person", radius=0.3)], 1.0, 0.05, 0.5,
+                                 clearance_m=0.2, min_body_radius_m=0.25)
+    assert radii == pytest.approx([0.4, 0.45])

@@ -96,6 +96,7 @@ from numpy.typing import NDArray
 
 from g2nav_safe.config import LidarDetectorSettings, StackSettings
 from g2nav_safe.errors import InputError
+from g2nav_safe.perception.footprint import fit_person_footprint
 from g2nav_safe.perception.types import Detection, Observation
 
 __all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster", "person_points",
@@ -505,7 +506,15 @@ class LidarDetector:
             position = position + away * minor_axis * 0.5 * missing
             radius = 0.5 * math.hypot(major, max(minor, _CAR_WIDTH_M))
         else:
-            position, radius = self._round_centre(xy, centre, top is None)
+            fitted = None
+            if label == "person" and top is not None:  # on the points: voxel centroids sit inside the surface
+                raw = pts[indices[np.linspace(0, len(indices) - 1, min(len(indices), _SHAPE_SAMPLES)).astype(np.intp)],
+                          :2]
+                fitted = fit_person_footprint(raw, np.zeros(2))
+            if fitted is not None:  # a circle on the visible arc (g2nav_safe/perception/footprint.py)
+                position, radius = fitted
+            else:
+                position, radius = self._round_centre(xy, centre, top is None)
             if label == "person" and top is not None:   # a sliver of a person (occluded) is still a person's width
                 radius = max(radius, PERSON_MIN_RADIUS_M)
         box = self._box(pts[indices]) if self.camera is not None else None
