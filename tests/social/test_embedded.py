@@ -266,6 +266,7 @@ def test_the_reasoner_is_deterministic_and_order_independent():
 def test_it_is_a_social_backend_with_no_nominal_latency():
     reasoner = EmbeddedReasoner(SETTINGS, camera=CAMERA)
     assert isinstance(reasoner, SocialBackend) and reasoner.name == "embedded" and reasoner.nominal_latency_s == 0.0
+    assert reasoner.needs_images is False
     assert reasoner.assess(request(person(1, (3.0, 0.0)))).backend == "embedded"
 
 

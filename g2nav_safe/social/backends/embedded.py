@@ -105,6 +105,8 @@ class EmbeddedReasoner:
     name = "embedded"
     #: the reasoner answers at once; the simulator models no delay unless told
     nominal_latency_s = 0.0
+    #: it reads boxes, box histories and the label image, never the RGB images (none need be sent)
+    needs_images = False
 
     def __init__(self, settings: StackSettings | None = None, camera: Any = None) -> None:
         self.settings = StackSettings() if settings is None else settings
