@@ -17,11 +17,11 @@ a contact scores ``f(ttc)`` (5 within ``ttc_critical_s``, falling to 1 at ``ttc_
 near miss ``1 + (f(t*) - 1) exp(-((d* - R) / miss_scale_m)^2)``; an object walking at the robot
 adds ``approach_bump * max(0, cos a)`` (``a`` the angle between ``v`` and ``-p``); relevant
 scores are clipped to ``[1, 5]``. An object moving away (``p.w >= 0``, outside ``R``) or farther
-than ``relevant_range_m`` is not relevant: score 0, or 1 for a person within ``personal_space_m`` (its
-personal space is kept). A non-person object (a bag, a pole, a stroller) within ``relevant_range_m``
-stays relevant with at least 1, and at least
-``object_near_path_score`` (4) within ``object_path_distance_m`` of the path (the segment robot ->
-goal; along the robot's heading without a goal): the paper's swinging bag.
+than ``relevant_range_m`` is not relevant: score 0, or 1 for a person within ``personal_space_m``
+(its personal space is kept). A non-person object (a bag, a pole, a stroller) within
+``relevant_range_m`` stays relevant with at least 1, and at least ``object_near_path_score`` (4)
+within ``object_path_distance_m`` of the path (the segment robot -> goal; along the robot's
+heading without a goal): the paper's swinging bag.
 
 Leader (score :data:`~g2nav_safe.social.types.LEADER_SCORE`): a person ahead (``x > 0``, within
 ``leader_max_range_m``, within ``leader_corridor_m`` of the path), walking within
@@ -42,8 +42,10 @@ Heading check: the box centre's motion over ``request.box_history[id]`` (first t
 ``dt``) against the image motion of the track's relative velocity, projected (the position and
 the position ``- w dt``, at half height); ``heading_ok`` is False when both move more than
 ``heading_min_motion_px`` over ``dt`` and their directions differ by more than
-``heading_tolerance_deg``. The robot's turn over the history is not known: the check assumes it
-small (the history is the last few camera frames).
+``heading_tolerance_deg``. Along an image axis where either box of the pair touches the border
+the motion is not read (a clipped box's centre moves with the clipping, e.g. down as a near
+person's feet come into view while the person rises in the image). The robot's turn over the
+history is not known: the check assumes it small (the history is the last few camera frames).
 
 Traversability: the labels of ``social.traversable_labels`` (``non_traversable_labels``) that are
 in ``request.label_names``, all of them when the request has no label image.
