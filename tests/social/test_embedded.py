@@ -333,3 +333,17 @@ def test_on_the_simulators_camera_boxes_the_depth_check_finds_the_wrong_depths_n
                     counts[(b.wrong_depth, not reply.assessments[i].depth_ok)] += 1
     assert counts[(True, True)] >= 10  # the scenes had wrong depths to find
     assert counts[(True, False)] == 0 and counts[(False, True)] == 0, counts
+
+
+any_number = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
+any_box = st.one_of(st.none(), st.tuples(any_number, any_number, any_number, any_number))
+any_history = st.one_of(st.just(()), st.lists(st.tuples(any_number, any_box), max_size=4).map(tuple),
+                        st.just(("garbage",)), st.just(((1.0, "abcd"), (2.0, (1, 2, 3, 4)))))
+
+
+@given(st.lists(st.tuples(any_box, any_history), min_size=1, max_size=6))
+def test_any_boxes_and_box_histories_are_judged_or_skipped_never_a_failure(rows):
+    objs = [person(i, (3.0 + i, 0.5 * i), (-0.5, 0.2), box_xyxy=box) for i, (box, _) in enumerate(rows)]
+    hist = {i: h for i, (_, h) in enumerate(rows)}
+    reply = EmbeddedReasoner(SETTINGS, camera=CAMERA).assess(request(*objs, box_history=hist))
+    assert reply.ok and set(reply.assessments) == set(range(len(rows)))
