@@ -90,7 +90,7 @@ def test_every_subcommand_is_run_below():
 # ------------------------------------------------------------------ each command once
 
 #: the sub-commands the tests below run
-RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config", "table", "perception-check")
+RUN_BELOW = ("run", "scenarios", "certify", "bench", "audit", "config", "table", "perception-check", "vlm-check")
 
 
 @pytest.fixture(scope="module")
@@ -164,6 +164,19 @@ def test_table_for_one_scenario(tmp_path):
     assert "| `step-in` | `straight` | reflex,blind_zone | 2/2 | 0/2 |" in table, table
     assert "g2nav-safe table --seeds 2" in res.stdout
     assert len(json.loads((tmp_path / "t.json").read_text())["rows"]) == 3
+
+
+def test_vlm_check_against_a_loopback_model_server(tmp_path):
+    """The documented ``vlm-check`` sends one scene to a server (the loopback fake) and reports the parsed
+    reply: the object the fake scores is in the JSON with its (clamped) score."""
+    from tests.social.fake_server import FakeModelServer, Scripted
+
+    with FakeModelServer(default=Scripted(text='{"objects": [{"id": 0, "score": 9}]}')) as srv:
+        res = g2nav("vlm-check", "--vlm-url", srv.openai_url, "--vlm-model", "m", "--at-s", "0", "--json", "v.json",
+                    cwd=tmp_path)
+    report = json.loads((tmp_path / "v.json").read_text())
+    assert res.returncode == 0 and report["ok"], res.stdout + res.stderr
+    assert "reply parsed in" in res.stdout and "clamped to 5" in res.stdout  # the latency and the rejection
 
 
 def test_perception_check_on_the_shipped_kitti_frames(tmp_path):
