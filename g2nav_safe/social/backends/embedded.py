@@ -159,7 +159,7 @@ class EmbeddedReasoner:
                                                       depth_ok.tolist(), heading_ok.tolist(), geo["why"], depth_why,
                                                       heading_why):
             assessments[obj.object_id] = ObjectAssessment(obj.object_id, relevant=rel, score=score, depth_ok=d_ok,
-                                                          heading_ok=h_ok, reason="; ".join(w for w in why if w))
+                                                          heading_ok=h_ok, reason="; ".join(filter(None, why)))
         return SocialReply(stamp, self.name, assessments, trav, non_trav, tuple(rejected), time.perf_counter() - t0)
 
     @staticmethod
@@ -336,22 +336,20 @@ class EmbeddedReasoner:
     def _depth_check(self, cam: Any, objects: list[TrackedObject], radius: FloatArray, height: FloatArray,
                      depth: FloatArray, ok: NDArray[np.bool_], why: list[str]) -> None:
         """Box height against the registered depth (in place in ``ok`` and ``why``)."""
-        width, img_h = float(cam.width_px), float(cam.height_px)
         boxes, malformed = _stack_boxes([o.box_xyxy for o in objects])
         for k in malformed:
             why[k] = "depth not judged: box is not 4 numbers"
         finite = np.isfinite(boxes).all(axis=1)
-        good = finite & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
-        for k in np.flatnonzero(finite & ~good).tolist():
-            why[k] = "depth not judged: empty box"
-        clipped = good & ((boxes[:, 0] <= _BORDER_PX) | (boxes[:, 1] <= _BORDER_PX)
-                          | (boxes[:, 2] >= width - _BORDER_PX) | (boxes[:, 3] >= img_h - _BORDER_PX))
-        for k in np.flatnonzero(clipped).tolist():
-            why[k] = "depth not judged: box clipped at the image border"
+        good = finite & (boxes[:, 2:] > boxes[:, :2]).all(axis=1)
+        free = ((boxes[:, :2] > _BORDER_PX) & (boxes[:, 2:] < np.array([cam.width_px, cam.height_px]) - _BORDER_PX)
+                ).all(axis=1)
         prior = np.array([o.label in self._heights for o in objects])
-        for k in np.flatnonzero(good & ~clipped & ~prior).tolist():
-            why[k] = f"depth not judged: no prior height for {objects[k].label!r}"
-        idx = np.flatnonzero(good & ~clipped & prior)
+        judge = good & free & prior
+        for k, g, f in zip(np.flatnonzero(finite & ~judge).tolist(), good[finite & ~judge].tolist(),
+                           free[finite & ~judge].tolist()):
+            why[k] = ("depth not judged: empty box" if not g else "depth not judged: box clipped at the image border"
+                      if not f else f"depth not judged: no prior height for {objects[k].label!r}")
+        idx = np.flatnonzero(judge)
         if idx.size == 0:
             return
         near = depth[idx] - radius[idx]
