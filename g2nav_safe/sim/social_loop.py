@@ -15,9 +15,9 @@ control cycle (:meth:`SimSocialStage.step`):
    backends: ``needs_images``); the backend is asked at once and its reply held back
    ``latency_s`` of simulated time;
 3. the replies due now are offered to :class:`~g2nav_safe.social.context.SocialState`; the
-   verification actions of an applied reply are carried out on perception (depth: the stack
-   perception's ``reregister``; heading: its tracker's ``inflate_velocity``; the ground truth has
-   neither: skipped and counted), each written to the audit sink as its own record of guard
+   verification actions of an applied reply are carried out on perception
+   (:func:`~g2nav_safe.social.context.carry_out`; depth: the stack perception's ``reregister``;
+   heading: its tracker's ``inflate_velocity``; the ground truth has neither: skipped and counted), each written to the audit sink as its own record of guard
    ``social`` (:func:`verification_record`; not a guard intervention: the episode's
    ``intervention_cycles`` count the guard chain's results only);
 4. the applied context is written into the perception result (:meth:`SocialState.apply`):
@@ -44,7 +44,7 @@ from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_robot_frame
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.sim.metrics import WRONG_DEPTH_ERROR_M, SocialCounts
-from g2nav_safe.social.context import SocialState, VerificationAction
+from g2nav_safe.social.context import SocialState, VerificationAction, carry_out
 from g2nav_safe.social.types import LEADER_SCORE, SocialBackend, SocialRequest
 from g2nav_safe.social.worker import SocialSchedule
 from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask
@@ -301,28 +301,12 @@ class SimSocialStage:
         c.heading_flags += sum(1 for a in reply.assessments.values() if not a.heading_ok)
 
     def _verify(self, time_s: float, cycle: int, action: VerificationAction, perception: Any) -> None:
-        done, outcome = False, ""
+        done, outcome = carry_out(action, perception)
         if action.kind == "depth":
-            if callable(getattr(perception, "reregister", None)):
-                obs = perception.reregister(action.object_id)
-                done = obs is not None
-                outcome = "reregistered" if done else "left as is (no other cluster, or no camera detection)"
-            else:
-                outcome = f"not supported by perception {type(perception).__name__}"
             if done:
                 self.counts.reregistrations += 1
             else:
                 self.counts.reregistrations_skipped += 1
-        else:
-            tracker = getattr(perception, "tracker", None)
-            if callable(getattr(tracker, "inflate_velocity", None)):
-                try:
-                    tracker.inflate_velocity(action.object_id)
-                    done, outcome = True, "velocity widened"
-                except Exception as exc:  # noqa: BLE001 - a gone track: nothing to widen
-                    outcome = f"left as is ({type(exc).__name__}: {exc})"
-            else:
-                outcome = f"not supported by perception {type(perception).__name__}"
         self._write(verification_record(time_s, cycle, action, outcome, done))
 
     def _write(self, record: dict[str, Any]) -> None:
