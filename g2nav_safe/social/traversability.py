@@ -44,6 +44,8 @@ logger = logging.getLogger(__name__)
 
 #: the largest grid side accepted [cells] (the costmap allows 2000)
 _MAX_CELLS = 20000
+#: below this many seen samples the update's search block is not trusted (see :func:`_visible_span`)
+_FEW_SAMPLES = 12
 
 
 def check_label_image(labels: Any, names: Sequence[str], camera: Any, field: str = "labels") -> NDArray[np.int16]:
@@ -86,14 +88,20 @@ def ground_footprint_m(camera: Any, x: Any, y: Any) -> FloatArray:
     return (d2 + h * h) / (h * camera.fy)
 
 
-def _pixels(labels: NDArray[np.int16], camera: Any, r0: FloatArray, r1: FloatArray, w: FloatArray,
-            front: NDArray[np.bool_]) -> NDArray[np.int16]:
-    """The labels at homogeneous image points ``(r0, r1, w)`` (``u = r0 / w``, ``v = r1 / w``) where
-    ``front``, and inside the image; -1 elsewhere."""
+def _in_view(camera: Any, r0: FloatArray, r1: FloatArray, w: FloatArray,
+             front: NDArray[np.bool_]) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
+    """``(ok, u, v)`` of homogeneous image points ``(r0, r1, w)``: ``u = r0 / w``, ``v = r1 / w``
+    [px], ``ok`` where ``front`` and inside the image."""
     wz = np.where(front, w, 1.0)
     u = r0 / wz
     v = r1 / wz
-    ok = front & (u >= 0.0) & (u < camera.width_px) & (v >= 0.0) & (v < camera.height_px)
+    return front & (u >= 0.0) & (u < camera.width_px) & (v >= 0.0) & (v < camera.height_px), u, v
+
+
+def _pixels(labels: NDArray[np.int16], camera: Any, r0: FloatArray, r1: FloatArray, w: FloatArray,
+            front: NDArray[np.bool_]) -> NDArray[np.int16]:
+    """The labels at homogeneous image points ``(r0, r1, w)`` where ``front`` and inside the image; -1 elsewhere."""
+    ok, u, v = _in_view(camera, r0, r1, w, front)
     out = np.full(w.shape, -1, dtype=np.int16)
     out[ok] = labels[v[ok].astype(np.intp), u[ok].astype(np.intp)]
     return out
@@ -107,14 +115,15 @@ def _lookup(labels: NDArray[np.int16], camera: Any, x: FloatArray, y: FloatArray
                    w > 1e-6)
 
 
-def _lookup_grid(labels: NDArray[np.int16], camera: Any, ax: FloatArray, ay: FloatArray, c: float, s: float,
-                 max_footprint_m: float = math.inf) -> NDArray[np.int16]:
-    """:func:`_lookup` on the grid of ground points ``(ax[j], ay[i])`` of a frame rotated from the
-    robot frame: robot ``x = c ax + s ay``, ``y = -s ax + c ay``; ``(len(ay), len(ax))``.
+def _grid_projection(camera: Any, ax: FloatArray, ay: FloatArray, c: float, s: float,
+                     max_footprint_m: float) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Homogeneous image points ``(r0, r1, w)`` and ``front`` of the ground points ``(ax[j], ay[i])``
+    of a frame rotated from the robot frame (robot ``x = c ax + s ay``, ``y = -s ax + c ay``), each
+    ``(len(ay), len(ax))``. ``front`` also drops the cells where a pixel covers more than
+    ``max_footprint_m`` of ground (:func:`ground_footprint_m`).
 
-    Every homogeneous image coordinate is affine in ``(ax, ay)``, so it is an outer sum of two
-    1-D arrays: no per-cell transform. Cells where a pixel covers more than ``max_footprint_m``
-    of ground (:func:`ground_footprint_m`) are -1.
+    Every homogeneous coordinate is affine in ``(ax, ay)``, so it is an outer sum of two 1-D
+    arrays: no per-cell transform.
     """
     P = camera.P
     rows = []
@@ -126,11 +135,41 @@ def _lookup_grid(labels: NDArray[np.int16], camera: Any, ax: FloatArray, ay: Flo
         cam = camera.position_robot
         h = float(cam[2])
         if not h > 0.0:
-            return np.full(rows[2].shape, -1, dtype=np.int16)
-        cx, cy = c * cam[0] - s * cam[1], s * cam[0] + c * cam[1]  # the camera in the (ax, ay) frame
-        d2 = ((ax - cx) ** 2)[None, :] + ((ay - cy) ** 2)[:, None]
-        front &= d2 <= max_footprint_m * h * camera.fy - h * h
-    return _pixels(labels, camera, rows[0], rows[1], rows[2], front)
+            front[...] = False
+        else:
+            cx, cy = c * cam[0] - s * cam[1], s * cam[0] + c * cam[1]  # the camera in the (ax, ay) frame
+            d2 = ((ax - cx) ** 2)[None, :] + ((ay - cy) ** 2)[:, None]
+            front &= d2 <= max_footprint_m * h * camera.fy - h * h
+    return rows[0], rows[1], rows[2], front
+
+
+def _lookup_grid(labels: NDArray[np.int16], camera: Any, ax: FloatArray, ay: FloatArray, c: float, s: float,
+                 max_footprint_m: float = math.inf) -> NDArray[np.int16]:
+    """:func:`_lookup` on a grid (see :func:`_grid_projection`); ``(len(ay), len(ax))``."""
+    return _pixels(labels, camera, *_grid_projection(camera, ax, ay, c, s, max_footprint_m))
+
+
+def _visible_span(camera: Any, ax: FloatArray, ay: FloatArray, c: float, s: float, max_footprint_m: float,
+                  step: int = 4) -> tuple[slice, slice]:
+    """``(columns, rows)`` of the grid (see :func:`_grid_projection`) holding every cell the camera
+    sees, found on every ``step``-th cell (and the last) and widened by two samples each way.
+
+    Why that suffices: the seen ground is convex (the image's half-planes on the ground, cut by
+    the footprint's disc and the window), contains the wide patch just ahead of the camera, and
+    its corners are no sharper than 45 degrees (a field-of-view edge from near the window's
+    centre meets the window's sides at >= 45 degrees and the disc at 90), so it cannot reach
+    more than a sample past the last sample row or column it covers. A patch seen by fewer
+    than :data:`_FEW_SAMPLES` samples may be a sliver between them: then the whole grid is
+    returned (the exact, slower path; also when no sample is seen).
+    """
+    ix = np.unique(np.r_[np.arange(0, len(ax), step), len(ax) - 1])
+    iy = np.unique(np.r_[np.arange(0, len(ay), step), len(ay) - 1])
+    ok, _, _ = _in_view(camera, *_grid_projection(camera, ax[ix], ay[iy], c, s, max_footprint_m))
+    if np.count_nonzero(ok) < _FEW_SAMPLES:
+        return slice(None), slice(None)
+    cols, rows = np.flatnonzero(ok.any(axis=0)), np.flatnonzero(ok.any(axis=1))
+    return (slice(int(ix[max(int(cols[0]) - 2, 0)]), int(ix[min(int(cols[-1]) + 2, len(ix) - 1)]) + 1),
+            slice(int(iy[max(int(rows[0]) - 2, 0)]), int(iy[min(int(rows[-1]) + 2, len(iy) - 1)]) + 1))
 
 
 def ground_labels_at(labels: Any, names: Sequence[str], camera: Any, xy: Any) -> NDArray[np.int16]:
@@ -329,8 +368,10 @@ class TraversabilityMemory:
         gxs, gys = self._window_cells(centre)
         c, s = math.cos(p.theta), math.sin(p.theta)
         # robot frame = odom rotated by -theta about the robot: x = c dx + s dy, y = -s dx + c dy
-        seen = _lookup_grid(lab, camera, (gxs + 0.5) * self.resolution_m - p.x,
-                            (gys + 0.5) * self.resolution_m - p.y, c, s, self.max_footprint_m)
+        ax, ay = (gxs + 0.5) * self.resolution_m - p.x, (gys + 0.5) * self.resolution_m - p.y
+        span = _visible_span(camera, ax, ay, c, s, self.max_footprint_m)
+        gxs, gys, ax, ay = gxs[span[0]], gys[span[1]], ax[span[0]], ay[span[1]]
+        seen = _lookup_grid(lab, camera, ax, ay, c, s, self.max_footprint_m)
         mem_id = self._vocabulary_ids(names)[seen]  # seen == -1 picks the trailing -1
         # the window's N <= M consecutive cells a side land in distinct slots
         sy, sx = np.ix_(gys & (self._m - 1), gxs & (self._m - 1))
@@ -407,16 +448,30 @@ class TraversabilityMemory:
         bad = np.array([name in banned for name in self.names] + [False], dtype=bool)
         if not bad.any():
             return None
-        origin = (-n * res / 2.0, -n * res / 2.0)
-        centres = origin[0] + (np.arange(n) + 0.5) * res
-        c, s = math.cos(p.theta), math.sin(p.theta)
-        # odom x = px + c x - s y, y = py + s x + c y: outer sums over columns (x) and rows (y)
-        gx = np.floor(((p.x + c * centres)[None, :] + (-s * centres)[:, None]) / self.resolution_m)
-        gy = np.floor(((p.y + s * centres)[None, :] + (c * centres)[:, None]) / self.resolution_m)
-        ids = self._ids_at(p, gx.astype(np.int64), gy.astype(np.int64))
-        off = bad[ids]  # -1 picks the trailing False
-        if not off.any():
+        slots = np.flatnonzero(bad[self._label])  # -1 (empty) picks the trailing False
+        if slots.size == 0:
             return None
+        origin = (-n * res / 2.0, -n * res / 2.0)
+        c, s = math.cos(p.theta), math.sin(p.theta)
+        # only the block of mask cells within half a memory cell's diagonal of a banned cell can be off
+        dx = (self._kx.ravel()[slots] + 0.5) * self.resolution_m - p.x
+        dy = (self._ky.ravel()[slots] + 0.5) * self.resolution_m - p.y
+        xr, yr = c * dx + s * dy, -s * dx + c * dy
+        pad = 0.75 * self.resolution_m + res
+        j0, j1 = (int(np.clip(np.floor((v - origin[0]) / res), 0, n)) for v in (xr.min() - pad, xr.max() + pad + res))
+        i0, i1 = (int(np.clip(np.floor((v - origin[1]) / res), 0, n)) for v in (yr.min() - pad, yr.max() + pad + res))
+        if j0 >= j1 or i0 >= i1:
+            return None
+        xs = origin[0] + (np.arange(j0, j1) + 0.5) * res
+        ys = origin[1] + (np.arange(i0, i1) + 0.5) * res
+        # odom x = px + c x - s y, y = py + s x + c y: outer sums over columns (x) and rows (y)
+        gx = np.floor(((p.x + c * xs)[None, :] + (-s * ys)[:, None]) / self.resolution_m)
+        gy = np.floor(((p.y + s * xs)[None, :] + (c * ys)[:, None]) / self.resolution_m)
+        block = bad[self._ids_at(p, gx.astype(np.int64), gy.astype(np.int64))]
+        if not block.any():
+            return None
+        off = np.zeros((n, n), dtype=bool)
+        off[i0:i1, j0:j1] = block
         return TraversableMask(mask=~off, resolution_m=res, origin_xy=origin, frame=Frame.ROBOT)
 
     def clear(self) -> None:

@@ -14,10 +14,15 @@ from hypothesis.extra import numpy as hnp
 
 from g2nav_safe.config import CameraSettings, SocialSettings
 from g2nav_safe.errors import InputError
-from g2nav_safe.geometry import to_odom_frame
+from g2nav_safe.geometry import to_odom_frame, to_robot_frame
 from g2nav_safe.perception.camera_model import CameraModel
-from g2nav_safe.social.segment import GROUND_PALETTE, LABEL_NAMES, PaletteSegmenter, label_id
-from g2nav_safe.social.traversability import TraversabilityMemory, ground_labels_at, ground_labels_on_grid
+from g2nav_safe.social.segment import GROUND_KINDS, GROUND_PALETTE, LABEL_NAMES, PaletteSegmenter, label_id
+from g2nav_safe.social.traversability import (
+    TraversabilityMemory,
+    ground_footprint_m,
+    ground_labels_at,
+    ground_labels_on_grid,
+)
 from g2nav_safe.types import FloatArray, Frame, Pose2D
 
 FLOOR, ROAD, SKY, PERSON = (label_id(n) for n in ("floor", "road", "sky", "person"))
@@ -366,3 +371,35 @@ def test_only_cells_remembered_with_a_banned_label_are_ever_non_traversable(
         assert not is_banned.any()
     else:
         assert np.array_equal(~mask.mask, is_banned)
+
+
+@settings(max_examples=30)
+@given(blocks=hnp.arrays(np.int16, (6, 8), elements=st.integers(0, len(LABEL_NAMES) - 1)),
+       x=st.floats(-20.0, 20.0), y=st.floats(-20.0, 20.0), theta=st.floats(-4.0, 4.0),
+       footprint_m=st.sampled_from([0.3, 1.0, 100.0]))
+def test_one_update_remembers_exactly_what_the_camera_sees_of_each_cell(
+        blocks: np.ndarray, x: float, y: float, theta: float, footprint_m: float) -> None:
+    """No seen cell is skipped (the update evaluates only the block the camera can see) and none is made up."""
+    labels = np.kron(blocks, np.ones((9, 12), np.int16))  # 54 x 96
+    memory = TraversabilityMemory(resolution_m=0.2, window_m=16.0, max_footprint_m=footprint_m)
+    pose = Pose2D(x, y, theta, Frame.ODOM)
+    memory.update(pose, labels, LABEL_NAMES, _SMALL_CAM, 0.0)
+    # every memory cell of the window around the robot, by its odom centre
+    cx, cy = math.floor(x / 0.2), math.floor(y / 0.2)
+    gx, gy = np.meshgrid(np.arange(cx - 40, cx + 40), np.arange(cy - 40, cy + 40))
+    odom = (np.stack([gx, gy], -1).reshape(-1, 2) + 0.5) * 0.2
+    local = to_robot_frame(pose, odom)
+    direct = ground_labels_at(labels, LABEL_NAMES, _SMALL_CAM, local)
+    footprint = ground_footprint_m(_SMALL_CAM, local[:, 0], local[:, 1])
+    direct[footprint > footprint_m] = -1
+    expected = np.array([LABEL_NAMES[i] if i >= 0 and LABEL_NAMES[i] in GROUND_KINDS else None
+                         for i in direct.tolist()], dtype=object)
+    # cells exactly on the image's edge or the footprint limit go either way with rounding
+    uv, _ = _SMALL_CAM.project(np.column_stack([local, np.zeros(len(local))]))
+    with np.errstate(invalid="ignore"):
+        edge = ((np.abs(uv[:, 0]) < 1e-6) | (np.abs(uv[:, 0] - _SMALL_CAM.width_px) < 1e-6)
+                | (np.abs(uv[:, 1]) < 1e-6) | (np.abs(uv[:, 1] - _SMALL_CAM.height_px) < 1e-6)
+                | (np.abs(footprint - footprint_m) < 1e-9))
+    remembered = np.array(memory.labels_at(pose, local), dtype=object)
+    assert (remembered[~edge] == expected[~edge]).all()
+    assert (direct[~edge] >= 0).sum() > 20  # the camera does see part of the window
