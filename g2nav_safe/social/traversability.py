@@ -249,9 +249,12 @@ class TraversabilityMemory:
     Storage is a ring buffer of ``M x M`` cells (``M`` the power of two >= ``N = ceil(window_m
     / resolution_m)``): the odom cell ``(gx, gy) = floor(p / resolution_m)`` lives in slot
     ``(gx mod M, gy mod M)`` with its key, so the ``N`` consecutive cells of any window map to
-    distinct slots and the robot's motion costs nothing. After each update, slots whose cell has left the window
-    centred on the robot are cleared: the memory forgets ground more than ``window_m / 2``
-    away along x or y.
+    distinct slots and the robot's motion costs nothing. Each update first clears the slots
+    whose cell has left the window centred on the robot (the memory forgets ground more than
+    ``window_m / 2`` away along odom x or y), then projects only the block of the window the
+    camera can see; a mask gathers only the block around the remembered off-limits cells.
+    One update from a 1280 x 720 label image plus a 20 m mask at 0.1 m: about 1.5 ms
+    (``g2nav-safe bench``).
 
     Args:
         resolution_m: cell size of the memory [m].
