@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from g2nav_safe.errors import ConfigError, InputError, not_installed_note
 
 __all__ = ["GROUND_KINDS", "GROUND_PALETTE", "LABEL_NAMES", "SEGMENTER_NAMES", "PaletteSegmenter", "SamSegmenter",
-           "Segmenter", "check_image", "label_id", "make_segmenter"]
+           "Segmenter", "available_segmenters", "check_image", "label_id", "make_segmenter"]
 
 logger = logging.getLogger(__name__)
 
@@ -229,6 +229,15 @@ class SamSegmenter:
         return labels, self.names
 
 
+def available_segmenters() -> list[str]:
+    """The segmenter names usable on this installation (``sam`` needs torch and transformers)."""
+    import importlib.util
+
+    def installed(extra: str) -> bool:
+        return not extra or all(importlib.util.find_spec(m) is not None for m in ("torch", "transformers"))
+    return [name for name, extra in SEGMENTER_NAMES.items() if installed(extra)]
+
+
 def make_segmenter(name: str, settings: Any = None) -> Segmenter:
     """The segmenter called ``name``.
 
@@ -243,7 +252,9 @@ def make_segmenter(name: str, settings: Any = None) -> Segmenter:
             listed) or a missing extra, ``social.sam_dir`` for ``sam`` without a weights directory.
     """
     if name not in SEGMENTER_NAMES:
-        raise ConfigError("social.segmenter", name, "one of " + ", ".join(SEGMENTER_NAMES))
+        available = available_segmenters()
+        missing = {n: extra for n, extra in SEGMENTER_NAMES.items() if n not in available}
+        raise ConfigError("social.segmenter", name, "one of " + ", ".join(available) + not_installed_note(missing))
     if name == "palette":
         return PaletteSegmenter()
     social = getattr(settings, "social", settings)

@@ -153,3 +153,17 @@ def test_settings_check_the_segmenter_fields() -> None:
     with pytest.raises(ConfigError) as err:
         from_mapping(StackSettings, {"social": {"sam_dir": 3}})
     assert err.value.field == "social.sam_dir"
+
+
+def test_without_transformers_sam_is_not_available_and_the_error_names_the_extra(monkeypatch) -> None:
+    import importlib.util
+
+    from g2nav_safe.social import segment
+
+    assert segment.available_segmenters() == ["palette", "sam"]  # the test install has the extra models
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "transformers" else real(name, *a))
+    assert segment.available_segmenters() == ["palette"]
+    with pytest.raises(ConfigError) as err:
+        make_segmenter("deeplab")
+    assert err.value.field == "social.segmenter" and "g2nav-safe[models]" in err.value.expected
