@@ -23,6 +23,14 @@ turns each frame into tracked objects, the registered cloud and the ground mask:
 * ``"ground-truth"`` (:class:`~g2nav_safe.perception.ground_truth.GroundTruthPerception`,
   :data:`DEFAULT_PERCEPTION`, the reference the stack is measured against): tracks of the people the LiDAR saw, from the simulator's truth, on every frame.
 
+Social context (``RunOptions.social``, default :data:`DEFAULT_SOCIAL` ``"none"``): with a backend
+(``"embedded"``, ``"openai"``, ``"ollama"``) a :class:`~g2nav_safe.sim.social_loop.SimSocialStage`
+sits between perception and the stack: requests at ``social_rate_hz``, replies ``social_latency_s``
+later in simulated time, the applied scores written into the perception result every cycle, the
+verification actions carried out on perception and audited (guard ``social``), and the traversable
+mask taken from the simulated camera's rendered labels instead of the world's (docs/social.md). The
+simulated camera is on whenever a social backend is.
+
 With a perception other than the ground truth the episode's metrics include its tracking
 quality against the truth (:func:`~g2nav_safe.sim.metrics.tracking_metrics`: MOTA, id
 switches, position and velocity RMSE, wrong-depth registration errors).
