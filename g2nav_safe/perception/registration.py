@@ -54,6 +54,7 @@ from g2nav_safe.config import CameraSettings, RegistrationSettings
 from g2nav_safe.errors import InputError, MissingDependency
 from g2nav_safe.perception.camera_model import CameraModel, _points
 from g2nav_safe.perception.footprint import fit_person_footprint
+from g2nav_safe.perception.quantiles import median as _median
 from g2nav_safe.perception.types import Detection, Observation
 
 logger = logging.getLogger(__name__)
@@ -84,15 +85,8 @@ _ALONG_WEIGHT = 0.1
 VOXEL_ABOVE = 128
 #: the voxel's edge as a fraction of DBSCAN's eps (neighbouring voxels' centroids stay within eps)
 VOXEL_OF_EPS = 1.0 / 1.5
-
-
-def _median(values: FloatArray) -> FloatArray:
-    """Median along the first axis (the mean of the two middle values for an even count), by partition:
-    ``np.median`` costs several times more on the small arrays of a crop."""
-    n = len(values)
-    k = n // 2
-    part = np.partition(values, (k - 1, k) if n % 2 == 0 and n > 1 else k, axis=0)
-    return 0.5 * (part[k - 1] + part[k]) if n % 2 == 0 and n > 1 else part[k]
+#: a crop's voxels are found by counting over its box of cells (no sort) when it has at most this many cells per point
+_DENSE_CELLS_PER_POINT = 16
 
 
 def _rank(n: int, q: float) -> int:
@@ -165,7 +159,15 @@ def _cluster_crop(points_xyz: FloatArray, eps_m: float, min_points: int) -> NDAr
     cell = np.floor((points_xyz - points_xyz.min(axis=0)) / (VOXEL_OF_EPS * eps_m)).astype(np.int64)
     span = cell.max(axis=0) + 1
     key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    n_cells = int(span[0] * span[1] * span[2])
+    if n_cells <= _DENSE_CELLS_PER_POINT * n:   # a crop's box of cells is small: count them, no sort
+        occupied = np.bincount(key, minlength=n_cells)
+        cells = np.flatnonzero(occupied)
+        rank = np.empty(n_cells, dtype=np.intp)
+        rank[cells] = np.arange(len(cells))
+        inverse, counts = rank[key], occupied[cells]   # as np.unique's: the occupied cells in key order
+    else:
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     centroids = np.column_stack([np.bincount(inverse, weights=points_xyz[:, k]) for k in range(3)]) / counts[:, None]
     return cluster_dbscan(centroids, eps_m, min_points)[inverse]
 

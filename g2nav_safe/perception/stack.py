@@ -83,6 +83,7 @@ came (their input check decides about those rows) with the mask index-aligned to
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import math
@@ -397,7 +398,10 @@ class StackPerception:
         out = []
         for i, reg in enumerate(regs):
             if reg.observation is not None:
-                out.append(_in_cloud(dataclasses.replace(reg.observation, detection_index=i), finite_index))
+                obs = reg.observation
+                if obs.detection_index != i:
+                    obs = _evolve(obs, detection_index=i)
+                out.append(_in_cloud(obs, finite_index))
         return projected, out
 
     def _lidar(self, work: NDArray[np.float64], stamp_s: float, finite_index: NDArray[np.intp] | None,
@@ -408,7 +412,10 @@ class StackPerception:
         detector)."""
         if self.lidar is None:
             return camera_obs, [], frozenset(range(len(camera_obs)))
-        clusters = self.lidar.detect_points(work, stamp_s)
+        # the image box (a projection per cluster) is needed only for the clusters no camera observation explains
+        lazy_boxes = isinstance(self.lidar, LidarDetector)
+        clusters = (self.lidar.detect_points(work, stamp_s, boxes=False) if lazy_boxes
+                    else self.lidar.detect_points(work, stamp_s))
         if not clusters:
             return camera_obs, [], frozenset()
         owner = np.full(len(work), -1, dtype=np.intp)   # finite row -> camera observation holding it
@@ -420,8 +427,9 @@ class StackPerception:
         vouched: set[int] = set()
         out = []
         for c in clusters:
-            holders = np.unique(owner[c.point_indices])
-            holders = holders[holders >= 0]
+            held = owner[c.point_indices]
+            held = held[held >= 0]
+            holders = np.flatnonzero(np.bincount(held)) if len(held) else held   # the distinct ones, ascending
             if len(holders):
                 # the box's crop is shrunk: the cluster holds the rest of the object; take its points
                 # only when it agrees on the label (a cluster classed otherwise may be more than the object)
@@ -435,9 +443,10 @@ class StackPerception:
                 d = np.hypot(*(cam_xy - c.position).T)
                 if (d < np.maximum(cam_r + c.radius_m, EXPLAIN_MIN_DISTANCE_M)).any():
                     continue
-            if c.box_xyxy is not None and not self._points_detector and c.label not in self.register_labels:
+            box = self.lidar.image_box(work[c.point_indices]) if lazy_boxes else c.box_xyxy
+            if box is not None and not self._points_detector and c.label not in self.register_labels:
                 continue   # in the camera's view the camera says what objects are (its points stay obstacles)
-            out.append(_in_cloud(dataclasses.replace(c, source="lidar", detection_index=-1), finite_index))
+            out.append(_in_cloud(_evolve(c, source="lidar", detection_index=-1, box_xyxy=box), finite_index))
         if grown:
             camera_obs = list(camera_obs)
             for k, parts in grown.items():
@@ -447,7 +456,7 @@ class StackPerception:
                 change: dict[str, Any] = {"point_indices": idx}
                 if len(parts) == 1:   # one cluster: the LiDAR detector's centre (behind the near side) is better
                     change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))
-                camera_obs[k] = _in_cloud(dataclasses.replace(o, **change), finite_index)
+                camera_obs[k] = _in_cloud(_evolve(o, **change), finite_index)
         return camera_obs, out, frozenset(vouched)
 
     def _tagged(self, obs: Observation, dets: tuple[Detection, ...]) -> Observation:
@@ -457,7 +466,7 @@ class StackPerception:
         else:
             det = Detection(obs.box_xyxy or (0.0, 0.0, 0.0, 0.0), obs.label, obs.confidence)
         tags = _merge(tuple(self.tagger.tags(det)), det.tags, obs.tags)
-        return dataclasses.replace(obs, tags=tags)
+        return obs if tags == obs.tags else _evolve(obs, tags=tags)
 
     def _mask(self, pts: NDArray[np.float64], tracks: Any, observations: tuple[Observation, ...],
               assigned: Mapping[int, int], vouched: frozenset[int]) -> tuple[NDArray[np.bool_], set[int]]:
@@ -534,7 +543,11 @@ class StackPerception:
                     kept.append(o)
             order = {id(o): i for i, o in enumerate(objs)}
             objs = tuple(sorted(kept, key=lambda o: order[id(o)]))
-        return tuple(dataclasses.replace(o, tags=_merge(o.tags, self._tags.get(o.object_id, ()))) for o in objs)
+        out = []
+        for o in objs:
+            tags = _merge(o.tags, self._tags.get(o.object_id, ()))
+            out.append(o if tags == o.tags else _evolve(o, tags=tags))
+        return tuple(out)
 
     # ------------------------------------------------------------------ between runs
 
@@ -634,6 +647,16 @@ class StackPerception:
 def _merge(*groups: tuple[str, ...]) -> tuple[str, ...]:
     """The tags of ``groups`` in order, each once."""
     return tuple(dict.fromkeys(t for g in groups for t in g))
+
+
+def _evolve(obj: Any, **changes: Any) -> Any:
+    """A copy of the frozen dataclass ``obj`` with ``changes``, values already in the fields' checked form
+    (another observation's position and indices, a tuple of tags, a source name): ``dataclasses.replace``
+    runs the checks of ``__post_init__`` again, 17 us each, some 40 times a frame."""
+    new = copy.copy(obj)
+    for name, value in changes.items():
+        object.__setattr__(new, name, value)
+    return new
 
 
 def _in_cloud(obs: Observation, finite_index: NDArray[np.intp] | None) -> Observation:

@@ -233,6 +233,24 @@ def test_a_camera_gives_the_image_box_of_a_cluster_in_view_and_none_behind(rng):
     assert (x1 - x0) == pytest.approx(w, rel=0.3)
 
 
+def test_boxes_asked_for_later_are_the_boxes_the_detector_gives(rng):
+    # the stack defers the image boxes (boxes=False, then image_box for the clusters it keeps): same boxes exactly
+    camera = CameraModel.from_settings(CameraSettings())
+    det = LidarDetector(StackSettings(), camera=camera)
+    pts = np.vstack([_ground(rng), person_points(5.0, 0.5, rng), person_points(-4.0, 0.0, rng),
+                     person_points(3.0, -1.5, rng), _box_faces(6.0, 3.0, 0.4, 0.4, 0.5, rng, n=400)])
+    eager, deferred = det.detect_points(pts, 0.0), det.detect_points(pts, 0.0, boxes=False)
+    assert len(eager) == len(deferred) >= 4
+    assert all(o.box_xyxy is None for o in deferred)
+    assert [o.box_xyxy for o in eager] == [det.image_box(pts[o.point_indices]) for o in deferred]
+    assert sum(o.box_xyxy is not None for o in eager) >= 2 and any(o.box_xyxy is None for o in eager)
+    for a, b in zip(eager, deferred, strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.point_indices, b.point_indices)
+        assert (a.label, a.radius_m, a.confidence, a.height_m) == (b.label, b.radius_m, b.confidence, b.height_m)
+    assert LidarDetector(StackSettings()).image_box(pts[:10]) is None   # no camera model, no box
+
+
 @pytest.mark.parametrize("points, what", [(np.zeros((5, 2)), "shape (5, 2)"),
                                           (np.array([[1.0, 2.0, math.nan]]), "1 of 1 rows")])
 def test_a_malformed_cloud_is_refused_naming_the_field(detector, points, what):

@@ -212,6 +212,35 @@ def test_bench_case_registers_every_person_as_a_cluster():
         bench_registration_case(n_points=5, n_boxes=10)
 
 
+def test_the_counted_voxels_of_a_crop_are_the_sorted_ones(monkeypatch):
+    # _cluster_crop finds a small crop's voxels by counting its box of cells: labels exactly as with np.unique
+    from g2nav_safe.perception import registration
+
+    reg, points, dets = bench_registration_case(n_points=20000, n_boxes=10, seed=2)
+    projected = reg.project(points)
+    crops = []
+    for d in dets:
+        x0, y0, x1, y1 = d.box_xyxy
+        inside = ((projected.u_usable >= x0) & (projected.u_usable <= x1) & (projected.v_usable >= y0)
+                  & (projected.v_usable <= y1))
+        crops.append(points[projected.index[inside]])
+    crops.append(points[projected.index])   # the whole view: many cells, the sorting path either way
+    assert all(len(c) > registration.VOXEL_ABOVE for c in crops)
+    for eps in (0.3, 0.45):
+        monkeypatch.setattr(registration, "_DENSE_CELLS_PER_POINT", 10**9)
+        counted = [registration._cluster_crop(c, eps, 4) for c in crops]
+        monkeypatch.setattr(registration, "_DENSE_CELLS_PER_POINT", 0)
+        sorted_ = [registration._cluster_crop(c, eps, 4) for c in crops]
+        for a, b in zip(counted, sorted_, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert sum(int(a.max()) >= 1 for a in counted) >= 2   # crops with a person and the wall: two clusters
+    reference = reg.register(points, dets)   # every crop by sorting
+    monkeypatch.setattr(registration, "_DENSE_CELLS_PER_POINT", 16)
+    for r, ref in zip(reg.register(points, dets), reference, strict=True):
+        np.testing.assert_array_equal(r.observation.point_indices, ref.observation.point_indices)
+        np.testing.assert_array_equal(r.observation.position, ref.observation.position)
+
+
 def test_missing_open3d_names_the_perception_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "open3d", None)  # import open3d -> ImportError
     with pytest.raises(MissingDependency, match=r"g2nav-safe\[perception\]"):

@@ -334,3 +334,48 @@ def test_a_person_the_camera_saw_stays_registered_when_only_the_lidar_sees_them_
     res = stack.perceive(dataclasses.replace(frame, detections=()))   # occluded for the camera now
     assert {o.source for o in stack.last_observations} == {"lidar"}
     assert res.cloud.registered[_body(frame, hit, 0)].mean() >= 0.9
+
+
+class _EagerBoxes:
+    """The LiDAR detector behind a plain object: the stack cannot defer its image boxes (the reference path)."""
+
+    name = "lidar"
+    uses_points = True
+
+    def __init__(self, detector) -> None:
+        self.detector = detector
+
+    def detect_points(self, points_xyz, stamp_s):
+        return self.detector.detect_points(points_xyz, stamp_s)
+
+
+def test_the_deferred_lidar_boxes_give_the_same_frames_as_the_detectors_own_boxes():
+    # the stack asks for the image boxes of unexplained clusters only; the result must be the eager path's, exactly
+    from g2nav_safe.perception.detectors.lidar import LidarDetector
+
+    movers = [Mover((6.0, 0.3), (-1.0, 0.0)), Mover((0.5, 2.0)), Mover((-2.0, -1.0), (0.3, 0.0)), BAG,
+              Mover((4.5, -1.5), (0.0, 0.5))]
+    scene = Scene(movers, seed=3)
+    fast, reference = _stack(scene), _stack(scene)
+    assert isinstance(fast.lidar, LidarDetector)
+    reference.lidar = _EagerBoxes(LidarDetector(reference.settings, camera=reference.camera))
+    lidar_boxes = set()
+    for k in range(12):
+        frame, _, _ = scene.frame(k)
+        if k in (6, 7):   # the camera misses everyone: LiDAR-only people in the view need their boxes
+            frame = dataclasses.replace(frame, detections=())
+        a, b = fast.perceive(frame), reference.perceive(frame)
+        np.testing.assert_array_equal(a.cloud.registered, b.cloud.registered)
+        assert [(o.object_id, o.label, o.box_xyxy, o.tags) for o in a.objects] == \
+            [(o.object_id, o.label, o.box_xyxy, o.tags) for o in b.objects]
+        for x, y in zip(a.objects, b.objects, strict=True):
+            np.testing.assert_allclose(x.position, y.position, rtol=0.0, atol=1e-9)
+            np.testing.assert_allclose(x.velocity, y.velocity, rtol=0.0, atol=1e-9)
+        obs_a, obs_b = fast.last_observations, reference.last_observations
+        assert [(o.source, o.label, o.box_xyxy, o.detection_index) for o in obs_a] == \
+            [(o.source, o.label, o.box_xyxy, o.detection_index) for o in obs_b]
+        for x, y in zip(obs_a, obs_b, strict=True):
+            np.testing.assert_array_equal(x.point_indices, y.point_indices)
+            np.testing.assert_allclose(x.position, y.position, rtol=0.0, atol=1e-9)
+        lidar_boxes |= {o.box_xyxy is not None for o in obs_a if o.source == "lidar"}
+    assert lidar_boxes == {True, False}   # LiDAR-only observations in the view (a box) and outside it (none)

@@ -86,6 +86,7 @@ takes about 1.3 ms. Needs numpy and scipy only.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -97,6 +98,7 @@ from numpy.typing import NDArray
 from g2nav_safe.config import LidarDetectorSettings, StackSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.perception.footprint import fit_person_footprint
+from g2nav_safe.perception.quantiles import median, percentile, percentile_span
 from g2nav_safe.perception.types import Detection, Observation
 
 __all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster", "person_points",
@@ -325,7 +327,7 @@ def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
 
 def _extents(xy: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]]:
     """``(major, minor, major_axis)``: the robust extents [m] of ``xy`` along and across its principal axis."""
-    d = xy - np.median(xy, axis=0)
+    d = xy - median(xy)
     _, vecs = np.linalg.eigh(d.T @ d / max(1, len(d) - 1))
     return _robust_extent(d @ vecs[:, 1]), _robust_extent(d @ vecs[:, 0]), vecs[:, 1]
 
@@ -345,7 +347,7 @@ def _structure_line(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """``(point, unit normal)`` of the line of the tall voxels within :data:`PEEL_LINE_RADIUS_M` of a
     part's centre (their principal axis), ``None`` when too few are there to tell."""
-    centre = np.median(part_xy, axis=0)
+    centre = median(part_xy)
     near = tall_xy[np.hypot(*(tall_xy - centre).T) <= PEEL_LINE_RADIUS_M]
     if len(near) < 2 * SPLIT_MIN_VOXELS:
         return None
@@ -357,7 +359,7 @@ def _structure_line(part_xy: NDArray[np.float64], tall_xy: NDArray[np.float64]
 def _robust_extent(values: NDArray[np.float64]) -> float:
     if len(values) < 20:
         return float(values.max() - values.min())
-    lo, hi = np.percentile(values, (2.0, 98.0))
+    lo, hi = percentile_span(values, 2.0, 98.0)
     return float(hi - lo)
 
 
@@ -400,12 +402,16 @@ class LidarDetector:
         """No image detections: this detector reads the cloud (:meth:`detect_points`). Returns ``()``."""
         return ()
 
-    def detect_points(self, points_xyz: NDArray[np.float64], stamp_s: float) -> tuple[Observation, ...]:
+    def detect_points(self, points_xyz: NDArray[np.float64], stamp_s: float, *,
+                      boxes: bool = True) -> tuple[Observation, ...]:
         """The objects in one cloud, nearest first.
 
         Args:
             points_xyz: ``(N, 3)`` points [m], robot (sensor) frame; ``N = 0`` is allowed.
             stamp_s: acquisition time of the points [s] (kept for the protocol; not used).
+            boxes: with a camera model, give each observation its image box (:meth:`image_box`);
+                ``False`` leaves ``box_xyxy`` ``None`` for a caller that needs the boxes of a few
+                observations only (the stack's LiDAR fill asks :meth:`image_box` for those).
 
         Returns:
             One :class:`~g2nav_safe.perception.types.Observation` (source ``"lidar"``) per
@@ -457,6 +463,8 @@ class LidarDetector:
             if obs is not None:
                 out.append(obs)
         out.sort(key=lambda o: float(np.hypot(*o.position)))
+        if boxes and self.camera is not None:
+            out = [dataclasses.replace(o, box_xyxy=self.image_box(pts[o.point_indices])) for o in out]
         return tuple(out)
 
     def _voxels(self, xy: NDArray[np.float64]
@@ -488,7 +496,7 @@ class LidarDetector:
         s = self.settings
         if len(xy) > _SHAPE_SAMPLES:  # a wall's hundreds of voxels: an even subset measures it as well
             xy = xy[np.linspace(0, len(xy) - 1, _SHAPE_SAMPLES).astype(np.intp)]
-        centre = np.median(xy, axis=0)
+        centre = median(xy)
         d = xy - centre
         cov = d.T @ d / max(1, len(d) - 1)
         _, vecs = np.linalg.eigh(cov)
@@ -517,9 +525,8 @@ class LidarDetector:
                 position, radius = self._round_centre(xy, centre, top is None)
             if label == "person" and top is not None:   # a sliver of a person (occluded) is still a person's width
                 radius = max(radius, PERSON_MIN_RADIUS_M)
-        box = self._box(pts[indices]) if self.camera is not None else None
         return Observation(position, max(radius, _MIN_RADIUS_M), label, float(min(1.0, max(0.0, confidence))),
-                           "lidar", box, indices, top, -1, ())
+                           "lidar", None, indices, top, -1, ())
 
     def _split_people(self, xy: NDArray[np.float64], vox: NDArray[np.intp], member_vox: NDArray[np.intp],
                       member_z: NDArray[np.float64], indices: NDArray[np.intp],
@@ -547,7 +554,7 @@ class LidarDetector:
 
         if len(xy) < 2 * SPLIT_MIN_VOXELS or len(member_z) < 2 * SPLIT_MIN_POINTS \
                 or float(np.hypot(*np.ptp(xy, axis=0))) <= SPLIT_MIN_MAJOR_M \
-                or float(np.hypot(*np.median(xy, axis=0))) > SPLIT_RANGE_M:
+                or float(np.hypot(*median(xy))) > SPLIT_RANGE_M:
             return []   # (the box's diagonal bounds the major extent: one person, no PCA needed)
         major, minor, major_axis = _extents(xy)
         top = float(member_z.max())
@@ -655,7 +662,7 @@ class LidarDetector:
             part_vox = part_vox[np.abs((centres[part_vox] - mid) @ normal) >= PEEL_CLEARANCE_M]
             if len(part_vox) < SPLIT_MIN_VOXELS:
                 continue
-            if abs(float((np.median(centres[part_vox], axis=0) - mid) @ normal)) < PEEL_MIN_OFFSET_M:
+            if abs(float((median(centres[part_vox]) - mid) @ normal)) < PEEL_MIN_OFFSET_M:
                 continue
             mine = np.isin(member_vox, part_vox)
             n = int(mine.sum())
@@ -687,14 +694,17 @@ class LidarDetector:
         half_width = 0.5 * _robust_extent(xy @ perp)
         if flat:  # legs: the person stands between them, just behind the arcs
             return centre, max(half_width, 0.1)
-        lo = float(np.percentile(depth, 2.0)) if len(depth) >= 20 else float(depth.min())
+        lo = percentile(depth, 2.0) if len(depth) >= 20 else float(depth.min())
         visible = _robust_extent(depth)
         along = lo + min(half_width, visible)
-        across = float(np.median(xy @ perp))
+        across = float(median(xy @ perp))
         return ray * along + perp * across, max(half_width, 0.5 * visible)
 
-    def _box(self, cluster_xyz: NDArray[np.float64]) -> tuple[float, float, float, float] | None:
-        """Image box of the cluster's points and their ground footprint, ``None`` if none is in view."""
+    def image_box(self, cluster_xyz: NDArray[np.float64]) -> tuple[float, float, float, float] | None:
+        """Image box [px] of a cluster's ``(K, 3)`` points [m] and their ground footprint, clipped to the
+        image; ``None`` if none is in view or there is no camera model."""
+        if self.camera is None:
+            return None
         ground = cluster_xyz.copy()
         ground[:, 2] = self.settings.ground_z_m
         uv, depth = self.camera.project(np.vstack([cluster_xyz, ground]))
