@@ -666,7 +666,7 @@ class EmbeddedReasonerSettings(_Validated):
     leader_speed_ratio: float = _num(0.5, 0.0, 1.0, doc="a leader's speed is within this fraction of the "
                                      "robot's (or of its maximum speed when the robot is slow)")
     leader_max_range_m: float = _num(6.0, 0.5, 50.0, doc="a leader is ahead of the robot within this range")
-    depth_tolerance: float = _num(0.35, 0.01, 5.0, doc="depth check: the box-height range and the registered "
+    depth_tolerance: float = _num(0.25, 0.01, 5.0, doc="depth check: the box-height range and the registered "
                                   "range may differ by this fraction before the depth is called wrong")
     heading_tolerance_deg: float = _num(60.0, 1.0, 180.0, doc="heading check: the box's image motion and the "
                                         "track's projected velocity may differ by this angle")

@@ -25,6 +25,8 @@ def validate_names(settings: StackSettings) -> None:
         guards.registry.GuardNotFound: an unknown ``guards.stages[i]`` (a ConfigError
             naming the field and listing the available guards).
         guards.registry.StageOrderError: ``cbf`` is not the last of ``guards.stages``.
+        g2nav_safe.social.registry.BackendNotFound: an unknown ``social.backend`` (a ConfigError listing
+            the available social-context backends).
         g2nav_safe.errors.ConfigError: ``memory.enabled`` is false while ``guards.stages`` holds
             ``blind_zone`` (which reads the obstacle memory).
         planners.UnknownPlanner: an unknown ``planner.name`` or ``planner.fallback[i]``
@@ -41,6 +43,9 @@ def validate_names(settings: StackSettings) -> None:
 
         check_memory_enabled(settings)  # the stage reads the obstacle memory: memory.enabled must be true
     check_planner_names(settings.planner)
+    from g2nav_safe.social.registry import check_backend_name
+
+    check_backend_name(settings.social.backend)  # an unknown social.backend lists the available backends
     if "cbf" in settings.guards.stages:
         from guards.cbf.backends import make_backend
 

@@ -13,6 +13,7 @@ the request was built from (x forward, y left), at ``SocialRequest.stamp_s``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -37,7 +38,7 @@ LEADER_SCORE = -1.0
 def clamp_score(value: float) -> float:
     """``value`` clamped into ``[SCORE_MIN, SCORE_MAX]``; a non-finite value gives :data:`DEFAULT_SCORE`."""
     v = float(value)
-    if not np.isfinite(v):
+    if not math.isfinite(v):
         return DEFAULT_SCORE
     return float(min(max(v, SCORE_MIN), SCORE_MAX))
 
