@@ -156,10 +156,12 @@ def _cluster_crop(points_xyz: FloatArray, eps_m: float, min_points: int) -> NDAr
     n = len(points_xyz)
     if n <= VOXEL_ABOVE:
         return cluster_dbscan(points_xyz, eps_m, min_points)
-    cell = np.floor((points_xyz - points_xyz.min(axis=0)) / (VOXEL_OF_EPS * eps_m)).astype(np.int64)
-    span = cell.max(axis=0) + 1
-    key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
-    n_cells = int(span[0] * span[1] * span[2])
+    edge = VOXEL_OF_EPS * eps_m
+    # column by column: an (n, 3) array minus a row is a numpy loop of length 3 per point, twice as slow
+    cell = [np.floor((col - col.min()) / edge).astype(np.int64) for col in points_xyz.T]
+    span = [int(c.max()) + 1 for c in cell]
+    key = (cell[0] * span[1] + cell[1]) * span[2] + cell[2]
+    n_cells = span[0] * span[1] * span[2]
     if n_cells <= _DENSE_CELLS_PER_POINT * n:   # a crop's box of cells is small: count them, no sort
         occupied = np.bincount(key, minlength=n_cells)
         cells = np.flatnonzero(occupied)
@@ -303,7 +305,8 @@ class Registrar:
         pts = _points(points_xyz, "points_xyz")
         uv, depth = self.camera.project(pts)
         s = self.settings
-        q_dist2 = np.einsum("ij,ij->i", pts - self.camera.position_robot, pts - self.camera.position_robot)
+        rel = pts - self.camera.position_robot
+        q_dist2 = np.einsum("ij,ij->i", rel, rel)
         usable = (self.camera.in_image(uv, depth) & (pts[:, 2] > s.ground_z_m + s.ground_clearance_m)
                   & (q_dist2 <= s.max_range_m ** 2))
         return ProjectedCloud(pts, uv, depth, usable, np.flatnonzero(usable))
@@ -360,12 +363,13 @@ class Registrar:
         win = (max(x0 + s.box_shrink * w, 0.0), max(y0 + s.box_shrink * h, 0.0),
                min(x1 - s.box_shrink * w, float(cam.width_px)), min(y1 - s.box_shrink * h, float(cam.height_px)))
         u, v = projected.u_usable, projected.v_usable
-        inside = (u >= win[0]) & (u <= win[2]) & (v >= win[1]) & (v <= win[3])
-        crop = projected.index[inside]
+        sel = np.flatnonzero((u >= win[0]) & (u <= win[2]) & (v >= win[1]) & (v <= win[3]))   # into the usable
+        crop = projected.index[sel]
         if len(exclude) and len(crop):
             xy = projected.points_xyz[crop, :2]
             d2 = ((xy[:, None, :] - exclude[None, :, :]) ** 2).sum(axis=2)
-            crop = crop[(d2 > s.exclude_radius_m ** 2).all(axis=1)]
+            kept = (d2 > s.exclude_radius_m ** 2).all(axis=1)
+            sel, crop = sel[kept], crop[kept]
         n_crop = len(crop)
         if n_crop < s.min_points:
             return self._pinhole(detection, index, n_crop, 0, f"{n_crop} points in the box (< min_points)")
@@ -381,27 +385,27 @@ class Registrar:
         if big.size == 0:
             return self._pinhole(detection, index, n_crop, n_clusters,
                                  f"no cluster of min_points in the {n_crop} points of the box")
-        med = np.array([float(_median(depth[labels == c])) for c in big])
+        masks = [labels == c for c in big]
+        med = np.array([float(_median(depth[m])) for m in masks])
         if detection.depth_m is not None:
             choice = int(np.argmin(np.abs(med - detection.depth_m)))
         else:
-            choice = self._best_by_score(big, labels, uv=projected.uv[crop], med_depth=med, window=win,
+            choice = self._best_by_score(masks, u[sel], v[sel], med_depth=med, window=win,
                                          pinhole_m=self.pinhole_depth_m(detection))
-        members = crop[labels == big[choice]]
+        members = crop[masks[choice]]
         obs = self._observation(projected.points_xyz, members, detection, index)
         return Registration(obs, index, n_crop, n_clusters, False, float(med[choice]))
 
     # ------------------------------------------------------------------ helpers
 
-    def _best_by_score(self, clusters: NDArray[np.intp], labels: NDArray[np.int64], uv: FloatArray,
-                       med_depth: FloatArray, window: tuple[float, float, float, float], pinhole_m: float) -> int:
+    def _best_by_score(self, masks: list[NDArray[np.bool_]], u: FloatArray, v: FloatArray, med_depth: FloatArray,
+                       window: tuple[float, float, float, float], pinhole_m: float) -> int:
         s = self.settings
         win_area = max((window[2] - window[0]) * (window[3] - window[1]), 1e-9)
-        scores = np.empty(len(clusters))
-        for k, c in enumerate(clusters):
-            cuv = uv[labels == c]
-            bx0, by0 = cuv.min(axis=0)
-            bx1, by1 = cuv.max(axis=0)
+        scores = np.empty(len(masks))
+        for k, m in enumerate(masks):
+            cu, cv = u[m], v[m]
+            bx0, by0, bx1, by1 = cu.min(), cv.min(), cu.max(), cv.max()
             # the cluster's box lies inside the window: its IoU with the window is the area ratio
             fill = (bx1 - bx0) * (by1 - by0) / win_area
             ratio = med_depth[k] / pinhole_m if math.isfinite(pinhole_m) and pinhole_m > 0 else 1.0

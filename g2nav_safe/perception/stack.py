@@ -449,10 +449,14 @@ class StackPerception:
             out.append(_in_cloud(_evolve(c, source="lidar", detection_index=-1, box_xyxy=box), finite_index))
         if grown:
             camera_obs = list(camera_obs)
+            member = np.zeros(len(work), dtype=bool)   # the union of the index sets, sorted (np.union1d sorts)
             for k, parts in grown.items():
                 o = camera_obs[k]
-                idx = np.union1d(_to_work(o.point_indices, finite_index),
-                                 np.concatenate([c.point_indices for c in parts])).astype(np.intp)
+                member[:] = False
+                member[_to_work(o.point_indices, finite_index)] = True
+                for c in parts:
+                    member[c.point_indices] = True
+                idx = np.flatnonzero(member)
                 change: dict[str, Any] = {"point_indices": idx}
                 if len(parts) == 1:   # one cluster: the LiDAR detector's centre (behind the near side) is better
                     change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))

@@ -318,7 +318,9 @@ class _Shadows:
 
 def _groups(labels: NDArray[np.intp]) -> list[tuple[int, NDArray[np.intp]]]:
     """``(label, rows)`` for each distinct value of ``labels``, in increasing label order."""
-    order = np.argsort(labels, kind="stable")
+    small = len(labels) and -(2 ** 15) <= int(labels.min()) and int(labels.max()) < 2 ** 15
+    # the same stable order; on 16-bit keys numpy sorts by radix, 6x faster than on the labels' intp
+    order = np.argsort(labels.astype(np.int16) if small else labels, kind="stable")
     ordered = labels[order]
     starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(order) else np.zeros(0, int)
     ends = np.r_[starts[1:], len(order)]
