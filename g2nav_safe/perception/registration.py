@@ -418,13 +418,13 @@ class Registrar:
     def _observation(self, points_xyz: FloatArray, members: NDArray[np.intp], detection: Detection,
                      index: int) -> Observation:
         p = points_xyz[members]
-        centre = _median(p[:, :2])
         fitted = None
         if self.settings.surface_completion and detection.label == "person":
             fitted = fit_person_footprint(p[:, :2], self.camera.position_robot[:2])  # a circle on the visible arc
         if fitted is not None:
-            centre, radius = fitted[0], float(np.clip(fitted[1], *RADIUS_RANGE_M))
+            centre, radius = fitted[0], min(max(float(fitted[1]), RADIUS_RANGE_M[0]), RADIUS_RANGE_M[1])
         else:
+            centre = _median(p[:, :2])
             if self.settings.surface_completion:
                 centre = completed_centre(p[:, :2], self.camera.position_robot[:2], detection.label, centre)
             dist = np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1])
