@@ -286,6 +286,54 @@ def test_weighted_dbscan_on_unit_weights_matches_open3d(rng):
     assert len(set(ours[:120].tolist())) == 3
 
 
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 400), degree=st.floats(0.0, 3.0))
+def test_the_component_roots_are_scipys_components_named_by_their_smallest_node(seed, n, degree):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from g2nav_safe.perception.detectors.lidar import _component_roots
+
+    rng = np.random.default_rng(seed)
+    m = int(degree * n)
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    roots = _component_roots(n, a, b)
+    _, comp = connected_components(csr_matrix((np.ones(m), (a, b)), shape=(n, n)), directed=False)
+    # the same partition, in the same order (scipy numbers its components by their smallest node)
+    np.testing.assert_array_equal(np.unique(roots, return_inverse=True)[1], comp)
+    assert (roots <= np.arange(n)).all() and (roots[roots] == roots).all()
+
+
+def test_weighted_dbscan_gives_the_labels_of_the_sparse_graph_components_on_a_frame():
+    # the union-find replaced scipy's connected_components: the frame's labels must not move
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pts = bench_lidar_case(20000, seed=4)
+    xy = pts[(pts[:, 2] >= 0.15) & (pts[:, 2] <= 2.3), :2]   # the detector's height band: no ground, no ceiling
+    detector = LidarDetector()
+    centres, _, counts = detector._voxels(xy)
+    eps, min_points = 0.3, 4
+    ours = weighted_dbscan(centres, counts, eps, min_points)
+    # the former implementation, verbatim but for the graph
+    n, w = len(centres), counts.astype(float)
+    pairs = cKDTree(centres).query_pairs(eps, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    core = w + np.bincount(i, w[j], n) + np.bincount(j, w[i], n) >= min_points
+    both = core[i] & core[j]
+    _, comp = connected_components(csr_matrix((np.ones(int(both.sum())), (i[both], j[both])), shape=(n, n)),
+                                   directed=False)
+    ref = np.where(core, comp, -1).astype(np.intp)
+    border = core[i] & ~core[j]
+    ref[j[border]] = comp[i[border]]
+    border = core[j] & ~core[i]
+    ref[i[border]] = comp[j[border]]
+    _, ref[ref >= 0] = np.unique(ref[ref >= 0], return_inverse=True)
+    np.testing.assert_array_equal(ours, ref)
+    assert ours.max() >= 5   # the corridor's people and walls: several clusters
+
+
 def test_a_weight_counts_as_that_many_points(rng):
     # two voxels of 3 points each, 0.1 m apart: core as 6 points, noise as 2 unit points
     xy = np.array([[0.0, 0.0], [0.1, 0.0]])
