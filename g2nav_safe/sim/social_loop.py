@@ -290,7 +290,11 @@ class SimSocialStage:
         if not reply.ok:
             c.failed += 1
         applied, _ = self.state.offer(reply, time_s)
-        positives = self._positives.pop(float(reply.request_stamp_s), frozenset())
+        stamp = reply.request_stamp_s
+        positives = self._positives.get(stamp, frozenset()) if isinstance(stamp, float) else frozenset()
+        if isinstance(stamp, (int, float)) and not isinstance(stamp, bool):  # a bad stamp is the state's refusal
+            for old in [k for k in self._positives if k <= stamp]:
+                del self._positives[old]
         if not applied:
             return
         c.applied += 1

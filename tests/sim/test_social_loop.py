@@ -318,3 +318,24 @@ def test_vlm_flags_replace_the_server_settings() -> None:
     assert (settings.social.server.base_url, settings.social.server.model) == ("http://127.0.0.1:9/v1", "tiny-vlm")
     assert options == {"social": "openai", "social_rate_hz": None, "social_latency_s": 2.0}
     assert RunOptions(**options).social == "openai"
+
+
+class BadStampBackend(RaisingBackend):
+    """Replies whose stamp is NaN, a string or from the future: refused, never a crash."""
+
+    name = "bad-stamps"
+
+    def assess(self, request: SocialRequest) -> SocialReply:
+        self.calls += 1
+        stamp: Any = (float("nan"), "soon", request.stamp_s + 100.0)[self.calls % 3]
+        return SocialReply(stamp, self.name, {o.object_id: ObjectAssessment(o.object_id, score=5.0)
+                                              for o in request.objects})
+
+
+def test_replies_with_bad_stamps_are_refused_and_the_episode_goes_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    use_backend(monkeypatch, BadStampBackend())
+    spy = StackSpy(monkeypatch)
+    res = short(social="embedded")
+    assert res.metrics["termination"] != "error"
+    assert res.metrics["social_replies"] >= 7 and res.metrics["social_replies_applied"] == 0
+    assert spy.first_scored_s() is None
