@@ -78,10 +78,11 @@ Confidence: a size-fit score in ``(0, 1]``: each measured feature scores ``1`` a
 its class range falling linearly to ``0.5`` at the range's edges (features with open ranges
 score 1), times ``min(1, n / (2 min_points))`` for sparse clusters, times 0.7 for a flat cloud.
 
-Speed: :func:`bench_lidar_case` (20k points: a corridor and six people) takes 5.6 ms (median of
-200; 2 cores shared with other jobs, load 6; 10-15 ms at load 10); the voxel grid bounds the
-DBSCAN input (1.7k voxels there), which dense clouds would otherwise dominate. A 512-beam scan
-takes about 1.3 ms. Needs numpy and scipy only.
+Speed: :func:`bench_lidar_case` (20k points: a corridor and six people, two of them peeled off
+the walls) takes 9.8 ms (median of 200, 2 cores shared with other jobs at load 1-3; 11.5 ms before
+the union-find components and the numpy-exact quantiles), the ``g2nav-safe bench`` frame 5.9 ms;
+the voxel grid bounds the DBSCAN input (1.7k voxels there), which dense clouds would otherwise
+dominate. A 512-beam scan takes about 1.3 ms. Needs numpy and scipy only.
 """
 
 from __future__ import annotations
@@ -460,14 +461,15 @@ class LidarDetector:
             logger.info("lidar detector: %s", "a flat cloud (a scan): classes by footprint only" if flat
                         else "a cloud with heights: classes by footprint and height")
             self._flat = flat
-        centres, inverse, counts = self._voxels(pts[keep, :2])
+        kxy = np.column_stack([pts[keep, 0], pts[keep, 1]])   # pts[keep, :2], a third of its time
+        centres, inverse, counts = self._voxels(kxy)
         vlabels = weighted_dbscan(centres, counts, s.cluster_eps_m, s.cluster_min_points)
         if vlabels.max(initial=-1) < 0:
             return ()
         labels = vlabels[inverse]
         groups = _groups(labels)
         vgroups = dict(_groups(vlabels))
-        shadows = _Shadows(pts[keep, :2]) if flat else None
+        shadows = _Shadows(kxy) if flat else None
         out = []
         for label, members in groups:
             if label < 0 or len(members) < s.min_points:
@@ -500,9 +502,10 @@ class LidarDetector:
         s = self.settings
         if s.voxel_m <= 0.0:
             return xy, np.arange(len(xy), dtype=np.intp), np.ones(len(xy), dtype=np.intp)
-        keys = np.floor(xy / s.voxel_m).astype(np.int64)
-        keys -= keys.min(axis=0)
-        code = keys[:, 0] * (int(keys[:, 1].max()) + 1) + keys[:, 1]
+        kx, ky = (np.floor(xy[:, k] / s.voxel_m).astype(np.int64) for k in (0, 1))   # by column: no row broadcast
+        kx -= kx.min()
+        ky -= ky.min()
+        code = kx * (int(ky.max()) + 1) + ky
         _, inverse, counts = np.unique(code, return_inverse=True, return_counts=True)
         centres = np.column_stack([np.bincount(inverse, xy[:, 0]), np.bincount(inverse, xy[:, 1])])
         return centres / counts[:, None], inverse.astype(np.intp), counts.astype(np.intp)
