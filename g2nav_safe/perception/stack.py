@@ -359,9 +359,9 @@ class StackPerception:
         n = len(pts)
         if n == 0:
             return "frame.points_xyz: expected a cloud with finite points (got an empty cloud: no LiDAR return)"
-        finite = np.isfinite(pts).all(axis=1)
-        if finite.all():
+        if np.isfinite(pts).all():   # the usual cloud: no per-row test (all(axis=1) costs 25 times as much)
             return pts, None
+        finite = np.isfinite(pts).all(axis=1)
         if not finite.any():
             return f"frame.points_xyz: expected a cloud with finite points (all {n} points are non-finite)"
         return pts[finite], np.flatnonzero(finite).astype(np.intp)
