@@ -229,6 +229,9 @@ class Registration:
     reason: str = ""
 
 
+_NO_EXCLUSION = np.zeros((0, 2))
+
+
 def _check_exclude(exclude_xy: Any) -> FloatArray:
     try:
         ex = np.asarray(exclude_xy, dtype=float)
@@ -352,7 +355,7 @@ class Registrar:
             raise InputError("projected", "a ProjectedCloud from Registrar.project", f"got {type(projected).__name__}")
         if not isinstance(detection, Detection):
             raise InputError(f"detections[{index}]", "a Detection", f"got {type(detection).__name__}")
-        exclude = _check_exclude(exclude_xy)
+        exclude = _NO_EXCLUSION if isinstance(exclude_xy, tuple) and not exclude_xy else _check_exclude(exclude_xy)
         cam, s = self.camera, self.settings
         x0, y0, x1, y1 = detection.box_xyxy
         w, h = x1 - x0, y1 - y0
@@ -363,7 +366,9 @@ class Registrar:
         win = (max(x0 + s.box_shrink * w, 0.0), max(y0 + s.box_shrink * h, 0.0),
                min(x1 - s.box_shrink * w, float(cam.width_px)), min(y1 - s.box_shrink * h, float(cam.height_px)))
         u, v = projected.u_usable, projected.v_usable
-        sel = np.flatnonzero((u >= win[0]) & (u <= win[2]) & (v >= win[1]) & (v <= win[3]))   # into the usable
+        sel = np.flatnonzero((u >= win[0]) & (u <= win[2]))   # into the usable points; v on the column only
+        v_sel = v[sel]
+        sel = sel[(v_sel >= win[1]) & (v_sel <= win[3])]
         crop = projected.index[sel]
         if len(exclude) and len(crop):
             xy = projected.points_xyz[crop, :2]
