@@ -3,9 +3,11 @@
 One :class:`SimSocialStage` per episode sits between perception and the control stack. Every
 control cycle (:meth:`SimSocialStage.step`):
 
-1. the objects' image boxes of this frame go into a ring buffer (per frame ``{id: box}``, the
-   last :data:`BOX_HISTORY_S` seconds); with the ground-truth perception (which reports no
-   boxes) each tracked person gets the simulated camera's box of its shape;
+1. the objects' image boxes go into a history per object (each box stamped with its
+   observation's time, the last :data:`BOX_HISTORY_S` seconds); with the ground-truth perception
+   (which reports no boxes) each tracked person gets the simulated camera's box of its shape; a
+   track that coasts (its last observation older than :data:`BOX_FRESH_S`) is sent without its
+   stale box;
 2. when :class:`~g2nav_safe.social.worker.SocialSchedule` says a request is due (``rate_hz``,
    none while one is in flight) a :class:`~g2nav_safe.social.types.SocialRequest` is built from
    this cycle's perception result: its objects with their boxes, the box history, the robot's
@@ -51,11 +53,14 @@ from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask
 
 log = logging.getLogger(__name__)
 
-__all__ = ["AUDIT_GUARD", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage", "needs_images", "verification_record"]
+__all__ = ["AUDIT_GUARD", "BOX_FRESH_S", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage", "needs_images", "verification_record"]
 
 #: how long the ring buffer of per-frame boxes reaches back [s] (short: the embedded reasoner's heading
 #: check assumes the robot turned little over the history)
 BOX_HISTORY_S = 0.5
+#: a box is the camera's view of the object now only if its observation is at most this old [s]
+#: (a track that coasts keeps the box of its last observation)
+BOX_FRESH_S = 0.15
 #: the traversable memory remembers this much more than the costmap's side [m]
 MEMORY_MARGIN_M = 4.0
 #: the camera image is rendered (rays cast) at this fraction of the camera's size, then upsampled
@@ -127,7 +132,7 @@ class SimSocialStage:
         self.camera = camera_spec.model() if camera_spec is not None else None
         self.audit = audit
         self.images_needed = needs_images(backend) and settings.social.history_images > 0
-        self._boxes: deque[tuple[float, dict[int, Box]]] = deque()
+        self._boxes: dict[int, deque[tuple[float, Box]]] = {}
         self._images: deque[tuple[float, np.ndarray]] = deque(maxlen=max(1, settings.social.history_images))
         self._misregistered: set[int] = set()
         self._positives: dict[float, frozenset[int]] = {}
@@ -185,11 +190,24 @@ class SimSocialStage:
         return dataclasses.replace(perceived, objects=objects)
 
     def _remember_boxes(self, time_s: float, objects: tuple[TrackedObject, ...]) -> None:
-        fresh = {int(o.object_id): o.box_xyxy for o in objects if o.box_xyxy is not None
-                 and (o.stamp_s is None or abs(float(o.stamp_s) - time_s) < 1e-6)}
-        self._boxes.append((time_s, fresh))  # type: ignore[arg-type]
-        while self._boxes and self._boxes[0][0] < time_s - BOX_HISTORY_S - 1e-9:
-            self._boxes.popleft()
+        """Each object's box, stamped with its observation's time, into its history (the last
+        :data:`BOX_HISTORY_S`); a box repeated by a coasting track (same stamp) is kept once."""
+        present = set()
+        for o in objects:
+            oid = int(o.object_id)
+            present.add(oid)
+            stamp = time_s if o.stamp_s is None else float(o.stamp_s)
+            if o.box_xyxy is None or time_s - stamp > BOX_FRESH_S:
+                continue
+            h = self._boxes.setdefault(oid, deque())
+            if not h or stamp > h[-1][0] + 1e-9:
+                h.append((stamp, tuple(float(v) for v in o.box_xyxy)))  # type: ignore[arg-type]
+        for oid in list(self._boxes):
+            h = self._boxes[oid]
+            while h and h[0][0] < time_s - BOX_HISTORY_S - 1e-9:
+                h.popleft()
+            if not h or oid not in present:
+                del self._boxes[oid]
 
     def _note_registration_errors(self, objects: tuple[TrackedObject, ...],
                                   ran: list[tuple[Any, tuple[Any, ...]]]) -> None:
@@ -215,24 +233,24 @@ class SimSocialStage:
                  ) -> SocialRequest:
         labels, names = self._render(time_s, frame)
         ids = {int(o.object_id) for o in perceived.objects}
-        if self.images_needed:
-            stamps = [s for s, _ in self._images]
-            frames = [(s, b) for s, b in self._boxes if any(abs(s - x) < 1e-6 for x in stamps)]
-        else:
-            frames = list(self._boxes)
-        history: dict[int, list[tuple[float, Box]]] = {}
-        for s, boxes in frames:
-            for oid, box in boxes.items():
-                if oid in ids:
-                    history.setdefault(oid, []).append((s, box))
+        stamps = [t for t, _ in self._images] if self.images_needed else None
+        history: dict[int, tuple[tuple[float, Box], ...]] = {}
+        for oid, h in self._boxes.items():
+            # a model sees the boxes of its images only; the embedded reasoner every frame's
+            kept = tuple(e for e in h if stamps is None or any(abs(e[0] - t) <= BOX_FRESH_S for t in stamps))
+            if kept and oid in ids:
+                history[oid] = kept
+        # a coasting track's box is where the camera saw it last, not where it is: not sent
+        objects = tuple(o if o.box_xyxy is None or (o.stamp_s is not None and time_s - float(o.stamp_s) <= BOX_FRESH_S)
+                        else dataclasses.replace(o, box_xyxy=None) for o in perceived.objects)
         self._positives[time_s] = frozenset(self._misregistered & ids)
         m = frame.measured
         goal = to_robot_frame(frame.pose, np.asarray(goal_odom, dtype=float).reshape(2))
         return SocialRequest(
-            stamp_s=time_s, objects=tuple(perceived.objects),
+            stamp_s=time_s, objects=objects,
             images=tuple(im for _, im in self._images) if self.images_needed else (),
             image_stamps_s=tuple(s for s, _ in self._images) if self.images_needed else (),
-            box_history={k: tuple(v) for k, v in history.items()},
+            box_history=history,
             robot_velocity=np.array([float(m.v), float(m.vy)]), goal=np.asarray(goal, dtype=float),
             camera=self.camera, labels=labels, label_names=names)
 

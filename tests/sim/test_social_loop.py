@@ -5,19 +5,22 @@ labels, and the verification actions audited apart from the guards."""
 from __future__ import annotations
 
 import dataclasses
+import types
 from typing import Any
 
 import numpy as np
 import pytest
 
+from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import ConfigError
+from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.pipeline import ControlStack
 from g2nav_safe.sim import runner
 from g2nav_safe.sim.runner import RunOptions, SimTruth, run_episode
 from g2nav_safe.sim.scenarios import build_scenario
 from g2nav_safe.social import registry
 from g2nav_safe.social.types import ObjectAssessment, SocialReply, SocialRequest
-from g2nav_safe.types import TraversableMask
+from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask, Twist2D
 from guards.audit import MemoryAuditSink
 
 
@@ -217,8 +220,6 @@ def test_bad_social_options_are_refused_naming_the_field(options: dict[str, Any]
 
 
 def test_social_none_from_the_settings_and_from_the_options_agree() -> None:
-    from g2nav_safe.config import StackSettings
-
     s = StackSettings()
     off = dataclasses.replace(s, social=dataclasses.replace(s.social, backend="none"))
     assert RunOptions(social=None).social_name(off) == "none"
@@ -310,7 +311,6 @@ def test_bad_social_flags_are_refused_before_any_episode(argv: list[str], messag
 
 def test_vlm_flags_replace_the_server_settings() -> None:
     from g2nav_safe import cli
-    from g2nav_safe.config import StackSettings
 
     args = cli.build_parser().parse_args(["run", "--social", "openai", "--vlm-url", "http://127.0.0.1:9/v1",
                                           "--vlm-model", "tiny-vlm", "--social-latency-s", "2"])
@@ -339,3 +339,30 @@ def test_replies_with_bad_stamps_are_refused_and_the_episode_goes_on(monkeypatch
     assert res.metrics["termination"] != "error"
     assert res.metrics["social_replies"] >= 7 and res.metrics["social_replies_applied"] == 0
     assert spy.first_scored_s() is None
+
+
+def test_a_coasting_tracks_stale_box_is_not_sent(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A track not updated for a while keeps its last image box; the request leaves it out."""
+    from g2nav_safe.sim import social_loop
+
+    requests: list[SocialRequest] = []
+
+    class Recording(RaisingBackend):
+        name = "recording"
+        needs_images = False  # the embedded reasoner's way: every frame's boxes
+
+        def assess(self, request: SocialRequest) -> SocialReply:
+            requests.append(request)
+            return SocialReply.failed(request, self.name, "only recording")
+
+    stage = social_loop.SimSocialStage(Recording(), StackSettings(), rate_hz=10.0, latency_s=0.0)
+    fresh = TrackedObject(1, [3.0, 0.0], [0.0, 0.0], stamp_s=1.0, box_xyxy=(10.0, 10.0, 20.0, 40.0))
+    stale = TrackedObject(2, [-1.0, 1.0], [0.0, 0.0], stamp_s=0.2, box_xyxy=(600.0, 10.0, 640.0, 90.0))
+    frame = types.SimpleNamespace(truth=types.SimpleNamespace(boxes=()), pose=Pose2D(0.0, 0.0, 0.0),
+                                  measured=Twist2D(0.0, 0.0))
+    result = PerceptionResult(1.0, None, (fresh, stale), None)  # type: ignore[arg-type]
+    stage.step(1.0, frame, result, None, [], np.array([5.0, 0.0]), 0)
+    (req,) = requests
+    boxes = {o.object_id: o.box_xyxy for o in req.objects}
+    assert boxes == {1: (10.0, 10.0, 20.0, 40.0), 2: None}
+    assert set(req.box_history) == {1}
