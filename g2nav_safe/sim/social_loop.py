@@ -44,6 +44,7 @@ import numpy as np
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import to_robot_frame
+from g2nav_safe.perception.ground_truth import GroundTruthPerception
 from g2nav_safe.perception.types import PerceptionResult
 from g2nav_safe.sim.metrics import WRONG_DEPTH_ERROR_M, SocialCounts
 from g2nav_safe.social.context import SocialState, VerificationAction, carry_out
@@ -157,7 +158,8 @@ class SimSocialStage:
         """
         truth = frame.truth
         if perceived.valid:
-            perceived = self._with_boxes(perceived, truth)
+            if isinstance(perception, GroundTruthPerception):  # its ids are the shapes' owners
+                perceived = self._with_boxes(perceived, truth)
             self._remember_boxes(time_s, perceived.objects)
             self._note_registration_errors(perceived.objects, ran)
             if self.schedule.due(time_s):

@@ -366,3 +366,43 @@ def test_a_coasting_tracks_stale_box_is_not_sent(monkeypatch: pytest.MonkeyPatch
     boxes = {o.object_id: o.box_xyxy for o in req.objects}
     assert boxes == {1: (10.0, 10.0, 20.0, 40.0), 2: None}
     assert set(req.box_history) == {1}
+
+
+def test_only_the_ground_truths_tracks_get_the_cameras_boxes_by_owner() -> None:
+    """The ground truth's ids are the shapes' owners, so it gets their camera boxes; another
+    perception's ids are its own, and an owner's box must never be pinned on them."""
+    from g2nav_safe.perception.ground_truth import GroundTruthPerception
+    from g2nav_safe.sim import social_loop
+
+    settings = StackSettings()
+    scenario = build_scenario("head-on-group", seed=0)
+    sim = runner.Simulation(scenario, settings, RunOptions(seed=0, social="embedded"))
+    frame = sim.sense()
+    truth_perception = GroundTruthPerception(settings, rng=sim.track_rng)
+    result = truth_perception.perceive(frame)
+    assert result.objects and frame.truth.boxes
+    seen: dict[str, SocialRequest] = {}
+
+    class Recording(RaisingBackend):
+        name = "recording"
+        needs_images = False
+
+        def assess(self, request: SocialRequest) -> SocialReply:
+            seen[self.key] = request
+            return SocialReply.failed(request, self.name, "only recording")
+
+    for key, perception in (("truth", truth_perception), ("other", object())):
+        backend = Recording()
+        backend.key = key  # type: ignore[attr-defined]
+        stage = social_loop.SimSocialStage(backend, settings, rate_hz=1.0, latency_s=0.0,
+                                           camera_spec=sim.camera.spec)
+        stage.step(0.0, frame, result, perception, [], np.asarray(scenario.goal_xy, dtype=float), 0)
+    owners = frame.truth.shapes.owner
+    person_boxes = {int(owners[b.shape_index]): b.box_xyxy for b in frame.truth.boxes
+                    if frame.truth.shapes.kind[b.shape_index] == "person"}
+    got = {o.object_id: o.box_xyxy for o in seen["truth"].objects}
+    assert {k: v for k, v in got.items() if v is not None} == {k: person_boxes[k] for k in got if k in person_boxes}
+    assert any(v is not None for v in got.values())
+    assert all(o.box_xyxy is None for o in seen["other"].objects)
+    assert seen["truth"].labels is not None and seen["truth"].labels.shape == (sim.camera.spec.height_px,
+                                                                               sim.camera.spec.width_px)
