@@ -228,7 +228,9 @@ class ControlStack:
         """The documented people assumption: the ground under each person tracked in this frame is free.
 
         :func:`~g2nav_safe.memory.blind_zone.people_footprints` picks the tracks that vouch
-        (label ``person``, updated by this frame); their discs (radius, at least
+        (label ``person``, updated by this frame), or, when perception gives them
+        (``PerceptionResult.footprints``), :func:`~g2nav_safe.memory.blind_zone.footprint_discs` draws
+        its people with their position uncertainty; their discs (radius, at least
         ``people_vouch_min_body_radius_m``, + ``people_vouch_clearance_m`` - ``people_vouch_shrink_m``),
         moved to odom with ``pose``
         (the pose the memory took the cloud with), are marked seen free at ``stamp_s``
@@ -237,11 +239,16 @@ class ControlStack:
         s = self.settings.blind_zone
         if self.memory is None or not s.people_vouch or not pose.is_finite():
             return
-        from g2nav_safe.memory.blind_zone import people_footprints
+        from g2nav_safe.memory.blind_zone import footprint_discs, people_footprints
 
-        centres, radii = people_footprints(perception.objects, perception.stamp_s, s.people_vouch_shrink_m,
-                                           s.people_vouch_max_radius_m, s.people_vouch_clearance_m,
-                                           s.people_vouch_min_body_radius_m)
+        if getattr(perception, "footprints", None) is not None:  # perception's own people, with their uncertainty
+            centres, radii = footprint_discs(perception.footprints, s.people_vouch_shrink_m,
+                                             s.people_vouch_max_radius_m, s.people_vouch_clearance_m,
+                                             s.people_vouch_min_body_radius_m)
+        else:
+            centres, radii = people_footprints(perception.objects, perception.stamp_s, s.people_vouch_shrink_m,
+                                               s.people_vouch_max_radius_m, s.people_vouch_clearance_m,
+                                               s.people_vouch_min_body_radius_m)
         c, sn = math.cos(pose.theta), math.sin(pose.theta)
         for (px, py), r in zip(centres, radii, strict=True):
             self.memory.mark_free_disc((pose.x + c * px - sn * py, pose.y + sn * px + c * py), float(r), stamp_s)

@@ -58,6 +58,7 @@ __all__ = [
     "beam_heights",
     "blind_radius",
     "blind_radius_above",
+    "footprint_discs",
     "observable",
     "people_footprints",
     "ray_clears",
@@ -292,6 +293,38 @@ def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_
         if p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0:
             continue
         r = min(max(r, float(min_body_radius_m)) + float(clearance_m) - float(shrink_m), float(max_radius_m))
+        if r <= 0.0:
+            continue
+        centres.append(p)
+        radii.append(r)
+    if not centres:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.vstack(centres), np.asarray(radii, dtype=float)
+
+
+def footprint_discs(footprints: Any, shrink_m: float, max_radius_m: float, clearance_m: float = 0.0,
+                    min_body_radius_m: float = 0.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(centres (K, 2), radii (K,))``: the discs of ground that the people of a perception result's
+    ``footprints`` stand on (:class:`~g2nav_safe.perception.types.PersonFootprint`: position, radius,
+    position sigma; robot frame), as :func:`people_footprints` draws them from tracked objects, but with
+    each position's own uncertainty: the disc is the radius (at least ``min_body_radius_m``) plus
+    ``clearance_m`` less the larger of ``shrink_m`` and twice ``sigma_m``, at most ``max_radius_m``. So a
+    person predicted through a moment of occlusion vouches for less the longer they are hidden, and
+    for nothing once twice their uncertainty exceeds body and clearance. Malformed entries are skipped.
+    """
+    centres: list[NDArray[np.float64]] = []
+    radii: list[float] = []
+    for fp in footprints or ():
+        try:
+            p = np.asarray(fp.position, dtype=float).reshape(-1)
+            r, sigma = float(fp.radius_m), float(fp.sigma_m)
+        except (TypeError, ValueError, AttributeError):
+            continue
+        if (p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0
+                or not math.isfinite(sigma) or sigma < 0.0):
+            continue
+        r = min(max(r, float(min_body_radius_m)) + float(clearance_m) - max(float(shrink_m), 2.0 * sigma),
+                float(max_radius_m))
         if r <= 0.0:
             continue
         centres.append(p)

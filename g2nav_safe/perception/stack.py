@@ -98,13 +98,20 @@ from numpy.typing import NDArray
 from g2nav_safe.config import StackSettings
 from g2nav_safe.errors import ConfigError, InputError
 from g2nav_safe.geometry import to_robot_frame
+from g2nav_safe.memory.blind_zone import PERSON_LABELS
 from g2nav_safe.perception.base import SensorFrame
 from g2nav_safe.perception.camera_model import CameraModel
 from g2nav_safe.perception.detectors import VocabularyTagger, check_detections, detect_frame, make_detector
 from g2nav_safe.perception.detectors.lidar import LidarDetector
 from g2nav_safe.perception.registration import Registrar
 from g2nav_safe.perception.tracking import Tracker
-from g2nav_safe.perception.types import Detection, Observation, PerceptionResult, RegisteredCloud
+from g2nav_safe.perception.types import (
+    Detection,
+    Observation,
+    PerceptionResult,
+    PersonFootprint,
+    RegisteredCloud,
+)
 from g2nav_safe.types import Pose2D, TrackedObject
 
 logger = logging.getLogger(__name__)
@@ -316,6 +323,7 @@ class StackPerception:
             self._tags = {k: v for k, v in self._tags.items() if k in live}
             self._history = {k: v for k, v in self._history.items() if k in live}
             objects = self._objects(frame.pose, frame.time_s)
+            footprints = self._people(frame.pose, frame.time_s)
             registered, reg_ids = self._mask(pts, tracks, observations, assigned, vouched)
             missed = self._registered_ids - set(assigned)    # registered before, no observation now
             if missed:
@@ -335,7 +343,7 @@ class StackPerception:
         timings.update(detect=(t1 - t0) * 1e3, register=(t2 - t1) * 1e3, lidar=(t3 - t2) * 1e3,
                        track=(t4 - t3) * 1e3, mask=(t5 - t4) * 1e3, total=(time.perf_counter() - t_start) * 1e3)
         cloud = RegisteredCloud(pts, registered, frame.points_stamp_s)
-        return PerceptionResult(frame.time_s, cloud, objects, None)
+        return PerceptionResult(frame.time_s, cloud, objects, None, footprints=footprints)
 
     def _invalid(self, frame: SensorFrame, error: str, blank: RegisteredCloud) -> PerceptionResult:
         self._last = None
@@ -528,6 +536,19 @@ class StackPerception:
                 marked.add(o.object_id)
         return registered, frozenset(marked)
 
+    def _people(self, pose: Pose2D, stamp_s: float) -> tuple[PersonFootprint, ...]:
+        """The people the tracker has standing somewhere now, for the blind zone's people assumption.
+
+        People updated by this frame with two hits or more (a person the tracker has not yet
+        confirmed still stands where they were seen), and confirmed people not seen for at most
+        ``max_track_age_s`` (hidden behind someone for a moment), at their predicted position with
+        its uncertainty (:meth:`~g2nav_safe.perception.tracking.Tracker.person_footprints`; the disc
+        each vouches for shrinks by twice that). In the 50-person ``corridor`` the confirmed,
+        updated tracks alone left a fifth of the people the LiDAR saw beyond 3 m without a disc,
+        and the robot was held by floor it had seen walked on (docs/perception.md).
+        """
+        return self.tracker.person_footprints(pose, stamp_s, self.max_track_age_s, PERSON_LABELS)
+
     def _objects(self, pose: Pose2D, stamp_s: float) -> tuple[TrackedObject, ...]:
         """The scene: the tracker's confirmed tracks with their tags, duplicates left out.
 
@@ -584,13 +605,15 @@ class StackPerception:
             return self._invalid(frame, usable, blank)
         try:
             objects = self._objects(frame.pose, frame.time_s)
+            footprints = self._people(frame.pose, frame.time_s)
         except Exception as exc:  # fail closed, as perceive
             logger.warning("perception carry raised on the frame at %.3f s", frame.time_s, exc_info=True)
             return self._invalid(frame, f"perception.carry: {type(exc).__name__}: {exc}", blank)
         registered, _ = self._footprints(pts, objects, frame.time_s, self._registered_ids)
         self.timings_ms = dict.fromkeys(_TIMING_KEYS, 0.0)
         self.timings_ms.update(mask=(time.perf_counter() - t0) * 1e3, total=(time.perf_counter() - t0) * 1e3)
-        return PerceptionResult(frame.time_s, RegisteredCloud(pts, registered, frame.points_stamp_s), objects, None)
+        return PerceptionResult(frame.time_s, RegisteredCloud(pts, registered, frame.points_stamp_s), objects, None,
+                                footprints=footprints)
 
     # ------------------------------------------------------------------ upstream verification
 

@@ -60,7 +60,7 @@ from scipy.stats import chi2
 from g2nav_safe.config import TrackingSettings
 from g2nav_safe.errors import InputError
 from g2nav_safe.geometry import rotate_to_robot, to_odom_frame, to_robot_frame
-from g2nav_safe.perception.types import Observation
+from g2nav_safe.perception.types import Observation, PersonFootprint
 from g2nav_safe.types import Pose2D, TrackedObject
 
 __all__ = ["Track", "Tracker", "box_iou", "cv_predict", "cv_update"]
@@ -459,6 +459,42 @@ class Tracker:
             out.append(TrackedObject(b.track_id, pos[k], vel[k], b.radius_m, None, b.label, b.last_update_s,
                                      b.box, vcov[k], b.tags))
         return tuple(out)
+
+    def person_footprints(self, pose: Pose2D, stamp_s: float, max_age_s: float, labels: frozenset[str],
+                          min_hits: int = 2) -> tuple[PersonFootprint, ...]:
+        """Where the tracker has people standing at ``stamp_s`` (robot frame at ``pose``), with the
+        uncertainty of each position: the evidence of the blind zone's people assumption
+        (:class:`~g2nav_safe.perception.types.PersonFootprint`).
+
+        A track of one of ``labels`` gives a footprint when it was updated at ``stamp_s`` with at
+        least ``min_hits`` hits (a person seen now: confirmed or about to be), or when it is confirmed
+        and was updated within ``max_age_s`` (a person hidden for a moment, predicted). ``sigma_m`` is
+        how far the prediction may have carried the person since they were last seen: after ``tau``
+        seconds unseen, ``sqrt(tau^2 lambda_max(P_vv) + q tau^4 / 4)`` (the velocity uncertainty and
+        the filter's acceleration noise ``q``), 0 for a person seen in this frame (whose position
+        error the blind zone's ``people_vouch_shrink_m`` covers). It grows while a track coasts, and
+        the disc vouched shrinks by twice it. The state is not changed.
+
+        Raises:
+            InputError: as :meth:`scene`.
+        """
+        pose = _check_pose(pose)
+        stamp = _check_stamp(stamp_s)
+        age = _check_stamp(max_age_s, "max_age_s")
+        if age < 0.0:
+            raise InputError("max_age_s", "a duration >= 0 [s]", repr(max_age_s))
+        sel = [i for i, b in enumerate(self._books) if b.label in labels and (
+            (b.last_update_s == stamp and b.hits >= min_hits) or (b.confirmed and stamp - b.last_update_s <= age))]
+        if not sel:
+            return ()
+        rows = np.asarray(sel, dtype=np.intp)
+        self._check_not_before(self._t[rows], stamp)
+        x, p = cv_predict(self._x[rows], self._p[rows], stamp - self._t[rows], self._accel_var)
+        pos = to_robot_frame(pose, x[:, :2])
+        tau = np.array([stamp - self._books[i].last_update_s for i in sel])
+        vvar = np.maximum(np.linalg.eigvalsh(p[:, 2:, 2:])[:, -1], 0.0)
+        sigma = np.sqrt(tau ** 2 * vvar + self._accel_var * tau ** 4 / 4.0)
+        return tuple(PersonFootprint(pos[k], self._books[i].radius_m, float(sigma[k])) for k, i in enumerate(sel))
 
     # ------------------------------------------------------------------ internals
 

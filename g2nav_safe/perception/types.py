@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from g2nav_safe.errors import InputError
 from g2nav_safe.types import TrackedObject, TraversableMask
 
-__all__ = ["Detection", "Observation", "PerceptionResult", "RegisteredCloud"]
+__all__ = ["Detection", "Observation", "PerceptionResult", "PersonFootprint", "RegisteredCloud"]
 
 
 def _finite(value: object) -> bool:
@@ -144,6 +144,28 @@ class RegisteredCloud:
 
 
 @dataclass(frozen=True)
+class PersonFootprint:
+    """Where perception has a person standing at a result's stamp: the evidence the blind zone's people
+    assumption vouches the ground with (:func:`g2nav_safe.memory.blind_zone.people_footprints`).
+
+    Attributes:
+        position: ``(2,)`` the person's centre [m], robot frame at the result's stamp.
+        radius_m: the person's radius as perceived [m].
+        sigma_m: how far ``position`` may be off because it is predicted, not seen [m] (a standard
+            deviation; 0 for a person seen in the frame; the disc vouched shrinks by twice this).
+    """
+
+    position: NDArray[np.float64]
+    radius_m: float
+    sigma_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(2))
+        object.__setattr__(self, "radius_m", float(self.radius_m))
+        object.__setattr__(self, "sigma_m", float(self.sigma_m))
+
+
+@dataclass(frozen=True)
 class PerceptionResult:
     """One stamped output of a :class:`~g2nav_safe.perception.Perception` implementation.
 
@@ -155,6 +177,11 @@ class PerceptionResult:
         error: why this result is invalid (perception failed on the frame: bad image, a
             detector that raised, ...), ``None`` when valid. The input check STOPs on an
             invalid result with reason ``perception_failed`` and this text in its evidence.
+        footprints: the people perception has standing somewhere at ``stamp_s``, with the
+            uncertainty of each position (:class:`PersonFootprint`), for the blind zone's people
+            assumption; ``None``: the stack takes them from ``objects`` (label ``person``, updated
+            at ``stamp_s``; the ground truth's way). The stage's own perception fills it from its
+            tracker (people updated by the frame, and confirmed people occluded for a moment).
     """
 
     stamp_s: float
@@ -162,6 +189,7 @@ class PerceptionResult:
     objects: tuple[TrackedObject, ...] = ()
     traversable: TraversableMask | None = None
     error: str | None = None
+    footprints: tuple[PersonFootprint, ...] | None = None
 
     @property
     def valid(self) -> bool:

@@ -375,3 +375,23 @@ def test_without_creep_it_brakes_for_ever():
         t = 0.1 * k
         res = g.apply(make_input(command=FORWARD, memory=mem, time_s=t))
         assert res.action == Action.BRAKE
+
+
+def test_perceptions_own_footprints_vouch_in_place_of_the_objects_with_their_uncertainty():
+    """A result with ``footprints`` (the stack perception's people, incl. one hidden for a moment)
+    vouches with those, not with its objects; a footprint's sigma shrinks its disc."""
+    from g2nav_safe.perception.types import PerceptionResult, PersonFootprint
+    from g2nav_safe.pipeline import ControlStack, CycleInput
+
+    s = dataclasses.replace(S, planner=dataclasses.replace(S.planner, name="straight"))
+    stack = ControlStack(s)
+    far = np.array([[x, y, 0.0] for x in np.arange(-15.0, 15.0, 1.0) for y in (-15.0, 15.0)])
+    pose = Pose2D(0.0, 0.0, math.pi / 2)
+    perceived = dataclasses.replace(
+        PerceptionResult.of_points(far, 0.0, (_person(5.0, 0.0),), None, None), stamp_s=0.0,
+        footprints=(PersonFootprint((6.0, 0.0), 0.25, 0.0), PersonFootprint((8.0, 0.0), 0.25, 0.1)))
+    stack.step(CycleInput(time_s=0.0, pose=pose, measured=Twist2D(0.0, 0.0), odom_stamp_s=0.0,
+                          goal=Pose2D(0.0, 20.0, 0.0), perception=perceived))
+    state = stack.memory.cell_state_odom(np.array([[0.0, 5.0], [0.0, 6.0], [0.32, 6.0], [0.0, 8.0], [0.38, 8.0]]))
+    # the object at 5 m is not a footprint: unknown; 6 m: disc 0.45; 8 m (sigma 0.1): disc 0.3
+    assert state.tolist() == [UNKNOWN, FREE, FREE, FREE, UNKNOWN]

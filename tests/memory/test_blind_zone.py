@@ -136,3 +136,19 @@ def test_people_footprints_keeps_only_people_of_this_frame_with_the_documented_d
     _, radii = people_footprints([obj("person", radius=0.18), obj("person", radius=0.3)], 1.0, 0.05, 0.5,
                                  clearance_m=0.2, min_body_radius_m=0.25)
     assert radii == pytest.approx([0.4, 0.45])
+
+
+def test_footprint_discs_shrink_by_twice_each_positions_sigma():
+    """Perception's own people (PerceptionResult.footprints): the disc shrinks by max(shrink, 2 sigma),
+    so a person predicted through an occlusion vouches for less, and for nothing once 2 sigma exceeds
+    body + clearance; malformed entries are skipped."""
+    from g2nav_safe.memory.blind_zone import footprint_discs
+    from g2nav_safe.perception.types import PersonFootprint
+
+    fps = [PersonFootprint((2.0, 0.5), 0.2, 0.01), PersonFootprint((3.0, 0.0), 0.25, 0.1),
+           PersonFootprint((4.0, 0.0), 0.25, 0.3), PersonFootprint((np.nan, 0.0), 0.25, 0.0),
+           PersonFootprint((5.0, 0.0), 0.25, -1.0), "not a footprint"]
+    centres, radii = footprint_discs(fps, shrink_m=0.05, max_radius_m=0.5, clearance_m=0.25, min_body_radius_m=0.25)
+    assert centres.tolist() == [[2.0, 0.5], [3.0, 0.0]]
+    assert radii == pytest.approx([0.45, 0.3])  # 0.25 + 0.25 - 0.05; 0.25 + 0.25 - 0.2; sigma 0.3: nothing
+    assert footprint_discs((), 0.05, 0.5)[0].shape == (0, 2)

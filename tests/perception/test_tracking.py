@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -517,3 +518,42 @@ def test_settings_of_another_type_are_refused():
     with pytest.raises(InputError) as err:
         Tracker(dataclasses.replace)  # type: ignore[arg-type]
     assert err.value.field == "settings"
+
+
+# ------------------------------------------------------------------ the people the blind zone may take as standing
+
+def test_person_footprints_cover_people_seen_now_and_confirmed_people_hidden_for_a_moment():
+    """Updated this frame with two hits or more, or confirmed and coasting within max_age; the
+    prediction's sigma is 0 for a person seen now and grows while a track coasts (0.1 s unseen:
+    tau * sigma_v); a bag and a one-hit track give none."""
+    tracker = Tracker(TrackingSettings())
+    labels = frozenset({"person"})
+    tracker.update([seen((3.0, 0.0)), seen((3.0, 2.0), label="bag")], ORIGIN, 0.0)
+    assert tracker.person_footprints(ORIGIN, 0.0, 0.5, labels) == ()  # one hit: not yet
+    tracker.update([seen((3.0, 0.0)), seen((3.0, 2.0), label="bag")], ORIGIN, DT)
+    (fp,) = tracker.person_footprints(ORIGIN, DT, 0.5, labels)  # two hits, updated now: tentative but standing
+    np.testing.assert_allclose(fp.position, [3.0, 0.0], atol=0.05)
+    assert fp.radius_m == pytest.approx(0.3) and fp.sigma_m == 0.0  # seen now: no prediction error
+    t = DT
+    for _ in range(3):  # confirmed
+        t += DT
+        tracker.update([seen((3.0, 0.0))], ORIGIN, t)
+    seen_sigma = tracker.person_footprints(ORIGIN, t, 0.5, labels)[0].sigma_m
+    sigmas = []
+    for _ in range(5):  # hidden behind someone: coasting 0.1 .. 0.5 s
+        t += DT
+        tracker.update([], ORIGIN, t)
+        (fp,) = tracker.person_footprints(ORIGIN, t, 0.5, labels)
+        sigmas.append(fp.sigma_m)
+    assert seen_sigma == 0.0 < sigmas[0] and all(a < b for a, b in itertools.pairwise(sigmas))
+    t += DT
+    tracker.update([], ORIGIN, t)
+    assert tracker.person_footprints(ORIGIN, t, 0.5, labels) == ()  # hidden longer than max_age: none
+    moved = Pose2D(1.0, 0.0, math.pi / 2, Frame.ODOM)  # robot frame at another pose
+    tracker2 = Tracker(TrackingSettings())
+    for k in range(3):
+        tracker2.update([seen((2.0, 0.0))], ORIGIN, k * DT)
+    (fp,) = tracker2.person_footprints(moved, 2 * DT, 0.5, labels)
+    np.testing.assert_allclose(fp.position, to_robot_frame(moved, np.array([2.0, 0.0])), atol=1e-6)
+    with pytest.raises(InputError, match="max_age_s"):
+        tracker2.person_footprints(ORIGIN, 2 * DT, -1.0, labels)
