@@ -101,7 +101,11 @@ RUN_PERCEPTION = DEFAULT_PERCEPTION
 #: object keeps the default score 3, the world's traversable mask), the reference ``table``, ``sweep`` and
 #: ``certify`` measure the stage against (``RunOptions(social=None)`` takes ``settings.social.backend``)
 DEFAULT_SOCIAL = "none"
-#: what ``g2nav-safe run`` uses by default (``--social``); see docs/social.md for the measurements behind it
+#: what ``g2nav-safe run`` uses by default (``--social``). It stays ``"none"``: over the ten scenarios x 5
+#: seeds the embedded reasoner keeps 0 at-fault collisions and 50/50 goals, and it helps overtaking (SVT
+#: 0.28 -> 0.14 s), the bag's clearance (0.38 -> 0.40 m) and car-park (0 s off the path from the camera's
+#: labels alone), but it does not meet issue 12's bar: corridor (SVT 4.5 -> 4.9 s) and head-on-group
+#: (0.38 -> 0.42 s) are not lower, and crossing is worse (1.7 -> 2.2 s). docs/social.md, "Measured".
 RUN_SOCIAL = DEFAULT_SOCIAL
 
 #: the end of an episode that did not reach its goal is judged over its last this many seconds [s]
