@@ -71,7 +71,7 @@ FIELDS = ("schema", "seq", "time_s", "cycle", "guard", "action", "reason", "stat
 #: record sources that are not guard decisions: the planner's state (no plan, fallback), the
 #: pipeline's own fail-closed stops (cycle errors) and the audit log's own records (records
 #: dropped from a full queue, a log ended by a write failure); they are not intervention cycles
-NOT_GUARDS = ("planner", "pipeline", "audit")
+NOT_GUARDS = ("planner", "pipeline", "audit", "social")
 
 
 def json_safe(value: Any) -> Any:

@@ -22,6 +22,7 @@ from guards.audit import (
     format_summary,
     json_safe,
     make_record,
+    pipeline_record,
     record_hash,
     summarise_log,
     summarise_records,
@@ -373,13 +374,14 @@ def test_intervention_cycles_count_cycles_with_a_non_pass_guard_record_not_recor
         make_record(0.3, 4, "reflex", Action.PASS, Reason.CLEAR, None, None),          # the return to PASS
         make_record(0.4, 5, "planner", Action.BRAKE, Reason.NO_PLAN, None, None),      # not a guard
         make_record(0.5, 6, "pipeline", Action.STOP, Reason.GUARD_ERROR, None, None),  # not a guard
+        pipeline_record(0.5, 6, "social", "REREGISTER", "depth_mismatch", None, None, {"object_id": 3}),  # nor this
         make_record(0.0, 1, "input", Action.STOP, Reason.NO_POINTS, None, None),       # run 2, cycle 1
     ]:
         sink.write(r)
     s = summarise_records(sink.records)
-    assert s.records == 8 and s.runs == 2
+    assert s.records == 9 and s.runs == 2
     assert s.intervention_cycles == 3  # run 1: cycles 2 and 3; run 2: cycle 1
-    assert set(NOT_GUARDS) == {"planner", "pipeline", "audit"}
+    assert set(NOT_GUARDS) == {"planner", "pipeline", "audit", "social"}
 
 
 # --- files that are not audit logs --------------------------------------------------------------------
