@@ -555,16 +555,18 @@ VLM_CHECK_IMAGE_SPACING_S = 0.5
 def vlm_check_request(scenario: Any, settings: Any, *, seed: int = 0, at_s: float = 2.0) -> Any:
     """The social request ``vlm-check`` sends: ``scenario`` simulated with the robot standing still until
     ``at_s``, its rendered camera images (the last ``social.history_images``, 0.5 s apart), the
-    ground-truth tracks seen by the LiDAR with their camera boxes, the label image and the goal."""
-    import dataclasses
+    ground-truth tracks seen by the LiDAR with their camera boxes, the label image and the goal.
 
+    The boxes and the request are the closed loop's (:func:`g2nav_safe.sim.social_loop.with_owner_boxes`,
+    :func:`~g2nav_safe.sim.social_loop.social_request`): each track gets its own person shape's box (a
+    carrier never its bag's), at every image's time."""
     import numpy as np
 
     from g2nav_safe.geometry import to_robot_frame
     from g2nav_safe.perception.ground_truth import GroundTruthPerception
     from g2nav_safe.sim.camera_image import render_camera
     from g2nav_safe.sim.runner import RunOptions, Simulation, camera_spec_from_settings
-    from g2nav_safe.social.types import SocialRequest
+    from g2nav_safe.sim.social_loop import RENDER_SCALE, social_request, with_owner_boxes
     from g2nav_safe.types import Twist2D
 
     spec = camera_spec_from_settings(settings.perception.camera)
@@ -573,23 +575,24 @@ def vlm_check_request(scenario: Any, settings: Any, *, seed: int = 0, at_s: floa
     n = max(1, settings.social.history_images)
     times = sorted({max(0.0, round(at_s - k * VLM_CHECK_IMAGE_SPACING_S, 6)) for k in range(n)})
     dt = 1.0 / settings.control_rate_hz
-    images, history, shot, frame = [], {}, None, None
+    images: list[tuple[float, Any]] = []
+    history: dict[int, list[tuple[float, Any]]] = {}
+    shot = perceived = None
     for t in times:
         while sim.time_s < t - 1e-9:
             sim.advance(Twist2D(0.0, 0.0), min(dt, t - sim.time_s))
         frame = sim.sense()
-        owners = frame.truth.shapes.owner
-        for box in frame.truth.boxes:
-            history.setdefault(int(owners[box.shape_index]), []).append((sim.time_s, box.box_xyxy))
-        shot = render_camera(scenario.world, sim.robot.pose, sim.shapes, spec, scale=0.5, stamp_s=sim.time_s)
-        images.append(shot.rgb)
-    boxes = {i: h[-1][1] for i, h in history.items() if h[-1][0] == sim.time_s}
-    result = perception.perceive(frame)
-    objects = tuple(dataclasses.replace(o, box_xyxy=boxes.get(int(o.object_id))) for o in result.objects)
+        perceived = with_owner_boxes(perception.perceive(frame), frame.truth)
+        for o in perceived.objects:
+            if o.box_xyxy is not None:
+                history.setdefault(int(o.object_id), []).append((sim.time_s, o.box_xyxy))
+        shot = render_camera(scenario.world, sim.robot.pose, sim.shapes, spec, scale=RENDER_SCALE,
+                             stamp_s=sim.time_s)
+        images.append((sim.time_s, shot.rgb))
     goal = to_robot_frame(sim.robot.pose, np.asarray(scenario.goal_xy, dtype=float))
-    return SocialRequest(stamp_s=sim.time_s, objects=objects, images=tuple(images), image_stamps_s=tuple(times),
-                         box_history={i: tuple(h) for i, h in history.items()}, robot_velocity=np.zeros(2),
-                         goal=goal, camera=spec.model(), labels=shot.labels, label_names=shot.names)
+    return social_request(sim.time_s, perceived.objects, history, images=images,  # type: ignore[union-attr]
+                          robot_velocity=np.zeros(2), goal=goal, camera=spec.model(),
+                          labels=shot.labels, label_names=tuple(shot.names))  # type: ignore[union-attr]
 
 
 def format_vlm_check(request: Any, reply: Any) -> str:

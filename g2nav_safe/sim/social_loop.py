@@ -37,6 +37,7 @@ import dataclasses
 import logging
 import math
 from collections import deque
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -54,7 +55,8 @@ from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask
 
 log = logging.getLogger(__name__)
 
-__all__ = ["AUDIT_GUARD", "BOX_FRESH_S", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage", "needs_images", "verification_record"]
+__all__ = ["AUDIT_GUARD", "BOX_FRESH_S", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage",
+           "needs_images", "social_request", "verification_record", "with_owner_boxes"]
 
 #: how long the ring buffer of per-frame boxes reaches back [s] (short: the embedded reasoner's heading
 #: check assumes the robot turned little over the history)
@@ -97,6 +99,67 @@ def verification_record(time_s: float, cycle: int, action: VerificationAction, o
 
     return pipeline_record(time_s, cycle, AUDIT_GUARD, _AUDIT_ACTION[action.kind], f"{action.kind}_mismatch",
                            None, None, {**action.as_record(), "outcome": outcome, "done": bool(done)})
+
+
+def with_owner_boxes(perceived: PerceptionResult, truth: Any) -> PerceptionResult:
+    """``perceived`` with each object that has no box getting the camera box of its person shape.
+
+    Only for tracks whose ids are the shapes' owners (the ground-truth perception's). A bag
+    shares its carrier's owner id, so only ``person`` shapes' boxes count: a carrier gets its
+    own box, never its bag's.
+
+    Args:
+        perceived: the perception result (objects with a box keep it).
+        truth: the frame's ``SimTruth`` (its ``boxes`` and ``shapes``; no boxes: unchanged).
+    """
+    boxes = getattr(truth, "boxes", ())
+    if not boxes or all(o.box_xyxy is not None for o in perceived.objects):
+        return perceived
+    shapes = truth.shapes
+    by_owner = {int(shapes.owner[b.shape_index]): b.box_xyxy for b in boxes
+                if shapes.kind[b.shape_index] == "person"}
+    objects = tuple(o if o.box_xyxy is not None or int(o.object_id) not in by_owner
+                    else dataclasses.replace(o, box_xyxy=tuple(float(v) for v in by_owner[int(o.object_id)]))
+                    for o in perceived.objects)
+    return dataclasses.replace(perceived, objects=objects)
+
+
+def social_request(time_s: float, objects: tuple[TrackedObject, ...],
+                   box_history: Mapping[int, Sequence[tuple[float, Box]]], *,
+                   images: Sequence[tuple[float, np.ndarray]] | None, robot_velocity: np.ndarray,
+                   goal: np.ndarray, camera: Any, labels: Any, label_names: tuple[str, ...]) -> SocialRequest:
+    """The :class:`~g2nav_safe.social.types.SocialRequest` about ``objects`` at ``time_s``.
+
+    A coasting track's box (its observation older than :data:`BOX_FRESH_S`) is where the camera
+    saw it last, not where it is: it is not sent. The box history keeps the objects of the
+    request only, and with images only the boxes of the images' times (a model sees those).
+
+    Args:
+        time_s: the request's time [s].
+        objects: the tracked objects, with their image boxes.
+        box_history: per object id, ``(stamp [s], box)`` oldest first.
+        images: ``(stamp [s], RGB image)`` oldest first, or ``None``: a backend that reads no
+            images (no images sent, every frame's boxes kept).
+        robot_velocity: ``(2,)`` the robot's velocity (robot frame) [m/s].
+        goal: ``(2,)`` the goal in the robot frame [m].
+        camera: the camera model, or ``None``.
+        labels: the camera's label image, or ``None``.
+        label_names: the name of each label value.
+    """
+    ids = {int(o.object_id) for o in objects}
+    stamps = None if images is None else [t for t, _ in images]
+    history: dict[int, tuple[tuple[float, Box], ...]] = {}
+    for oid, h in box_history.items():
+        kept = tuple(e for e in h if stamps is None or any(abs(e[0] - t) <= BOX_FRESH_S for t in stamps))
+        if kept and int(oid) in ids:
+            history[int(oid)] = kept
+    sent = tuple(o if o.box_xyxy is None or (o.stamp_s is not None and time_s - float(o.stamp_s) <= BOX_FRESH_S)
+                 else dataclasses.replace(o, box_xyxy=None) for o in objects)
+    return SocialRequest(
+        stamp_s=time_s, objects=sent, images=tuple(im for _, im in images or ()),
+        image_stamps_s=tuple(float(t) for t, _ in images or ()), box_history=history,
+        robot_velocity=np.asarray(robot_velocity, dtype=float), goal=np.asarray(goal, dtype=float),
+        camera=camera, labels=labels, label_names=tuple(label_names))
 
 
 def _same_box(a: Box | None, b: Box | None) -> bool:
@@ -159,7 +222,7 @@ class SimSocialStage:
         truth = frame.truth
         if perceived.valid:
             if isinstance(perception, GroundTruthPerception):  # its ids are the shapes' owners
-                perceived = self._with_boxes(perceived, truth)
+                perceived = with_owner_boxes(perceived, truth)
             self._remember_boxes(time_s, perceived.objects)
             self._note_registration_errors(perceived.objects, ran)
             if self.schedule.due(time_s):
@@ -176,20 +239,6 @@ class SimSocialStage:
         return result
 
     # ------------------------------------------------------------------ request
-
-    def _with_boxes(self, perceived: PerceptionResult, truth: Any) -> PerceptionResult:
-        """Objects without a box (the ground truth's) get the camera box of their shape (matched by owner id)."""
-        boxes = getattr(truth, "boxes", ())
-        if not boxes or all(o.box_xyxy is not None for o in perceived.objects):
-            return perceived
-        shapes = truth.shapes
-        # a bag shares its carrier's owner id: only the person's own box
-        by_owner = {int(shapes.owner[b.shape_index]): b.box_xyxy for b in boxes
-                    if shapes.kind[b.shape_index] == "person"}
-        objects = tuple(o if o.box_xyxy is not None or int(o.object_id) not in by_owner
-                        else dataclasses.replace(o, box_xyxy=tuple(float(v) for v in by_owner[int(o.object_id)]))
-                        for o in perceived.objects)
-        return dataclasses.replace(perceived, objects=objects)
 
     def _remember_boxes(self, time_s: float, objects: tuple[TrackedObject, ...]) -> None:
         """Each object's box, stamped with its observation's time, into its history (the last
@@ -235,26 +284,13 @@ class SimSocialStage:
                  ) -> SocialRequest:
         labels, names = self._render(time_s, frame)
         ids = {int(o.object_id) for o in perceived.objects}
-        stamps = [t for t, _ in self._images] if self.images_needed else None
-        history: dict[int, tuple[tuple[float, Box], ...]] = {}
-        for oid, h in self._boxes.items():
-            # a model sees the boxes of its images only; the embedded reasoner every frame's
-            kept = tuple(e for e in h if stamps is None or any(abs(e[0] - t) <= BOX_FRESH_S for t in stamps))
-            if kept and oid in ids:
-                history[oid] = kept
-        # a coasting track's box is where the camera saw it last, not where it is: not sent
-        objects = tuple(o if o.box_xyxy is None or (o.stamp_s is not None and time_s - float(o.stamp_s) <= BOX_FRESH_S)
-                        else dataclasses.replace(o, box_xyxy=None) for o in perceived.objects)
         self._positives[time_s] = frozenset(self._misregistered & ids)
         m = frame.measured
         goal = to_robot_frame(frame.pose, np.asarray(goal_odom, dtype=float).reshape(2))
-        return SocialRequest(
-            stamp_s=time_s, objects=objects,
-            images=tuple(im for _, im in self._images) if self.images_needed else (),
-            image_stamps_s=tuple(s for s, _ in self._images) if self.images_needed else (),
-            box_history=history,
-            robot_velocity=np.array([float(m.v), float(m.vy)]), goal=np.asarray(goal, dtype=float),
-            camera=self.camera, labels=labels, label_names=names)
+        return social_request(time_s, perceived.objects, self._boxes,
+                              images=tuple(self._images) if self.images_needed else None,
+                              robot_velocity=np.array([float(m.v), float(m.vy)]), goal=goal, camera=self.camera,
+                              labels=labels, label_names=names)
 
     def _render(self, time_s: float, frame: Any) -> tuple[Any, tuple[str, ...]]:
         """The camera's label image (and, for a model backend, its RGB image into the history); the

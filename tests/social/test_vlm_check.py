@@ -9,6 +9,7 @@ import pytest
 
 from g2nav_safe.cli import main, vlm_check_request
 from g2nav_safe.config import StackSettings
+from g2nav_safe.sim import runner
 from g2nav_safe.sim.scenarios import build_scenario
 from tests.social.fake_server import FakeModelServer, Scripted, closed_port
 
@@ -20,6 +21,39 @@ AT_S = "0.5"  # two images (t = 0 and 0.5 s): the scene builds in well under a s
 def crossing_ids() -> list[int]:
     request = vlm_check_request(build_scenario("crossing", seed=1), StackSettings(), seed=1, at_s=float(AT_S))
     return [int(o.object_id) for o in request.objects]
+
+
+def test_a_carriers_box_is_its_person_shapes_never_its_bags(monkeypatch: pytest.MonkeyPatch) -> None:
+    """swinging-bag: the bag shares its carrier's owner id; the request (the loop's code) gives the carrier
+    the person shape's box in every image, the bag's box nowhere."""
+    sensed: list[tuple[float, object]] = []
+    sense = runner.Simulation.sense
+
+    def spy(self: runner.Simulation, *args: object, **kwargs: object) -> object:
+        frame = sense(self, *args, **kwargs)
+        sensed.append((self.time_s, frame.truth))
+        return frame
+    monkeypatch.setattr(runner.Simulation, "sense", spy)
+    request = vlm_check_request(build_scenario("swinging-bag", seed=0), StackSettings(), seed=0, at_s=2.0)
+
+    def boxes(truth: object, kind: str) -> dict[int, tuple[float, ...]]:
+        shapes = truth.shapes  # type: ignore[attr-defined]
+        return {int(shapes.owner[b.shape_index]): tuple(b.box_xyxy) for b in truth.boxes  # type: ignore[attr-defined]
+                if shapes.kind[b.shape_index] == kind}
+    assert len(sensed) == len(request.images) == 3
+    last = sensed[-1][1]
+    carriers = set(boxes(last, "person")) & set(boxes(last, "bag"))
+    assert carriers, "the bag and its carrier should both be in view"
+    by_id = {int(o.object_id): o for o in request.objects}
+    for c in carriers:
+        assert by_id[c].box_xyxy == pytest.approx(boxes(last, "person")[c])
+        assert by_id[c].box_xyxy != pytest.approx(boxes(last, "bag")[c])
+        want = [(t, boxes(truth, "person")[c]) for t, truth in sensed if c in boxes(truth, "person")]
+        got = request.box_history[c]
+        assert [t for t, _ in got] == pytest.approx([t for t, _ in want])
+        assert all(g == pytest.approx(w) for (_, g), (_, w) in zip(got, want))
+    assert set(request.box_history) <= set(by_id)  # only the request's tracks, no bag of its own
+    assert request.image_stamps_s == pytest.approx([t for t, _ in sensed])
 
 
 @pytest.mark.parametrize("backend", ["openai", "ollama"])
