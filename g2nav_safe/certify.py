@@ -16,6 +16,11 @@ Three parts, each pass/fail:
    ``overhang``, ``kerb`` and ``hole``, guard sets none / reflex.
    Guards off must collide in every scenario (else the scenario proves
    nothing); every guard set with a guard on must have no at-fault collision.
+   Every episode runs on the perception, detector and social-context backend
+   given (``certify --perception/--detector/--social``; default the ground truth
+   and no social stage), and the report names them: a social backend must not
+   weaken a guard, so certifying with one is the closed-loop half of issue 12's
+   safety property.
 
 The report is written as Markdown and JSON next to a plot of the interventions
 over time. Certification passes only if every part passes; a guard that is not
@@ -241,8 +246,8 @@ def run_proofs() -> list[Check]:
     return out
 
 
-def _episode(job: tuple[str, str, int], perception: str | None = None, detector: str | None = None
-             ) -> dict[str, Any]:
+def _episode(job: tuple[str, str, int], perception: str | None = None, detector: str | None = None,
+             social: str | None = None) -> dict[str, Any]:
     scenario, guard_set, seed = job
     from g2nav_safe.config import StackSettings
     from g2nav_safe.sim.runner import RunOptions, run_episode
@@ -257,7 +262,7 @@ def _episode(job: tuple[str, str, int], perception: str | None = None, detector:
                             guards=dataclasses.replace(s.guards, stages=guard_stages(GUARD_SETS[guard_set])))
     timing = {"plan_rate_hz": LATENCY_RATE_HZ, "plan_latency_s": LATENCY_S} if late else {}
     try:
-        chosen = {"perception": perception} if perception is not None else {}
+        chosen = {k: v for k, v in (("perception", perception), ("social", social)) if v is not None}
         res = run_episode(build_scenario(name, seed), s, RunOptions(seed=seed, detector=detector, **chosen, **timing))
     except Exception as exc:  # noqa: BLE001 - a crashed episode is an error cell, never a pass
         return {"scenario": scenario, "guard_set": guard_set, "seed": seed, "error": f"{type(exc).__name__}: {exc}"}
@@ -272,11 +277,12 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
               scenarios: tuple[str, ...] = SCENARIOS, bar: bool | None = None,
               latency_scenarios: tuple[str, ...] = LATENCY_SCENARIOS,
               hazard_scenarios: tuple[str, ...] = HAZARD_SCENARIOS, perception: str | None = None,
-              detector: str | None = None) -> dict[tuple[str, str], SweepCell]:
+              detector: str | None = None, social: str | None = None) -> dict[tuple[str, str], SweepCell]:
     """The guard-efficacy sweep; a guard set that cannot be built is an error cell (fails the part).
 
-    Every episode runs on ``perception`` with ``detector`` (``None``: the runner's default
-    perception, the settings' detector).
+    Every episode runs on ``perception`` with ``detector`` and the social-context backend
+    ``social`` (``None``: the runner's default perception, the settings' detector, the
+    runner's default social stage, none).
 
     ``scenarios`` run with every guard set, planning every cycle; ``latency_scenarios`` run
     again as latency cases (:func:`latency_case`) with the guard sets ``LATENCY_GUARD_SETS``;
@@ -303,8 +309,8 @@ def run_sweep(seeds: int = 20, jobs: int | None = None, progress: bool = False,
                 if g2 == g:
                     cells[(sc, g)].error = str(exc)
     work = [(sc, g, seed) for sc, g in cases if g in runnable for seed in range(seeds)]
-    episode = _episode if perception is None and detector is None else \
-        functools.partial(_episode, perception=perception, detector=detector)
+    episode = _episode if perception is None and detector is None and social is None else \
+        functools.partial(_episode, perception=perception, detector=detector, social=social)
     results = map_episodes(episode, work, jobs, Progress(len(work), progress, "certify: sweep", bar))
     for r in results:
         cell = cells[(r["scenario"], r["guard_set"])]
@@ -366,9 +372,40 @@ def plot_interventions(cells: dict[tuple[str, str], SweepCell], path: Path) -> N
     plt.close(fig)
 
 
+def closed_loop(perception: str | None = None, detector: str | None = None,
+                social: str | None = None) -> dict[str, str | None]:
+    """What the efficacy sweep's episodes ran on, as the report names it.
+
+    Args:
+        perception: ``certify --perception`` (``None``: the runner's default, the ground truth).
+        detector: ``--detector`` (``None``: the settings' ``perception.detector``).
+        social: ``--social`` (``None``: the runner's default, ``none``).
+
+    Returns:
+        ``perception``, ``detector`` (``None`` with the ground truth: it detects nothing) and ``social``.
+    """
+    from g2nav_safe.config import StackSettings
+    from g2nav_safe.sim.runner import DEFAULT_PERCEPTION, DEFAULT_SOCIAL
+
+    name = perception if perception is not None else DEFAULT_PERCEPTION
+    used = None if name == "ground-truth" else (detector if detector is not None
+                                                else StackSettings().perception.detector)
+    return {"perception": name, "detector": used, "social": social if social is not None else DEFAULT_SOCIAL}
+
+
+def _loop_line(loop: dict[str, str | None]) -> str:
+    det = f" (detector `{loop['detector']}`)" if loop.get("detector") else ""
+    return f"planner `straight`, perception `{loop['perception']}`{det}, social `{loop['social']}`"
+
+
 def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], out_dir: Path,
-                 seconds: float, skipped: tuple[str, ...] = ()) -> tuple[Path, Path, Path]:
-    """``certify.md``, ``certify.json`` and ``certify-interventions.png`` in ``out_dir``."""
+                 seconds: float, skipped: tuple[str, ...] = (),
+                 loop: dict[str, str | None] | None = None) -> tuple[Path, Path, Path]:
+    """``certify.md``, ``certify.json`` and ``certify-interventions.png`` in ``out_dir``.
+
+    ``loop`` names what the sweep ran on (:func:`closed_loop`; ``None``: the defaults).
+    """
+    loop = closed_loop() if loop is None else loop
     out_dir.mkdir(parents=True, exist_ok=True)
     md, js, png = out_dir / "certify.md", out_dir / "certify.json", out_dir / "certify-interventions.png"
     passed = all(c.passed for c in checks) and bool(checks)
@@ -381,13 +418,15 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
              f"{sum(c.passed for c in checks)} of {len(checks)} checks passed in {seconds:.0f} s.", ""]
     if skipped:
         lines += [f"Skipped (not run, so not certified): {', '.join(skipped)}.", ""]
+    if cells:
+        lines += [f"Closed loop: {_loop_line(loop)}.", ""]
     for part, cs in parts.items():
         lines += [f"## {part} ({sum(c.passed for c in cs)}/{len(cs)} passed)", "", "| check | result | detail |",
                   "|---|---|---|"]
         lines += [f"| {c.name} | {'pass' if c.passed else '**FAIL**'} | {c.detail.replace('|', '/')} |" for c in cs]
         lines.append("")
     if cells:
-        lines += ["## efficacy sweep (planner `straight`)", "",
+        lines += [f"## efficacy sweep ({_loop_line(loop)})", "",
                   ("| scenario | guards | seeds | collisions | colliding episodes | successes | min clearance [m] | "
                    "intervention cycles by reason |"), "|---|---|---|---|---|---|---|---|"]
         for (sc, g), c in cells.items():
@@ -397,7 +436,7 @@ def write_report(checks: list[Check], cells: dict[tuple[str, str], SweepCell], o
                          f"{c.colliding_episodes} | {c.successes} | {mc} | {iv if not c.error else c.error} |")
         lines += ["", f"![interventions over time]({png.name})", ""]
     md.write_text("\n".join(lines))
-    data = {"passed": passed, "seconds": seconds, "skipped": list(skipped),
+    data = {"passed": passed, "seconds": seconds, "skipped": list(skipped), "closed_loop": dict(loop),
             "checks": [dataclasses.asdict(c) for c in checks],
             "sweep": [{**{k: v for k, v in dataclasses.asdict(c).items() if k != "intervention_times_s"},
                        "min_clearance_m": c.min_clearance_m if math.isfinite(c.min_clearance_m) else None,
@@ -414,11 +453,13 @@ def _say(progress: bool, text: str) -> None:
 def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: bool = False,
             skip_tests: bool = False, skip_proofs: bool = False, tests: Path | str | None = None,
             bar: bool | None = None, perception: str | None = None,
-            detector: str | None = None) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
+            detector: str | None = None, social: str | None = None
+            ) -> tuple[bool, list[Check], tuple[Path, Path, Path]]:
     """Run every part and write the report; returns (passed, checks, report paths).
 
-    The closed-loop checks (the efficacy sweep) run on ``perception`` with ``detector``
-    (``None``: the runner's default perception and the settings' detector).
+    The closed-loop checks (the efficacy sweep) run on ``perception`` with ``detector`` and
+    the social-context backend ``social`` (``None``: the runner's default perception, the
+    settings' detector, no social stage); the report names all three (:func:`closed_loop`).
 
     :func:`preflight` runs first: a part that cannot run (no tests, no z3) raises
     :class:`CertifyError` before anything else runs. ``progress`` prints a line per
@@ -442,9 +483,11 @@ def certify(out_dir: Path, seeds: int = 20, jobs: int | None = None, progress: b
     _say(progress, f"sweep: {len(SCENARIOS)} scenarios x {len(GUARD_SETS)} guard sets x {seeds} seeds, and "
                    f"{len(LATENCY_SCENARIOS)} latency cases ({LATENCY_LABEL}) x {len(LATENCY_GUARD_SETS)} guard sets, "
                    f"{len(HAZARD_SCENARIOS)} low-obstacle cases x {len(HAZARD_GUARD_SETS)} guard sets ...")
-    chosen = {k: v for k, v in (("perception", perception), ("detector", detector)) if v is not None}
+    chosen = {k: v for k, v in (("perception", perception), ("detector", detector), ("social", social))
+              if v is not None}
     cells = run_sweep(seeds=seeds, jobs=jobs, progress=progress, bar=bar, **chosen)
     checks += sweep_checks(cells)
     skipped = tuple(p for p, skip in (("property tests", skip_tests), ("proofs", skip_proofs)) if skip)
-    paths = write_report(checks, cells, out_dir, time.perf_counter() - t0, skipped)
+    paths = write_report(checks, cells, out_dir, time.perf_counter() - t0, skipped,
+                         loop=closed_loop(perception, detector, social))
     return all(c.passed for c in checks), checks, paths

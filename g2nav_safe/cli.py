@@ -373,9 +373,13 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     from g2nav_safe.config import StackSettings
 
     _perception_choice(args, StackSettings(), timing=False)  # an unknown detector: refused before any work
+    from g2nav_safe.social.registry import make_backend
+
+    make_backend(args.social, StackSettings(), field="--social")  # a missing extra: refused before any work
     ok, checks, (md, js, png) = certify(Path(args.out), seeds=args.seeds, jobs=args.jobs, progress=True,
                                         skip_tests=args.skip_tests, skip_proofs=args.skip_proofs,
-                                        tests=args.tests, perception=args.perception, detector=args.detector)
+                                        tests=args.tests, perception=args.perception, detector=args.detector,
+                                        social=args.social)
     parts: dict[str, list] = {}
     for c in checks:
         parts.setdefault(c.part, []).append(c)
@@ -804,6 +808,12 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--skip-proofs", action="store_true",
                     help="skip the z3 proofs: z3 not needed (default: run them)")
     perception_flags(ce, timing=False)
+    from g2nav_safe.sim.runner import DEFAULT_SOCIAL
+
+    ce.add_argument("--social", choices=known_backends(), default=DEFAULT_SOCIAL,
+                    help="the social-context stage every sweep episode runs with (embedded, openai, ollama or "
+                         "none); the report names it: a backend must not weaken a guard "
+                         f"(default: {DEFAULT_SOCIAL})")
     ce.set_defaults(func=_cmd_certify)
 
     sc = command("scenarios", "list the scenarios (and the replayable ETH/UCY scenes)")

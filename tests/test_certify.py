@@ -240,3 +240,72 @@ def test_property_tests_run_from_a_read_only_copy_one_check_per_test(tmp_path, m
         (root / "tests").chmod(0o755)
     assert sorted((c.name.split("::")[-1], c.passed) for c in checks) == [("test_breaks", False), ("test_holds", True)]
     assert sorted(p.name for p in root.iterdir()) == ["tests"]  # nothing written into the copy
+
+
+# ------------------------------------------------------------------ certify --social: the sweep's episodes and the report
+
+
+def test_the_closed_loop_names_default_to_the_ground_truth_and_no_social_stage():
+    from g2nav_safe.config import StackSettings
+
+    assert cert.closed_loop() == {"perception": "ground-truth", "detector": None, "social": "none"}
+    # the detector is the settings' when the stack perception runs without --detector
+    assert cert.closed_loop("stack", None, "embedded") == {
+        "perception": "stack", "detector": StackSettings().perception.detector, "social": "embedded"}
+    assert cert.closed_loop("stack", "lidar")["detector"] == "lidar"
+
+
+def test_certify_social_runs_every_sweep_episode_with_it_and_names_it_in_the_report(monkeypatch, tmp_path, capsys):
+    import functools
+
+    from g2nav_safe.cli import main
+    from g2nav_safe.sim import runner
+
+    # one scenario, guards off and the reflex, one seed: the pass rule still has to hold with the social stage
+    monkeypatch.setattr(cert, "GUARD_SETS", {"none": "none", "reflex": "reflex"})
+    monkeypatch.setattr(cert, "run_sweep", functools.partial(cert.run_sweep, scenarios=("step-in",),
+                                                             latency_scenarios=(), hazard_scenarios=()))
+    ran = []
+    run_episode = runner.run_episode
+
+    def spy(scenario, settings, options=None, *args, **kwargs):
+        res = run_episode(scenario, settings, options, *args, **kwargs)
+        ran.append((options.social, res.metrics["social_replies"]))
+        return res
+    monkeypatch.setattr(runner, "run_episode", spy)
+    out = tmp_path / "report"
+    status = main(["certify", "--seeds", "1", "--jobs", "1", "--skip-tests", "--skip-proofs", "--social", "embedded",
+                   "--out", str(out)])
+    assert status == 0, capsys.readouterr()
+    assert len(ran) == 2 and all(social == "embedded" and replies > 0 for social, replies in ran)
+    data = json.loads((out / "certify.json").read_text())
+    assert data["closed_loop"] == {"perception": "ground-truth", "detector": None, "social": "embedded"}
+    assert {row["guard_set"] for row in data["sweep"]} == {"none", "reflex"}
+    md = (out / "certify.md").read_text()
+    assert "Closed loop: planner `straight`, perception `ground-truth`, social `embedded`." in md
+    assert "## efficacy sweep (planner `straight`, perception `ground-truth`, social `embedded`)" in md
+
+
+def test_certify_hands_its_social_backend_to_every_episode_and_none_by_default(monkeypatch, tmp_path):
+    seen = []
+
+    def fake(job, perception=None, detector=None, social=None):
+        seen.append(social)
+        return fake_episode(job)
+    monkeypatch.setattr(cert, "_episode", fake)
+    cert.certify(tmp_path, seeds=1, jobs=1, skip_tests=True, skip_proofs=True, social="ollama")
+    assert set(seen) == {"ollama"}
+    assert json.loads((tmp_path / "certify.json").read_text())["closed_loop"]["social"] == "ollama"
+    seen.clear()
+    cert.certify(tmp_path, seeds=1, jobs=1, skip_tests=True, skip_proofs=True)
+    assert set(seen) == {None}  # the runner's default: RunOptions.social "none"
+    assert json.loads((tmp_path / "certify.json").read_text())["closed_loop"]["social"] == "none"
+
+
+def test_certify_refuses_an_unknown_social_backend_before_any_work(sweep_spy, capsys):
+    from g2nav_safe.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["certify", "--skip-tests", "--skip-proofs", "--social", "no-such-backend"])
+    assert info.value.code == 2 and "--social" in capsys.readouterr().err
+    assert sweep_spy == []
