@@ -672,6 +672,19 @@ class EmbeddedReasonerSettings(_Validated):
                                         "track's projected velocity may differ by this angle")
     heading_min_motion_px: float = _num(3.0, 0.0, 1000.0, doc="heading check: below this image motion the "
                                         "heading is not judged")
+    heading_min_boxes: int = _int(3, 2, 32, doc="heading check: an object's box history needs this many boxes "
+                                  "(a robust fit of the box centre's motion over all of them)")
+    heading_pixel_noise_px: float = _num(1.5, 0.0, 100.0, doc="heading check: the least noise of a box "
+                                         "centre per image [px] (the fit's residual spread when larger)")
+    heading_noise_sigmas: float = _num(3.0, 0.0, 100.0, doc="heading check: the box's fitted motion must "
+                                       "exceed this many of its standard errors (from the pixel noise)")
+    heading_size_fraction: float = _num(0.05, 0.0, 10.0, doc="heading check: and this fraction of the "
+                                        "box's height (a big box's centre moves more with limbs and edges)")
+    heading_still_factor: float = _num(2.0, 1.0, 100.0, doc="heading check: when only one of the box and the "
+                                       "projected track moves beyond the threshold, it must move this many "
+                                       "thresholds to call the heading wrong")
+    heading_still_gap: float = _num(0.7, 0.0, 2.0, doc="heading check: ... and the two motions differ by this "
+                                    "fraction of the larger")
     contact_margin_m: float = _num(0.3, 0.0, 5.0, doc="a contact is a closest approach nearer than both radii "
                                    "plus this")
     miss_scale_m: float = _num(1.5, 0.05, 50.0, doc="a near miss this far beyond contact keeps 1/e of its "

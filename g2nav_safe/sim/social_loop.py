@@ -56,7 +56,7 @@ from g2nav_safe.types import Pose2D, TrackedObject, TraversableMask
 log = logging.getLogger(__name__)
 
 __all__ = ["AUDIT_GUARD", "BOX_FRESH_S", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage",
-           "needs_images", "social_request", "verification_record", "with_owner_boxes"]
+           "derotate_box", "needs_images", "social_request", "verification_record", "with_owner_boxes"]
 
 #: how long the ring buffer of per-frame boxes reaches back [s] (short: the embedded reasoner's heading
 #: check assumes the robot turned little over the history)
@@ -162,6 +162,38 @@ def social_request(time_s: float, objects: tuple[TrackedObject, ...],
         camera=camera, labels=labels, label_names=tuple(label_names))
 
 
+def _angle(a: float) -> float:
+    """``a`` [rad] wrapped into ``(-pi, pi]``."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def derotate_box(camera: Any, box: Box, dyaw: float) -> Box:
+    """``box`` [px], seen with the robot turned by ``dyaw`` [rad] (its heading then minus now,
+    counter-clockwise positive), moved to where the camera turned as now would see it: the box
+    centre's ray turned by ``dyaw`` about the robot's z axis and projected again (the camera's offset
+    from the turning axis neglected). The box keeps its size; an edge on the image border (within
+    1 px) stays there, so a clipped axis stays clipped. Without a camera, for a turn below 1e-9 rad,
+    a non-finite box or a centre turned behind the camera: ``box`` unchanged.
+    """
+    if camera is None or not abs(dyaw) > 1e-9 or not all(math.isfinite(float(v)) for v in box):
+        return box
+    u0, v0, u1, v1 = (float(v) for v in box)
+    uc, vc = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    ray = camera.pixel_rays(np.array([[uc, vc]]))[0]
+    turned = np.array([c * ray[0] - s * ray[1], s * ray[0] + c * ray[1], ray[2]])
+    uv, depth = camera.project((camera.position_robot + 10.0 * turned)[None, :])
+    if not depth[0] > 0.0 or not np.isfinite(uv).all():
+        return box
+    du, dv = float(uv[0, 0]) - uc, float(uv[0, 1]) - vc
+    out = [u0 + du, v0 + dv, u1 + du, v1 + dv]
+    w, h = float(camera.width_px), float(camera.height_px)
+    for k, (edge, border) in enumerate(((u0, 0.0), (v0, 0.0), (u1, w), (v1, h))):
+        if abs(edge - border) <= 1.0:
+            out[k] = border
+    return (out[0], out[1], out[2], out[3])
+
+
 def _same_box(a: Box | None, b: Box | None) -> bool:
     return a is not None and b is not None and all(abs(float(x) - float(y)) < 1e-6 for x, y in zip(a, b))
 
@@ -197,6 +229,7 @@ class SimSocialStage:
         self.audit = audit
         self.images_needed = needs_images(backend) and settings.social.history_images > 0
         self._boxes: dict[int, deque[tuple[float, Box]]] = {}
+        self._yaws: deque[tuple[float, float]] = deque()  # (time [s], the robot's heading [rad])
         self._images: deque[tuple[float, np.ndarray]] = deque(maxlen=max(1, settings.social.history_images))
         self._misregistered: set[int] = set()
         self._positives: dict[float, frozenset[int]] = {}
@@ -224,6 +257,7 @@ class SimSocialStage:
             if isinstance(perception, GroundTruthPerception):  # its ids are the shapes' owners
                 perceived = with_owner_boxes(perceived, truth)
             self._remember_boxes(time_s, perceived.objects)
+            self._remember_yaw(time_s, float(frame.pose.theta))
             self._note_registration_errors(perceived.objects, ran)
             if self.schedule.due(time_s):
                 self.schedule.submit(time_s, self._request(time_s, frame, perceived, goal_odom), self.backend)
@@ -260,6 +294,26 @@ class SimSocialStage:
             if not h or oid not in present:
                 del self._boxes[oid]
 
+    def _remember_yaw(self, time_s: float, yaw: float) -> None:
+        """The robot's heading [rad] at ``time_s`` [s], kept as long as the box history."""
+        self._yaws.append((time_s, yaw))
+        while len(self._yaws) > 1 and self._yaws[1][0] < time_s - BOX_HISTORY_S - BOX_FRESH_S - 1e-9:
+            self._yaws.popleft()
+
+    def _yaw_at(self, stamp: float, default: float) -> float:
+        """The remembered heading [rad] of the cycle nearest ``stamp`` [s] (``default`` without one)."""
+        if not self._yaws:
+            return default
+        return min(self._yaws, key=lambda e: abs(e[0] - stamp))[1]
+
+    def _derotated_boxes(self, yaw_now: float) -> dict[int, tuple[tuple[float, Box], ...]]:
+        """The box history with every box moved to where the camera would see it turned as now
+        (:func:`derotate_box`): for a backend that reads no images (the embedded reasoner, whose
+        heading check compares the box motion with the tracks' translation, the robot's turn taken
+        out here where it is known)."""
+        return {oid: tuple((t, derotate_box(self.camera, box, _angle(self._yaw_at(t, yaw_now) - yaw_now)))
+                           for t, box in h) for oid, h in self._boxes.items()}
+
     def _note_registration_errors(self, objects: tuple[TrackedObject, ...],
                                   ran: list[tuple[Any, tuple[Any, ...]]]) -> None:
         """Which objects' observations of this cycle were registration errors (the truth, for the recall)."""
@@ -287,7 +341,8 @@ class SimSocialStage:
         self._positives[time_s] = frozenset(self._misregistered & ids)
         m = frame.measured
         goal = to_robot_frame(frame.pose, np.asarray(goal_odom, dtype=float).reshape(2))
-        return social_request(time_s, perceived.objects, self._boxes,
+        boxes = self._boxes if self.images_needed else self._derotated_boxes(float(frame.pose.theta))
+        return social_request(time_s, perceived.objects, boxes,
                               images=tuple(self._images) if self.images_needed else None,
                               robot_velocity=np.array([float(m.v), float(m.vy)]), goal=goal, camera=self.camera,
                               labels=labels, label_names=names)

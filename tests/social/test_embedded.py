@@ -221,6 +221,72 @@ def test_a_box_that_barely_moves_is_not_judged():
     assert a.heading_ok
 
 
+def _noisy_history(xy_now, v, robot_v=(0.0, 0.0), n=6, dt=0.5, noise_px=2.0, seed=0):
+    """``n`` boxes over ``dt`` [s] of a person walking with ``v`` (robot moving with ``robot_v``), each
+    corner with Gaussian noise ``noise_px`` (the simulator's camera)."""
+    rng = np.random.default_rng(seed)
+    rel = np.asarray(v, float) - np.asarray(robot_v, float)
+    out = []
+    for t in np.linspace(2.0 - dt, 2.0, n):
+        box = np.array(person_box(np.asarray(xy_now, float) - rel * (2.0 - t))) + rng.normal(0.0, noise_px, 4)
+        out.append((float(t), tuple(float(b) for b in box)))
+    return tuple(out)
+
+
+def test_pixel_noise_on_slow_box_motion_raises_no_heading_alarm_over_many_draws():
+    # people walking the robot's way or at it along the corridor: their boxes barely move sideways; the
+    # old first-to-last test on 3 px called ~10 per episode wrong from the 2 px corner noise alone
+    alarms = 0
+    for seed in range(200):
+        rng = np.random.default_rng(1000 + seed)
+        xy = (rng.uniform(3.0, 9.0), rng.uniform(-1.5, 1.5))
+        v = (rng.choice([-1.0, 1.0]) * rng.uniform(0.9, 1.4), rng.normal(0.0, 0.1))
+        hist = {1: _noisy_history(xy, v, robot_v=(1.0, 0.0), seed=seed)}
+        a = assess(person(1, xy, v), robot_v=(1.0, 0.0), camera=CAMERA, box_history=hist).assessments[1]
+        alarms += not a.heading_ok
+    assert alarms == 0
+
+
+def test_a_flipped_sideways_velocity_is_caught_under_pixel_noise():
+    caught = 0
+    for seed in range(50):
+        xy, v = (4.0, 0.5), (0.2, 1.0)
+        hist = {1: _noisy_history(xy, v, seed=seed)}
+        a = assess(person(1, xy, (-0.2, -1.0)), robot_v=(0.0, 0.0), camera=CAMERA, box_history=hist).assessments[1]
+        caught += not a.heading_ok
+    assert caught == 50
+
+
+def test_a_track_standing_still_while_its_box_walks_sideways_fails_the_heading_check():
+    xy, v = (4.0, 0.0), (0.0, 1.2)
+    hist = {1: _noisy_history(xy, v), 2: _noisy_history(xy, (0.0, 0.0))}
+    reply = assess(person(1, xy, (0.0, 0.0)), person(2, xy, (0.0, 0.0)), robot_v=(0.0, 0.0), camera=CAMERA,
+                   box_history=hist)
+    assert not reply.assessments[1].heading_ok and "projected velocity 0 px" in reply.assessments[1].reason
+    assert reply.assessments[2].heading_ok
+
+
+def test_one_jumping_box_does_not_turn_the_robust_fit():
+    # the box moves left steadily (the track agrees); the newest box jumps far right: first-to-last
+    # would read a rightward motion, the fit over all boxes still reads left
+    xy, v = (4.0, 0.0), (0.0, 1.0)
+    hist = list(_noisy_history(xy, v, noise_px=0.5))
+    t, box = hist[-1]
+    hist[-1] = (t, (box[0] + 120.0, box[1], box[2] + 120.0, box[3]))
+    a = assess(person(1, xy, v), robot_v=(0.0, 0.0), camera=CAMERA, box_history={1: tuple(hist)}).assessments[1]
+    assert a.heading_ok
+
+
+def test_fewer_boxes_than_heading_min_boxes_are_not_judged():
+    xy = (4.0, 0.0)
+    hist = {1: _history(xy, (0.0, 1.0), n=2)}
+    a = assess(person(1, xy, (0.0, -1.0)), robot_v=(0.0, 0.0), camera=CAMERA, box_history=hist).assessments[1]
+    assert a.heading_ok
+    hist3 = {1: _history(xy, (0.0, 1.0), n=3)}
+    b = assess(person(1, xy, (0.0, -1.0)), robot_v=(0.0, 0.0), camera=CAMERA, box_history=hist3).assessments[1]
+    assert not b.heading_ok
+
+
 # ---------------------------------------------------------------- traversability, bad input, determinism
 
 

@@ -38,14 +38,23 @@ by more than ``depth_tolerance`` of the box's depth. A box touching the image bo
 its height says nothing, and it is not judged; nor is a label without a prior height (a wrong
 guess of the height would call a right depth wrong, and a re-registration is not free).
 
-Heading check: the box centre's motion over ``request.box_history[id]`` (first to last box,
-``dt``) against the image motion of the track's relative velocity, projected (the position and
-the position ``- w dt``, at half height); ``heading_ok`` is False when both move more than
-``heading_min_motion_px`` over ``dt`` and their directions differ by more than
-``heading_tolerance_deg``. Along an image axis where either box of the pair touches the border
-the motion is not read (a clipped box's centre moves with the clipping, e.g. down as a near
-person's feet come into view while the person rises in the image). The robot's turn over the
-history is not known: the check assumes it small (the history is the last few camera frames).
+Heading check (``request.box_history[id]``, at least ``heading_min_boxes`` boxes): the box
+centre's image velocity is a Theil-Sen fit (the median of the slopes of every pair of boxes) over
+the whole history, its motion ``m`` that velocity times the history's span ``T``; the track's
+relative velocity ``w`` projected over the same span (the position at half height at the first
+and at the last box) gives ``q``. The noise of ``m`` follows from the residual spread ``sigma``
+of the boxes about the fitted line (1.4826 MAD, at least ``heading_pixel_noise_px``): ``se = sigma
+T / sqrt(sum (t_i - mean t)^2)``; the threshold is the largest of ``heading_min_motion_px``,
+``heading_noise_sigmas * se`` and ``heading_size_fraction`` of the box height. ``heading_ok`` is
+False when both ``|m|`` and ``|q|`` exceed the threshold and their directions differ by more than
+``heading_tolerance_deg``, or when only one exceeds it, by ``heading_still_factor`` thresholds,
+and ``|m - q| > heading_still_gap * max(|m|, |q|)`` (a box walking while its track stands, or the
+other way round). Along an image axis where any box of the history touches the border the
+motion is not read (a clipped box's centre moves with the clipping, e.g. down as a near person's
+feet come into view while the person rises in the image). The robot's own turn is not in the
+request: the boxes must come turned into the newest image's orientation (the simulator's loop does
+it, :func:`g2nav_safe.sim.social_loop.derotate_box`; on the robot the worker's caller, from the
+odometry's yaw); the robot's translation is in ``w``.
 
 Traversability: the labels of ``social.traversable_labels`` (``non_traversable_labels``) that are
 in ``request.label_names``, all of them when the request has no label image.
@@ -89,6 +98,8 @@ FloatArray = NDArray[np.float64]
 _BORDER_PX = 1.0
 #: a relative speed below this has no closest approach (the object keeps its range) [m/s]
 _EPS_SPEED = 1e-6
+#: the heading check reads at most this many of an object's newest boxes
+_MAX_HISTORY = 32
 
 
 class EmbeddedReasoner:
@@ -312,9 +323,8 @@ class EmbeddedReasoner:
                        ) -> tuple[NDArray[np.bool_], list[str], NDArray[np.bool_], list[str]]:
         """The depth and the heading checks: ``(depth_ok, depth_why, heading_ok, heading_why)``.
 
-        One projection serves both: each object's position at half its height (the depth check's
-        registered depth, the heading check's end point) and where its relative motion puts it at the
-        first box of its history (the heading check's start point).
+        The depth check projects each object's position at half its height; the heading check its
+        relative motion over its box history.
         """
         n = len(objects)
         depth_ok, heading_ok = np.ones(n, dtype=bool), np.ones(n, dtype=bool)
@@ -322,15 +332,12 @@ class EmbeddedReasoner:
         cam = request.camera if request.camera is not None else self.camera
         if cam is None:
             return depth_ok, depth_why, heading_ok, heading_why
-        dt, motion, axes = self._box_motion(request, objects, (float(cam.width_px), float(cam.height_px)),
-                                            heading_why)
-        centre = np.empty((2 * n, 3))
-        centre[:n, :2] = pos
-        centre[n:, :2] = pos - (vel - vr) * np.where(np.isfinite(dt), dt, 0.0)[:, None]
-        centre[:n, 2] = centre[n:, 2] = self._ground_z_m + 0.5 * height
-        uv, depth = cam.project(centre)
-        self._depth_check(cam, objects, radius, height, np.asarray(depth[:n], dtype=float), depth_ok, depth_why)
-        self._heading_check(uv[:n] - uv[n:], dt, motion, axes, heading_ok, heading_why)
+        centre = np.empty((n, 3))
+        centre[:, :2] = pos
+        centre[:, 2] = self._ground_z_m + 0.5 * height
+        _, depth = cam.project(centre)
+        self._depth_check(cam, objects, radius, height, np.asarray(depth, dtype=float), depth_ok, depth_why)
+        self._heading_check(cam, request, objects, pos, vel - vr, centre[:, 2], heading_ok, heading_why)
         return depth_ok, depth_why, heading_ok, heading_why
 
     def _depth_check(self, cam: Any, objects: list[TrackedObject], radius: FloatArray, height: FloatArray,
@@ -364,54 +371,131 @@ class EmbeddedReasoner:
                                 f"{near[j]:.1f} m")
 
     @staticmethod
-    def _box_motion(request: SocialRequest, objects: list[TrackedObject], size_px: tuple[float, float],
-                    why: list[str]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-        """Per object, the span of its box history [s] (NaN without a usable history), its box centre's
-        motion over it ``(n, 2)`` [px], and which image axes ``(n, 2)`` that motion can be read along
-        (not along an axis where either box touches the image border: a clipped box's centre moves
-        with the clipping)."""
+    def _box_tracks(request: SocialRequest, objects: list[TrackedObject], why: list[str]
+                    ) -> tuple[FloatArray, FloatArray]:
+        """Per object its box history as arrays: ``stamps (n, M)`` [s] and ``boxes (n, M, 4)`` [px],
+        NaN-padded (``M`` the longest history; an object without a usable history is all NaN)."""
         n = len(objects)
-        rows: list[Any] = [None] * n
+        hists: list[Any] = [None] * n
         history = request.box_history
         if history:
             for k, obj in enumerate(objects):
                 hist = history.get(obj.object_id)
-                if not hist or len(hist) < 2:
-                    continue
-                try:
-                    rows[k] = (hist[0][0], *hist[0][1], hist[-1][0], *hist[-1][1])
-                except (TypeError, IndexError):
-                    why[k] = "heading not judged: box history is not (stamp, box) pairs"
-        table, malformed = _stack_boxes(rows, 10)
-        for k in malformed:
-            why[k] = "heading not judged: box history is not (stamp, box) pairs"
-        dt = table[:, 5] - table[:, 0]
-        dt[~(np.isfinite(table).all(axis=1) & (dt > 0.0))] = np.nan
-        motion = 0.5 * (table[:, 6:8] + table[:, 8:10] - table[:, 1:3] - table[:, 3:5])
-        lo = np.minimum(table[:, 1:3], table[:, 6:8])
-        hi = np.maximum(table[:, 3:5], table[:, 8:10])
-        axes = (lo > _BORDER_PX) & (hi < np.asarray(size_px) - _BORDER_PX)
-        return dt, motion, axes
+                if hist:
+                    hists[k] = hist
+        m = max((len(h) for h in hists if h is not None), default=1)
+        try:
+            m = max(1, min(int(m), _MAX_HISTORY))
+        except TypeError:
+            m = 1
+        table = np.full((n, m, 5), np.nan)
+        for k, hist in enumerate(hists):
+            if hist is None:
+                continue
+            rows = []
+            try:
+                for entry in tuple(hist)[-m:]:
+                    rows.append((entry[0], *entry[1]))
+                arr = np.asarray(rows, dtype=float).reshape(len(rows), 5)
+            except (TypeError, ValueError, IndexError):
+                why[k] = "heading not judged: box history is not (stamp, box) pairs"
+                continue
+            table[k, :len(rows)] = arr
+        bad = ~np.isfinite(table).all(axis=2)
+        table[bad] = np.nan
+        return table[:, :, 0], table[:, :, 1:]
 
-    def _heading_check(self, proj: FloatArray, dt: FloatArray, motion: FloatArray, axes: NDArray[np.bool_],
-                       ok: NDArray[np.bool_], why: list[str]) -> None:
-        """Box motion against the projected track motion ``proj`` ``(n, 2)`` [px], along the readable
-        ``axes`` (in place)."""
+    def _heading_check(self, cam: Any, request: SocialRequest, objects: list[TrackedObject], pos: FloatArray,
+                       w: FloatArray, z_mid: FloatArray, ok: NDArray[np.bool_], why: list[str]) -> None:
+        """The box centre's motion, a robust fit over the whole history, against the image motion of
+        the track's relative velocity ``w`` (in place; the module docstring's heading check)."""
         e = self.settings.social.embedded
-        motion = np.where(axes, motion, 0.0)
-        proj = np.where(axes, proj, 0.0)
-        m_img = np.hypot(motion[:, 0], motion[:, 1])
-        m_proj = np.hypot(proj[:, 0], proj[:, 1])
-        judged = np.isfinite(dt) & (m_img > e.heading_min_motion_px) & (m_proj > e.heading_min_motion_px)
-        idx = np.flatnonzero(judged)
+        stamps, boxes = self._box_tracks(request, objects, why)
+        n, m = stamps.shape
+        have = np.isfinite(stamps)
+        count = have.sum(axis=1)
+        if m < 2 or not (count >= e.heading_min_boxes).any():
+            return
+        size = np.array([float(cam.width_px), float(cam.height_px)])
+        centre = 0.5 * (boxes[:, :, :2] + boxes[:, :, 2:])                    # (n, m, 2)
+        with np.errstate(invalid="ignore"):
+            lo = np.nanmin(np.where(have[:, :, None], boxes[:, :, :2], np.inf), axis=1)
+            hi = np.nanmax(np.where(have[:, :, None], boxes[:, :, 2:], -np.inf), axis=1)
+        axes = (lo > _BORDER_PX) & (hi < size - _BORDER_PX)                     # (n, 2)
+        # Theil-Sen slope per axis over every pair of boxes (robust to a jumpy box)
+        t = np.where(have, stamps, 0.0)
+        dt_pair = t[:, None, :] - t[:, :, None]                                  # (n, m, m): t_j - t_i
+        pair = have[:, None, :] & have[:, :, None] & (dt_pair > 1e-6)
+        safe_dt = np.where(pair, dt_pair, 1.0)
+        c0 = np.where(have[:, :, None], centre, 0.0)
+        slopes = (c0[:, None, :, :] - c0[:, :, None, :]) / safe_dt[..., None]    # (n, m, m, 2)
+        slopes = np.where(pair[..., None], slopes, np.nan).reshape(n, m * m, 2)
+        enough = (count >= e.heading_min_boxes) & pair.reshape(n, -1).any(axis=1)
+        idx = np.flatnonzero(enough)
         if idx.size == 0:
             return
-        cos = np.einsum("ij,ij->i", motion[idx], proj[idx]) / (m_img[idx] * m_proj[idx])
-        wrong = cos < math.cos(math.radians(e.heading_tolerance_deg))
+        slope = _median_rows(slopes[idx])                                        # (k, 2) [px/s]
+        tk, hk = t[idx], have[idx]
+        t_first = np.where(hk, tk, np.inf).min(axis=1)
+        t_last = np.where(hk, tk, -np.inf).max(axis=1)
+        span = t_last - t_first
+        # the residual spread about the fitted line: the box's pixel noise (floored)
+        inter = _median_rows(np.where(hk[:, :, None], centre[idx] - slope[:, None, :] * tk[:, :, None], np.nan))
+        resid = np.where(hk[:, :, None], centre[idx] - inter[:, None, :] - slope[:, None, :] * tk[:, :, None], np.nan)
+        mad = 1.4826 * _median_rows(np.abs(resid).reshape(idx.size, -1, 1))[:, 0]
+        sigma = np.maximum(mad, e.heading_pixel_noise_px)
+        t_mean = np.nanmean(np.where(hk, tk, np.nan), axis=1)
+        spread = np.sqrt(np.nansum(np.where(hk, (tk - t_mean[:, None]) ** 2, np.nan), axis=1))
+        noise_motion = sigma * span / np.maximum(spread, 1e-9)                   # 1-sigma of the fitted motion
+        last = np.clip(count[idx] - 1, 0, m - 1)
+        last_box = boxes[idx, last]
+        box_h = last_box[:, 3] - last_box[:, 1]
+        threshold = np.maximum.reduce([np.full(idx.size, e.heading_min_motion_px),
+                                       e.heading_noise_sigmas * noise_motion,
+                                       e.heading_size_fraction * np.where(np.isfinite(box_h), box_h, 0.0)])
+        motion = slope * span[:, None]
+        # the track's relative motion over the same span, projected (start and end at half height)
+        stamp = float(request.stamp_s)
+        ends = np.empty((2 * idx.size, 3))
+        ends[: idx.size, :2] = pos[idx] - w[idx] * (stamp - t_last)[:, None]
+        ends[idx.size:, :2] = pos[idx] - w[idx] * (stamp - t_first)[:, None]
+        ends[:, 2] = np.concatenate([z_mid[idx], z_mid[idx]])
+        uv, _ = cam.project(ends)
+        proj = uv[: idx.size] - uv[idx.size:]
+        ax = axes[idx]
+        motion = np.where(ax, motion, 0.0)
+        proj = np.where(ax & np.isfinite(proj), proj, 0.0)
+        m_img = np.hypot(motion[:, 0], motion[:, 1])
+        m_proj = np.hypot(proj[:, 0], proj[:, 1])
+        valid = np.isfinite(span) & (span > 0.0)
+        judged = valid & (m_img > threshold) & (m_proj > threshold)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.einsum("ij,ij->i", motion, proj) / np.where(judged, m_img * m_proj, 1.0)
+        off = judged & (cos < math.cos(math.radians(e.heading_tolerance_deg)))
+        # one moves, the other does not: the box moves well beyond what the track says, or the other way
+        gap = np.hypot(motion[:, 0] - proj[:, 0], motion[:, 1] - proj[:, 1])
+        big = np.maximum(m_img, m_proj)
+        apart = valid & ~judged & (big > e.heading_still_factor * threshold) & (gap > e.heading_still_gap * big)
+        wrong = off | apart
         ok[idx[wrong]] = False
         for j in np.flatnonzero(wrong).tolist():
-            angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
-            why[int(idx[j])] = f"heading: the box moves {angle:.0f} deg off the track's projected velocity"
+            if off[j]:
+                angle = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[j])))))
+                what = f"the box moves {angle:.0f} deg off the track's projected velocity"
+            else:
+                what = (f"the box moves {m_img[j]:.0f} px, the track's projected velocity {m_proj[j]:.0f} px")
+            why[int(idx[j])] = f"heading: {what} ({m_img[j]:.0f} px over {span[j]:.2f} s, {count[idx[j]]} boxes)"
+
+
+def _median_rows(a: FloatArray) -> FloatArray:
+    """The median over axis 1 of ``a`` ``(k, P, c)`` ignoring NaN (NaN where a row has none): a sort
+    and a gather, much cheaper than ``np.nanmedian`` on small rows."""
+    srt = np.sort(a, axis=1)  # NaN last
+    cnt = np.count_nonzero(~np.isnan(a), axis=1)                                   # (k, c)
+    lo = np.clip((cnt - 1) // 2, 0, a.shape[1] - 1)[:, None, :]
+    hi = np.clip(cnt // 2, 0, a.shape[1] - 1)[:, None, :]
+    med = 0.5 * (np.take_along_axis(srt, lo, axis=1) + np.take_along_axis(srt, hi, axis=1))[:, 0, :]
+    return np.where(cnt > 0, med, np.nan)
 
 
 def _stack_boxes(rows: Sequence[Any], width: int = 4) -> tuple[FloatArray, list[int]]:
