@@ -310,7 +310,10 @@ def footprint_discs(footprints: Any, shrink_m: float, max_radius_m: float, clear
     each position's own uncertainty: the disc is the radius (at least ``min_body_radius_m``) plus
     ``clearance_m`` less the larger of ``shrink_m`` and twice ``sigma_m``, at most ``max_radius_m``. So a
     person predicted through a moment of occlusion vouches for less the longer they are hidden, and
-    for nothing once twice their uncertainty exceeds body and clearance. Malformed entries are skipped.
+    for nothing once twice their uncertainty exceeds body and clearance. A footprint ``on_surface`` (a
+    point of a partly hidden person's visible surface, which lies within the body's radius of the
+    centre) vouches for ``clearance_m`` less the same shrink about that point, with no body radius: that
+    disc lies inside the person's body-and-clearance disc. Malformed entries are skipped.
     """
     centres: list[NDArray[np.float64]] = []
     radii: list[float] = []
@@ -318,13 +321,14 @@ def footprint_discs(footprints: Any, shrink_m: float, max_radius_m: float, clear
         try:
             p = np.asarray(fp.position, dtype=float).reshape(-1)
             r, sigma = float(fp.radius_m), float(fp.sigma_m)
+            surface = bool(getattr(fp, "on_surface", False))
         except (TypeError, ValueError, AttributeError):
             continue
-        if (p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0
+        if (p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or (r <= 0.0 and not surface)
                 or not math.isfinite(sigma) or sigma < 0.0):
             continue
-        r = min(max(r, float(min_body_radius_m)) + float(clearance_m) - max(float(shrink_m), 2.0 * sigma),
-                float(max_radius_m))
+        body = 0.0 if surface else max(r, float(min_body_radius_m))
+        r = min(body + float(clearance_m) - max(float(shrink_m), 2.0 * sigma), float(max_radius_m))
         if r <= 0.0:
             continue
         centres.append(p)

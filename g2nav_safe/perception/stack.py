@@ -102,7 +102,7 @@ from g2nav_safe.memory.blind_zone import PERSON_LABELS
 from g2nav_safe.perception.base import SensorFrame
 from g2nav_safe.perception.camera_model import CameraModel
 from g2nav_safe.perception.detectors import VocabularyTagger, check_detections, detect_frame, make_detector
-from g2nav_safe.perception.detectors.lidar import LidarDetector
+from g2nav_safe.perception.detectors.lidar import LidarDetector, OccludedSliver
 from g2nav_safe.perception.registration import Registrar
 from g2nav_safe.perception.tracking import Tracker
 from g2nav_safe.perception.types import (
@@ -306,7 +306,7 @@ class StackPerception:
             projected, camera_obs = self._register(work, dets, finite_index)
             t2 = time.perf_counter()
             stage = "lidar"
-            camera_obs, lidar_obs, vouched = self._lidar(work, frame.time_s, finite_index, camera_obs)
+            camera_obs, lidar_obs, vouched, slivers = self._lidar(work, frame.time_s, finite_index, camera_obs)
             observations = tuple(self._tagged(o, dets) for o in camera_obs + lidar_obs)
             t3 = time.perf_counter()
             stage = "track"
@@ -323,7 +323,7 @@ class StackPerception:
             self._tags = {k: v for k, v in self._tags.items() if k in live}
             self._history = {k: v for k, v in self._history.items() if k in live}
             objects = self._objects(frame.pose, frame.time_s)
-            footprints = self._people(frame.pose, frame.time_s)
+            footprints = self._people(frame.pose, frame.time_s) + _sliver_footprints(slivers)
             registered, reg_ids = self._mask(pts, tracks, observations, assigned, vouched)
             missed = self._registered_ids - set(assigned)    # registered before, no observation now
             if missed:
@@ -413,19 +413,26 @@ class StackPerception:
         return projected, out
 
     def _lidar(self, work: NDArray[np.float64], stamp_s: float, finite_index: NDArray[np.intp] | None,
-               camera_obs: list[Observation]) -> tuple[list[Observation], list[Observation], frozenset[int]]:
+               camera_obs: list[Observation]
+               ) -> tuple[list[Observation], list[Observation], frozenset[int], tuple[OccludedSliver, ...]]:
         """The camera observations (each grown by the same-label clusters it explains), the LiDAR
-        clusters no camera observation explains (all of them for the ``lidar`` detector), and the
+        clusters no camera observation explains (all of them for the ``lidar`` detector), the
         camera observations a ``register_labels`` cluster shares points with (all without a LiDAR
-        detector)."""
+        detector), and the LiDAR detector's occluded slivers (``point_indices`` into the frame's cloud;
+        ``()`` from a detector other than :class:`LidarDetector`)."""
         if self.lidar is None:
-            return camera_obs, [], frozenset(range(len(camera_obs)))
+            return camera_obs, [], frozenset(range(len(camera_obs))), ()
         # the image box (a projection per cluster) is needed only for the clusters no camera observation explains
         lazy_boxes = isinstance(self.lidar, LidarDetector)
-        clusters = (self.lidar.detect_points(work, stamp_s, boxes=False) if lazy_boxes
-                    else self.lidar.detect_points(work, stamp_s))
+        slivers: tuple[OccludedSliver, ...] = ()
+        if lazy_boxes:
+            clusters, slivers = self.lidar.detect_with_slivers(work, stamp_s, boxes=False)
+            if finite_index is not None:
+                slivers = tuple(dataclasses.replace(v, point_indices=finite_index[v.point_indices]) for v in slivers)
+        else:
+            clusters = self.lidar.detect_points(work, stamp_s)
         if not clusters:
-            return camera_obs, [], frozenset()
+            return camera_obs, [], frozenset(), slivers
         owner = np.full(len(work), -1, dtype=np.intp)   # finite row -> camera observation holding it
         for k, o in enumerate(camera_obs):
             owner[_to_work(o.point_indices, finite_index)] = k
@@ -469,7 +476,7 @@ class StackPerception:
                 if len(parts) == 1:   # one cluster: the LiDAR detector's centre (behind the near side) is better
                     change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))
                 camera_obs[k] = _in_cloud(_evolve(o, **change), finite_index)
-        return camera_obs, out, frozenset(vouched)
+        return camera_obs, out, frozenset(vouched), slivers
 
     def _tagged(self, obs: Observation, dets: tuple[Detection, ...]) -> Observation:
         """``obs`` with the default tagger's tags merged with its detection's (and its own)."""
@@ -669,6 +676,12 @@ class StackPerception:
         observations[j] = obs
         last.observations = tuple(observations)
         return obs
+
+
+def _sliver_footprints(slivers: tuple[OccludedSliver, ...]) -> tuple[PersonFootprint, ...]:
+    """The blind zone's evidence from the occluded slivers: each sliver's centroid as a point of a
+    person's surface (``on_surface``: it vouches for the clearance about it, no body radius)."""
+    return tuple(PersonFootprint(v.position, v.spread_m, 0.0, on_surface=True) for v in slivers)
 
 
 def _merge(*groups: tuple[str, ...]) -> tuple[str, ...]:

@@ -153,16 +153,23 @@ class PersonFootprint:
         radius_m: the person's radius as perceived [m].
         sigma_m: how far ``position`` may be off because it is predicted, not seen [m] (a standard
             deviation; 0 for a person seen in the frame; the disc vouched shrinks by twice this).
+        on_surface: ``position`` is a point of the person's visible surface, not the centre (a sliver
+            of a person partly hidden behind someone nearer,
+            :class:`~g2nav_safe.perception.detectors.lidar.OccludedSliver`): the disc vouched is the
+            clearance alone about it (it lies within the body's radius of the centre), no body radius;
+            ``radius_m`` is then the sliver's spread and is not used.
     """
 
     position: NDArray[np.float64]
     radius_m: float
     sigma_m: float = 0.0
+    on_surface: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(2))
         object.__setattr__(self, "radius_m", float(self.radius_m))
         object.__setattr__(self, "sigma_m", float(self.sigma_m))
+        object.__setattr__(self, "on_surface", bool(self.on_surface))
 
 
 @dataclass(frozen=True)

@@ -430,3 +430,69 @@ def test_a_person_beside_the_sensor_against_a_low_seen_wall_takes_no_wall_point(
     is_wall[len(ground):len(ground) + int((wall[:, 2] < 0.45 + 1.28 * np.hypot(wall[:, 0], wall[:, 1])).sum())] = True
     for o in detector.detect_points(cloud, 0.0):
         assert not is_wall[o.point_indices].any(), (o.label, int(is_wall[o.point_indices].sum()))
+
+
+# ---------------------------------------------------------------- occluded slivers (a person partly hidden)
+
+def _sim_scan(world, people_xy, seed):
+    """One simulated LiDAR scan from the origin of upright 1.75 m people (r 0.25 m) in ``world``."""
+    from g2nav_safe.sim.lidar import Lidar, LidarSpec
+    from g2nav_safe.sim.shapes import DynamicShapes
+    from g2nav_safe.types import Pose2D
+
+    n = len(people_xy)
+    shapes = DynamicShapes(np.array(people_xy, dtype=float).reshape(-1, 2), np.full(n, 0.25),
+                           np.tile([0.0, 1.75], (n, 1)).reshape(-1, 2), np.zeros((n, 2)), ("person",) * n,
+                           ("person",) * n, np.arange(n))
+    return Lidar(LidarSpec(), np.random.default_rng(seed)).scan(world, Pose2D(0.0, 0.0, 0.0), shapes).points_xyz
+
+
+#: a walker 6 m away whose left side a walker 3 m away hides: only a sliver of their right side is seen
+_HIDDEN_XY = (6.0, 6.0 * math.tan(math.radians(3.2)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_person_partly_hidden_behind_a_nearer_one_is_a_sliver_on_their_surface(seed):
+    from g2nav_safe.sim.world import World
+
+    pts = _sim_scan(World(()), [(3.0, 0.0), _HIDDEN_XY], seed)
+    det = LidarDetector()
+    obs, slivers = det.detect_with_slivers(pts, 0.0)
+    assert [o.label for o in obs] == ["person", "pole"]   # the sliver's class is unchanged
+    assert [o.label for o in det.detect_points(pts, 0.0)] == ["person", "pole"]
+    assert len(slivers) == 1
+    v = slivers[0]
+    # its centroid is on the hidden person's surface (within the body's radius of the centre, + range noise)
+    assert np.hypot(*(v.position - _HIDDEN_XY)) <= 0.25 + 0.03
+    assert 1.3 <= v.top_m <= 1.9 and v.spread_m < 0.2
+    assert np.array_equal(v.point_indices, obs[1].point_indices)
+
+
+@pytest.mark.parametrize("case", ["post in the open", "tall post behind a person", "between two shadows",
+                                  "beside a wall", "beyond the sliver range"])
+def test_no_sliver_where_the_sliver_could_be_something_else(case):
+    from g2nav_safe.sim.world import Post, Segment, World
+
+    hidden_far = (12.0, 12.0 * math.tan(math.radians(3.2)))
+    world, people = {
+        "post in the open": (World((), (Post((5.9, 0.55), 0.04, 0.0, 1.7, "post"),)), []),
+        "tall post behind a person": (World((), (Post((5.9, 0.55), 0.04, 0.0, 2.4, "post"),)), [(3.0, 0.0)]),
+        "between two shadows": (World(()), [(3.0, 0.0), _HIDDEN_XY, (2.95, 0.55)]),
+        "beside a wall": (World((Segment((0.0, 0.9), (12.0, 0.9), 0.0, 2.5, "wall"),)), [(3.0, 0.0), _HIDDEN_XY]),
+        "beyond the sliver range": (World(()), [(6.0, 0.0), hidden_far]),
+    }[case]
+    for seed in range(3):
+        obs, slivers = LidarDetector().detect_with_slivers(_sim_scan(world, people, seed), 0.0)
+        assert slivers == ()
+        if case.startswith(("post", "tall")):
+            assert "pole" in [o.label for o in obs]
+
+
+def test_a_post_behind_a_person_is_a_sliver_but_stays_a_pole():
+    """The documented limitation: a pole of person height beside a nearer person's shadow cannot be
+    told from a hidden person; it is a sliver (its clearance disc is vouched) and still a pole."""
+    from g2nav_safe.sim.world import Post, World
+
+    world = World((), (Post((5.9, 0.55), 0.04, 0.0, 1.7, "post"),))
+    obs, slivers = LidarDetector().detect_with_slivers(_sim_scan(world, [(3.0, 0.0)], 0), 0.0)
+    assert [o.label for o in obs] == ["person", "pole"] and len(slivers) == 1

@@ -379,3 +379,60 @@ def test_the_deferred_lidar_boxes_give_the_same_frames_as_the_detectors_own_boxe
             np.testing.assert_allclose(x.position, y.position, rtol=0.0, atol=1e-9)
         lidar_boxes |= {o.box_xyxy is not None for o in obs_a if o.source == "lidar"}
     assert lidar_boxes == {True, False}   # LiDAR-only observations in the view (a box) and outside it (none)
+
+
+# ---------------------------------------------------------------- occluded slivers
+
+#: a walker 6 m away whose left side a walker 3 m away hides: the LiDAR sees a sliver of them (a "pole")
+HIDDEN_XY = (6.0, 6.0 * float(np.tan(np.radians(3.2))))
+
+
+@pytest.mark.parametrize("detector", ["lidar", "sim"])
+def test_a_partly_hidden_person_vouches_their_clearance_but_is_never_registered_nor_a_person(detector):
+    from g2nav_safe.memory.blind_zone import footprint_discs
+
+    scene = Scene([Mover((3.0, 0.0)), Mover(HIDDEN_XY)], World(()))
+    if detector == "lidar":
+        stack = StackPerception(from_mapping(StackSettings, {"perception": {"detector": "lidar",
+                                                                            "camera": {"enabled": False}}}))
+    else:
+        stack = _stack(scene)
+    for k in range(5):
+        frame, hit, _ = scene.frame(k)
+        res = stack.perceive(frame)
+        surface = [f for f in res.footprints if f.on_surface]
+        assert len(surface) == 1 and np.hypot(*(surface[0].position - HIDDEN_XY)) <= 0.25 + 0.03
+        assert not res.cloud.registered[hit == 1].any()      # the sliver's points stay obstacles
+        assert _near(res.objects, HIDDEN_XY, 0.6, "person") is None
+    bz = StackSettings().blind_zone
+    centres, radii = footprint_discs(surface, bz.people_vouch_shrink_m, bz.people_vouch_max_radius_m,
+                                     bz.people_vouch_clearance_m, bz.people_vouch_min_body_radius_m)
+    # the clearance about a point of the surface, no body radius: inside the person's body + clearance disc
+    assert radii == pytest.approx([bz.people_vouch_clearance_m - bz.people_vouch_shrink_m])
+    assert np.hypot(*(centres[0] - HIDDEN_XY)) + radii[0] <= 0.25 + bz.people_vouch_clearance_m
+    assert _near(res.objects, (3.0, 0.0), 0.2, "person") is not None   # the occluder is tracked as before
+
+
+def test_a_post_behind_a_person_stays_an_obstacle_and_a_pole():
+    post = Post((5.9, 0.55), 0.04, 0.0, 1.7, "post")
+    scene = Scene([Mover((3.0, 0.0))], World((), (post,)))
+    stack = StackPerception(from_mapping(StackSettings, {"perception": {"detector": "lidar",
+                                                                        "camera": {"enabled": False}}}))
+    for k in range(6):
+        frame, hit, _ = scene.frame(k)
+        res = stack.perceive(frame)
+        near_post = _static(frame, hit, post.centre, 0.2)
+        assert near_post.sum() >= 5 and not res.cloud.registered[near_post].any()
+    assert _near(res.objects, (5.9, 0.55), 0.6, "person") is None
+    assert _near(res.objects, (5.9, 0.55), 0.3, "pole") is not None
+
+
+def test_footprint_discs_give_a_surface_point_the_clearance_alone():
+    from g2nav_safe.memory.blind_zone import footprint_discs
+    from g2nav_safe.perception.types import PersonFootprint
+
+    fps = [PersonFootprint((2.0, 0.0), 0.0, 0.0, on_surface=True), PersonFootprint((3.0, 0.0), 0.05, 0.1, True),
+           PersonFootprint((4.0, 0.0), 0.0, 0.0)]   # a centre footprint of radius 0 vouches for nothing
+    centres, radii = footprint_discs(fps, shrink_m=0.05, max_radius_m=0.5, clearance_m=0.25, min_body_radius_m=0.25)
+    assert centres.tolist() == [[2.0, 0.0], [3.0, 0.0]]
+    assert radii == pytest.approx([0.2, 0.05])   # 0.25 - 0.05; 0.25 - 2 * 0.1

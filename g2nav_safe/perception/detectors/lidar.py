@@ -102,8 +102,8 @@ from g2nav_safe.perception.footprint import fit_person_footprint
 from g2nav_safe.perception.quantiles import median, percentile, percentile_span
 from g2nav_safe.perception.types import Detection, Observation
 
-__all__ = ["ClusterShape", "LidarDetector", "bench_lidar_case", "classify_cluster", "person_points",
-           "weighted_dbscan"]
+__all__ = ["ClusterShape", "LidarDetector", "OccludedSliver", "bench_lidar_case", "classify_cluster",
+           "person_points", "weighted_dbscan"]
 
 logger = logging.getLogger(__name__)
 
@@ -166,6 +166,43 @@ PEEL_MIN_OFFSET_M = 0.2
 PEEL_MIN_MINOR_M = 0.08
 #: the structure's taller voxels within this of a peeled part give that line [m]
 PEEL_LINE_RADIUS_M = 1.5
+#: an occluded person's sliver: a pole-class cluster whose top is a person's, from this [m] ...
+SLIVER_MIN_TOP_M = 1.3
+#: ... to this [m] (lower than PERSON_MAX_TOP_M: in the ``corridor`` the wall's pieces left between two
+#: walkers' shadows top out at 1.96-2.09 m, the hidden walkers' slivers at 1.54-1.74 m)
+SLIVER_MAX_TOP_M = 1.9
+#: a sliver's neighbouring bearings are searched this far across the ray at its range [m]
+SLIVER_WINDOW_M = 0.25
+#: a point this much nearer than the sliver at a neighbouring bearing is its occluder's [m]
+SLIVER_NEARER_M = 0.3
+#: slivers are looked for within this range of the sensor (beyond it, in the ``corridor``, the wall's pieces
+#: between shadows are as thin, as sparse and as low as the hidden walkers') [m]
+SLIVER_RANGE_M = 10.0
+#: a sliver this close to a cluster taller than SLIVER_MAX_TOP_M may be a piece of that wall [m]
+SLIVER_WALL_CLEARANCE_M = 0.6
+
+
+@dataclass(frozen=True)
+class OccludedSliver:
+    """A thin vertical sliver of person height beside a nearer object's shadow: most likely a person
+    partly hidden behind someone nearer, possibly a pole (:meth:`LidarDetector.detect_with_slivers`).
+
+    It is NOT an observation (never tracked as a person, its points never registered: a pole taken
+    for a person must stay an obstacle). The blind zone may take the ground within its clearance
+    of the sliver's points as seen free: a point on a person's surface lies within the body's
+    radius of the centre, so that disc lies inside the person's body-and-clearance disc.
+
+    Attributes:
+        position: ``(2,)`` the centroid of its points' ``x, y`` [m] (robot frame).
+        spread_m: the largest horizontal distance of its points from ``position`` [m].
+        top_m: its highest point above the ground [m].
+        point_indices: its rows in the input cloud.
+    """
+
+    position: NDArray[np.float64]
+    spread_m: float
+    top_m: float
+    point_indices: NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -446,16 +483,43 @@ class LidarDetector:
         Raises:
             InputError: ``points_xyz`` is not ``(N, 3)`` or holds a non-finite value.
         """
+        return self._detect(points_xyz, boxes, slivers=False)[0]
+
+    def detect_with_slivers(self, points_xyz: NDArray[np.float64], stamp_s: float, *, boxes: bool = True
+                            ) -> tuple[tuple[Observation, ...], tuple[OccludedSliver, ...]]:
+        """:meth:`detect_points` (the same observations), and the frame's occluded slivers.
+
+        A sliver is a cluster of the ``pole`` class (major extent < 0.2 m) whose top is a person's
+        (:data:`SLIVER_MIN_TOP_M` to :data:`PERSON_MAX_TOP_M`) and that has, at a bearing just beyond
+        either end of its angular span (within :data:`SLIVER_WINDOW_M` across the ray at its range),
+        a clustered point at least :data:`SLIVER_NEARER_M` nearer than its nearest point: the
+        shadow's edge of a nearer object. In the 50-person ``corridor`` these are walkers behind
+        walkers (1.57-1.75 m tops, about 10 points); a pole in the open has no such neighbour. The
+        pole's observation is reported as before: a sliver changes no label and no track.
+
+        Args:
+            points_xyz, stamp_s, boxes: as :meth:`detect_points`.
+
+        Returns:
+            ``(observations, slivers)``; slivers in the order of the clusters.
+
+        Raises:
+            InputError: as :meth:`detect_points`.
+        """
+        return self._detect(points_xyz, boxes, slivers=True)
+
+    def _detect(self, points_xyz: NDArray[np.float64], boxes: bool, slivers: bool
+                ) -> tuple[tuple[Observation, ...], tuple[OccludedSliver, ...]]:
         pts = _check_points(points_xyz)
         s = self.settings
         if len(pts) == 0:
-            return ()
+            return (), ()
         z = pts[:, 2] - s.ground_z_m
         r2 = pts[:, 0] * pts[:, 0]   # as x**2 + y**2, in place: a cloud-sized temporary less
         r2 += pts[:, 1] * pts[:, 1]
         keep = np.flatnonzero((z >= s.min_height_m) & (z <= s.max_height_m) & (r2 <= s.max_range_m ** 2))
         if len(keep) < s.min_points:
-            return ()
+            return (), ()
         kz = z[keep]
         flat = float(kz.max() - kz.min()) < FLAT_TOLERANCE_M
         if flat != self._flat:
@@ -466,12 +530,13 @@ class LidarDetector:
         centres, inverse, counts = self._voxels(kxy)
         vlabels = weighted_dbscan(centres, counts, s.cluster_eps_m, s.cluster_min_points)
         if vlabels.max(initial=-1) < 0:
-            return ()
+            return (), ()
         labels = vlabels[inverse]
         groups = _groups(labels)
         vgroups = dict(_groups(vlabels))
         shadows = _Shadows(kxy) if flat else None
         out = []
+        poles: list[tuple[int, NDArray[np.intp], float]] = []
         for label, members in groups:
             if label < 0 or len(members) < s.min_points:
                 continue
@@ -490,9 +555,63 @@ class LidarDetector:
                     continue
             if obs is not None:
                 out.append(obs)
+                if slivers and obs.label == "pole" and top is not None and SLIVER_MIN_TOP_M <= top <= SLIVER_MAX_TOP_M:
+                    poles.append((label, members, top))
         out.sort(key=lambda o: float(np.hypot(*o.position)))
         if boxes and self.camera is not None:
             out = [dataclasses.replace(o, box_xyxy=self.image_box(pts[o.point_indices])) for o in out]
+        if poles:
+            tall_labels = [label for label, members in groups if label >= 0 and kz[members].max() > SLIVER_MAX_TOP_M]
+            tall = centres[np.isin(vlabels, tall_labels)]
+            found = self._slivers(poles, centres, vlabels, kxy, keep, tall)
+        else:
+            found = ()
+        return tuple(out), found
+
+    @staticmethod
+    def _slivers(poles: list[tuple[int, NDArray[np.intp], float]], centres: NDArray[np.float64],
+                 vlabels: NDArray[np.intp], kxy: NDArray[np.float64], keep: NDArray[np.intp],
+                 tall: NDArray[np.float64]) -> tuple[OccludedSliver, ...]:
+        """The pole-class clusters of person height beside a nearer clustered voxel's bearing
+        (:meth:`detect_with_slivers`); ``tall``: the voxel centres of the clusters taller than
+        :data:`SLIVER_MAX_TOP_M` [m]."""
+        from scipy.spatial import cKDTree
+
+        walls = cKDTree(tall) if len(tall) else None
+        clustered = np.flatnonzero(vlabels >= 0)
+        angle = np.arctan2(centres[clustered, 1], centres[clustered, 0])
+        order = np.argsort(angle)
+        angle, rng, owner = angle[order], np.hypot(*centres[clustered[order]].T), vlabels[clustered[order]]
+        # the bearings wrap at +-pi: the table is extended by a turn on both sides
+        angle = np.concatenate([angle - 2.0 * math.pi, angle, angle + 2.0 * math.pi])
+        rng, owner = np.tile(rng, 3), np.tile(owner, 3)
+        out = []
+        for label, members, top in poles:
+            xy = kxy[members]
+            a = np.arctan2(xy[:, 1], xy[:, 0])
+            ref = float(a[0])
+            a = ref + (a - ref + math.pi) % (2.0 * math.pi) - math.pi   # unwrapped about one point
+            r = np.hypot(xy[:, 0], xy[:, 1])
+            near = float(r.min())
+            if near <= 1e-6 or near > SLIVER_RANGE_M:
+                continue
+            window = math.atan2(SLIVER_WINDOW_M, near)
+            lo, hi = float(a.min()), float(a.max())
+            shadow, level = [], []
+            for a0, a1 in ((lo - window, lo), (hi, hi + window)):
+                i, j = np.searchsorted(angle, (a0, a1))
+                other = owner[i:j] != label
+                shadow.append(bool((other & (rng[i:j] < near - SLIVER_NEARER_M)).any()))
+                level.append(bool((other & (np.abs(rng[i:j] - near) < SLIVER_NEARER_M)).any()))
+            # one side a nearer object's shadow, the other a limb (farther background or nothing beside it):
+            # no shadow is a pole in the open, two a piece of background between two shadows, something at
+            # the sliver's own range beside its free end the rest of a wall
+            if shadow[0] == shadow[1] or level[1 if shadow[0] else 0]:
+                continue
+            centre = xy.mean(axis=0)
+            if walls is not None and walls.query(centre, distance_upper_bound=SLIVER_WALL_CLEARANCE_M)[0] < math.inf:
+                continue   # beside a wall: perhaps a piece of it
+            out.append(OccludedSliver(centre, float(np.hypot(*(xy - centre).T).max()), top, keep[members]))
         return tuple(out)
 
     def _voxels(self, xy: NDArray[np.float64]
