@@ -125,6 +125,14 @@ CARRY_MARGIN_M = 0.15
 #: :meth:`StackPerception.carry` marks only around tracks updated at most this long ago [s]
 CARRY_MAX_AGE_S = 0.5
 
+#: an occluded sliver corrects a missed confirmed person whose predicted centre is this close to it [m]
+SLIVER_GATE_M = 0.6
+#: the centre of a person is taken this far across the ray from the sliver of their limb [m] (the
+#: simulator's 0.25 m people; an adult's half shoulder width)
+SLIVER_BODY_RADIUS_M = 0.25
+#: the standard deviation of that centre [m] (an adult's body radius varies by about this)
+SLIVER_STD_M = 0.15
+
 _TIMING_KEYS = ("detect", "register", "lidar", "track", "mask", "total")
 
 
@@ -312,6 +320,8 @@ class StackPerception:
             stage = "track"
             tracks = self.tracker.update(observations, frame.pose, frame.time_s)
             assigned = _assignments(tracks, observations, frame.time_s)
+            if slivers:
+                self._surface_updates(slivers, tracks, set(assigned), frame.pose, frame.time_s)
             t4 = time.perf_counter()
             stage = "mask"
             for tr in tracks:
@@ -330,6 +340,8 @@ class StackPerception:
                 coast, coasted = self._footprints(pts, objects, frame.time_s, missed)
                 registered |= coast
                 reg_ids |= coasted
+            for v in slivers:   # a sliver may be a pole beside a person's shadow: its points stay obstacles
+                registered[v.point_indices] = False
             t5 = time.perf_counter()
         except Exception as exc:  # fail closed: a stage that raises makes the frame invalid, never the loop crash
             logger.warning("perception stage %s raised on the frame at %.3f s", stage, frame.time_s, exc_info=True)
@@ -427,6 +439,10 @@ class StackPerception:
         slivers: tuple[OccludedSliver, ...] = ()
         if lazy_boxes:
             clusters, slivers = self.lidar.detect_with_slivers(work, stamp_s, boxes=False)
+            if slivers:   # a sliver is no observation: it corrects a hidden person's track (_surface_updates)
+                keys = {(len(v.point_indices), int(v.point_indices[0]), int(v.point_indices[-1])) for v in slivers}
+                clusters = tuple(c for c in clusters if not len(c.point_indices) or (
+                    len(c.point_indices), int(c.point_indices[0]), int(c.point_indices[-1])) not in keys)
             if finite_index is not None:
                 slivers = tuple(dataclasses.replace(v, point_indices=finite_index[v.point_indices]) for v in slivers)
         else:
@@ -477,6 +493,37 @@ class StackPerception:
                     change.update(position=parts[0].position, radius_m=max(o.radius_m, parts[0].radius_m))
                 camera_obs[k] = _in_cloud(_evolve(o, **change), finite_index)
         return camera_obs, out, frozenset(vouched), slivers
+
+    def _surface_updates(self, slivers: tuple[OccludedSliver, ...], tracks: Any, assigned: set[int],
+                         pose: Pose2D, stamp_s: float) -> None:
+        """Correct the confirmed people the frame missed with the occluded slivers on their surface.
+
+        Each sliver goes to the nearest confirmed ``person`` track that got no observation this frame
+        and whose predicted centre is within :data:`SLIVER_GATE_M` of the sliver's centroid, each track
+        to one sliver at most (nearest pairs first):
+        :meth:`~g2nav_safe.perception.tracking.Tracker.update_surface` with the centre
+        :data:`SLIVER_BODY_RADIUS_M` across the ray from the sliver toward the shadow (the sliver is the
+        hidden person's limb) and :data:`SLIVER_STD_M`. Only the filter moves (no label, no points, no
+        registration); the person then vouches with the filter's own uncertainty.
+        """
+        cand = [t for t in tracks if t.confirmed and t.label in PERSON_LABELS and t.track_id not in assigned]
+        if not cand:
+            return
+        tp = to_robot_frame(pose, np.array([t.position for t in cand]).reshape(-1, 2))
+        sp = np.array([v.position for v in slivers]).reshape(-1, 2)
+        d = np.hypot(tp[:, None, 0] - sp[None, :, 0], tp[:, None, 1] - sp[None, :, 1])
+        used_t: set[int] = set()
+        used_s: set[int] = set()
+        for flat in np.argsort(d, axis=None).tolist():
+            i, j = divmod(flat, len(slivers))
+            if d[i, j] > SLIVER_GATE_M:
+                break
+            if i in used_t or j in used_s:
+                continue
+            used_t.add(i)
+            used_s.add(j)
+            centre = slivers[j].position + SLIVER_BODY_RADIUS_M * slivers[j].toward_shadow
+            self.tracker.update_surface(cand[i].track_id, centre, pose, stamp_s, SLIVER_STD_M)
 
     def _tagged(self, obs: Observation, dets: tuple[Detection, ...]) -> Observation:
         """``obs`` with the default tagger's tags merged with its detection's (and its own)."""

@@ -199,11 +199,12 @@ class Track(NamedTuple):
 class _Book:
     """The mutable bookkeeping of one track beside its filter state (row ``i`` of the arrays)."""
 
-    __slots__ = ("box", "confidence", "confirmed", "has_box_now", "hits", "label", "label_rank", "last_update_s",
-                 "lidar_votes", "misses", "point_indices", "radius_m", "source", "tags", "track_id")
+    __slots__ = ("box", "confidence", "confirmed", "has_box_now", "hits", "label", "label_rank", "last_surface_s",
+                 "last_update_s", "lidar_votes", "misses", "point_indices", "radius_m", "source", "tags", "track_id")
 
     def __init__(self, track_id: int, obs: Observation, stamp_s: float) -> None:
         self.track_id = track_id
+        self.last_surface_s = -math.inf   # last update by a point of its surface (update_surface)
         self.hits = 1
         self.misses = 0
         self.confirmed = False
@@ -426,6 +427,44 @@ class Tracker:
             self._x[i, 2:] = 0.0
         return self._publish()[i]
 
+    def update_surface(self, track_id: int, centre_xy: NDArray[np.float64], pose: Pose2D, stamp_s: float,
+                       std_m: float) -> Track:
+        """Correct a track missed by this frame with a centre inferred from a sliver of its surface.
+
+        The measurement ``centre_xy`` (e.g. a body radius across the ray from the visible limb of a
+        person partly hidden) with noise ``std_m``, the Kalman update of :func:`cv_update`. The
+        track's misses are reset (it is still there), but nothing
+        else changes: not its label, hits, box, points or ``last_update_s`` (the scene and the
+        registered mask's carry read that: a sliver is no observation), only ``last_surface_s``, by
+        which :meth:`person_footprints` gives it a footprint with its filter's own uncertainty.
+
+        Args:
+            track_id: a live track updated at most up to ``stamp_s`` (call after :meth:`update`).
+            centre_xy: ``(2,)`` the inferred centre, robot frame at ``pose`` [m].
+            pose: the robot's odometry pose.
+            stamp_s: the frame's time [s].
+            std_m: the measurement's standard deviation [m].
+
+        Raises:
+            InputError: unknown ``track_id``, a bad point, pose or stamp (the field is named).
+        """
+        i = self._row(track_id)
+        p = np.asarray(centre_xy, dtype=float).reshape(-1)
+        if p.shape != (2,) or not np.isfinite(p).all():
+            raise InputError("centre_xy", "a finite (x, y) [m]", repr(centre_xy))
+        pose = _check_pose(pose)
+        stamp = _check_stamp(stamp_s)
+        self._check_not_before(self._t[i:i + 1], stamp)
+        x, pp = cv_predict(self._x[i:i + 1], self._p[i:i + 1], stamp - self._t[i], self._accel_var)
+        z = to_odom_frame(pose, p)
+        self._x[i:i + 1], self._p[i:i + 1] = cv_update(x, pp, z[None, :], float(std_m) ** 2)
+        self._t[i] = stamp
+        self._clip_speed(np.array([i]))
+        book = self._books[i]
+        book.misses = 0
+        book.last_surface_s = stamp
+        return self._publish()[i]
+
     def scene(self, pose: Pose2D, stamp_s: float, max_age_s: float) -> tuple[TrackedObject, ...]:
         """The confirmed tracks as the scene dictionary, robot frame at ``pose``, predicted to ``stamp_s``.
 
@@ -484,7 +523,8 @@ class Tracker:
         if age < 0.0:
             raise InputError("max_age_s", "a duration >= 0 [s]", repr(max_age_s))
         sel = [i for i, b in enumerate(self._books) if b.label in labels and (
-            (b.last_update_s == stamp and b.hits >= min_hits) or (b.confirmed and stamp - b.last_update_s <= age))]
+            (b.last_update_s == stamp and b.hits >= min_hits) or (b.confirmed and stamp - b.last_update_s <= age)
+            or (b.confirmed and b.last_surface_s == stamp))]
         if not sel:
             return ()
         rows = np.asarray(sel, dtype=np.intp)
@@ -494,6 +534,12 @@ class Tracker:
         tau = np.array([stamp - self._books[i].last_update_s for i in sel])
         vvar = np.maximum(np.linalg.eigvalsh(p[:, 2:, 2:])[:, -1], 0.0)
         sigma = np.sqrt(tau ** 2 * vvar + self._accel_var * tau ** 4 / 4.0)
+        # corrected by a surface point now (update_surface): the filter's own position uncertainty
+        surface = np.array([self._books[i].last_surface_s == stamp and stamp > self._books[i].last_update_s
+                            for i in sel])
+        if surface.any():
+            psd = np.sqrt(np.maximum(np.linalg.eigvalsh(p[surface, :2, :2])[:, -1], 0.0))
+            sigma[surface] = np.where(tau[surface] <= age, np.minimum(sigma[surface], psd), psd)
         return tuple(PersonFootprint(pos[k], self._books[i].radius_m, float(sigma[k])) for k, i in enumerate(sel))
 
     # ------------------------------------------------------------------ internals

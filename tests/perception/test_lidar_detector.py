@@ -466,6 +466,8 @@ def test_a_person_partly_hidden_behind_a_nearer_one_is_a_sliver_on_their_surface
     assert np.hypot(*(v.position - _HIDDEN_XY)) <= 0.25 + 0.03
     assert 1.3 <= v.top_m <= 1.9 and v.spread_m < 0.2
     assert np.array_equal(v.point_indices, obs[1].point_indices)
+    # the sliver is the hidden person's limb: the centre lies a body radius across the ray, toward the shadow
+    assert np.hypot(*(v.position + 0.25 * v.toward_shadow - _HIDDEN_XY)) < 0.15
 
 
 @pytest.mark.parametrize("case", ["post in the open", "tall post behind a person", "between two shadows",

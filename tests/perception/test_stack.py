@@ -413,7 +413,10 @@ def test_a_partly_hidden_person_vouches_their_clearance_but_is_never_registered_
     assert _near(res.objects, (3.0, 0.0), 0.2, "person") is not None   # the occluder is tracked as before
 
 
-def test_a_post_behind_a_person_stays_an_obstacle_and_a_pole():
+def test_a_post_behind_a_person_stays_an_obstacle_and_never_a_person():
+    """A post of person height beside a nearer person's shadow cannot be told from a hidden person's
+    sliver: it vouches its clearance and is not tracked (a sliver is no observation), but its points stay
+    obstacles and no person is made of it."""
     post = Post((5.9, 0.55), 0.04, 0.0, 1.7, "post")
     scene = Scene([Mover((3.0, 0.0))], World((), (post,)))
     stack = StackPerception(from_mapping(StackSettings, {"perception": {"detector": "lidar",
@@ -423,8 +426,8 @@ def test_a_post_behind_a_person_stays_an_obstacle_and_a_pole():
         res = stack.perceive(frame)
         near_post = _static(frame, hit, post.centre, 0.2)
         assert near_post.sum() >= 5 and not res.cloud.registered[near_post].any()
-    assert _near(res.objects, (5.9, 0.55), 0.6, "person") is None
-    assert _near(res.objects, (5.9, 0.55), 0.3, "pole") is not None
+    assert _near(res.objects, (5.9, 0.55), 0.6) is None
+    assert [t.label for t in stack.tracker.tracks] == ["person"]   # the occluder only
 
 
 def test_footprint_discs_give_a_surface_point_the_clearance_alone():
@@ -436,3 +439,26 @@ def test_footprint_discs_give_a_surface_point_the_clearance_alone():
     centres, radii = footprint_discs(fps, shrink_m=0.05, max_radius_m=0.5, clearance_m=0.25, min_body_radius_m=0.25)
     assert centres.tolist() == [[2.0, 0.0], [3.0, 0.0]]
     assert radii == pytest.approx([0.2, 0.05])   # 0.25 - 0.05; 0.25 - 2 * 0.1
+
+
+def test_a_tracked_person_hidden_but_for_a_sliver_keeps_their_track_and_vouches_yet_registers_nothing():
+    settings = from_mapping(StackSettings, {"perception": {"detector": "lidar", "camera": {"enabled": False}}})
+    stack = StackPerception(settings)
+    alone, hidden = Scene([Mover(HIDDEN_XY)], World(())), Scene([Mover(HIDDEN_XY), Mover((3.0, 0.0))], World(()))
+    for k in range(4):
+        res = stack.perceive(alone.frame(k)[0])
+    (person,) = [o for o in res.objects if o.label == "person"]
+    for k in range(4, 4 + 2 * settings.perception.tracking.delete_misses):   # an occluder steps in
+        frame, hit, _ = hidden.frame(k)
+        res = stack.perceive(frame)
+        _, slivers = stack.lidar.detect_with_slivers(frame.points_xyz, frame.time_s)
+        assert len(slivers) == 1 and (hit[slivers[0].point_indices] == 0).all()
+        assert not res.cloud.registered[slivers[0].point_indices].any()   # a sliver may be a pole
+        if k >= 4 + 5:   # the carry of its last registration is over
+            assert not res.cloud.registered[hit == 0].any()
+    (track,) = [t for t in stack.tracker.tracks if t.track_id == person.object_id]
+    assert track.label == "person" and track.misses == 0
+    # its footprint is at its centre (corrected by the sliver), shrunk by the filter's uncertainty
+    centred = [f for f in res.footprints if not f.on_surface and np.hypot(*(f.position - HIDDEN_XY)) < 0.15]
+    assert len(centred) == 1 and 0.0 < centred[0].sigma_m <= 0.15
+    assert _near(res.objects, HIDDEN_XY, 0.6) is None   # not an observation: out of the scene after 0.5 s

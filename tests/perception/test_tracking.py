@@ -557,3 +557,38 @@ def test_person_footprints_cover_people_seen_now_and_confirmed_people_hidden_for
     np.testing.assert_allclose(fp.position, to_robot_frame(moved, np.array([2.0, 0.0])), atol=1e-6)
     with pytest.raises(InputError, match="max_age_s"):
         tracker2.person_footprints(ORIGIN, 2 * DT, -1.0, labels)
+
+
+# ------------------------------------------------------------------ a point of the surface (an occluded sliver)
+
+def test_a_surface_point_keeps_a_hidden_person_alive_and_corrected_but_changes_nothing_else():
+    tracker = Tracker(TrackingSettings(delete_misses=5))
+    still = (6.0, 0.3)
+    for k in range(5):
+        tracker.update([seen(still, source="lidar")], ORIGIN, DT * k)
+    (before,) = tracker.tracks
+    t = DT * 5
+    for k in range(12):   # hidden for longer than delete_misses: only a sliver of its right side shows
+        tracker.update([], ORIGIN, t + DT * k)
+        tracker.update_surface(before.track_id, (6.05, 0.3), ORIGIN, t + DT * k, 0.15)
+    (after,) = tracker.tracks
+    assert after.track_id == before.track_id and after.misses == 0
+    assert (after.label, after.hits, after.last_update_s, after.box_xyxy) == ("person", 5, before.last_update_s, None)
+    assert after.point_indices.size == 0
+    assert np.hypot(*(after.position - (6.05, 0.3))) < 0.02   # moved to the measured centre
+    stamp = t + DT * 11
+    (fp,) = tracker.person_footprints(ORIGIN, stamp, 0.5, frozenset({"person"}))
+    psd = math.sqrt(np.linalg.eigvalsh(np.asarray(after.position_cov))[-1])
+    assert fp.sigma_m == pytest.approx(psd) and 0.0 < fp.sigma_m <= 0.15   # the filter's own uncertainty
+    assert tracker.scene(ORIGIN, stamp, 0.5) == ()   # no observation for 1.2 s: not in the scene
+    tracker.update([], ORIGIN, stamp + DT)            # no surface point now: a plain coasting track, too old
+    assert tracker.person_footprints(ORIGIN, stamp + DT, 0.5, frozenset({"person"})) == ()
+
+
+def test_update_surface_refuses_an_unknown_track_and_a_bad_point():
+    tracker = Tracker(TrackingSettings())
+    walk(tracker, 3)
+    with pytest.raises(InputError, match="track_id"):
+        tracker.update_surface(99, (1.0, 0.0), ORIGIN, 0.3, 0.15)
+    with pytest.raises(InputError, match="centre_xy"):
+        tracker.update_surface(1, (math.nan, 0.0), ORIGIN, 0.3, 0.15)

@@ -197,12 +197,16 @@ class OccludedSliver:
         spread_m: the largest horizontal distance of its points from ``position`` [m].
         top_m: its highest point above the ground [m].
         point_indices: its rows in the input cloud.
+        toward_shadow: ``(2,)`` unit vector across the sensor's ray at ``position``, toward the side the
+            nearer object's shadow is on: the sliver is the hidden person's limb (its other side is
+            free), where the ray grazes the body, so the centre lies about a body radius that way.
     """
 
     position: NDArray[np.float64]
     spread_m: float
     top_m: float
     point_indices: NDArray[np.intp]
+    toward_shadow: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -609,9 +613,11 @@ class LidarDetector:
             if shadow[0] == shadow[1] or level[1 if shadow[0] else 0]:
                 continue
             centre = xy.mean(axis=0)
+            ray = centre / max(float(np.hypot(*centre)), 1e-9)
+            side = np.array([-ray[1], ray[0]]) * (-1.0 if shadow[0] else 1.0)   # counter-clockwise: larger bearing
             if walls is not None and walls.query(centre, distance_upper_bound=SLIVER_WALL_CLEARANCE_M)[0] < math.inf:
                 continue   # beside a wall: perhaps a piece of it
-            out.append(OccludedSliver(centre, float(np.hypot(*(xy - centre).T).max()), top, keep[members]))
+            out.append(OccludedSliver(centre, float(np.hypot(*(xy - centre).T).max()), top, keep[members], side))
         return tuple(out)
 
     def _voxels(self, xy: NDArray[np.float64]
