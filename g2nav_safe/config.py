@@ -698,10 +698,29 @@ class EmbeddedReasonerSettings(_Validated):
     object_near_path_score: float = _num(4.0, 1.0, 5.0, doc="the least score of a non-person object near the "
                                          "path (a bag can swing into it)")
     leader_corridor_m: float = _num(1.5, 0.1, 20.0, doc="a leader is within this distance of the path")
-    personal_space_m: float = _num(2.0, 0.0, 20.0, doc="a person moving away nearer than this is not relevant "
-                                   "but keeps score 1 (its personal space); farther it scores 0")
+    personal_space_m: float = _num(2.0, 0.0, 20.0, doc="a person nearer than this is relevant, scores at least "
+                                   "person_near_score and leads no one (the following gap)")
     slow_speed_mps: float = _num(0.2, 0.0, 5.0, doc="below this speed the robot stands: the leader rule "
                                  "takes the goal direction and robot.max_speed_mps")
+    leader_closing_mps: float = _num(0.3, 0.0, 5.0, doc="a person ahead the robot closes in on slower than "
+                                     "this [m/s] (and not within ttc_critical_s) may still lead: the robot follows")
+    leader_max_count: int = _int(1, 0, 50, doc="at most this many leaders per reply: the held ones first, then "
+                                 "the nearest ahead along the path")
+    leader_hold_s: float = _num(2.5, 0.0, 60.0, doc="a leader of a reply within this long [s] keeps leading "
+                                "under the looser hold conditions (hysteresis; the reasoner's own memory)")
+    leader_hold_angle_deg: float = _num(20.0, 0.0, 90.0, doc="hold: leader_angle_deg plus this")
+    leader_hold_speed_ratio: float = _num(0.3, 0.0, 2.0, doc="hold: leader_speed_ratio (and the closing "
+                                          "speed, as a fraction of the robot's) plus this")
+    leader_hold_m: float = _num(1.0, 0.0, 20.0, doc="hold: leader_max_range_m and leader_corridor_m plus this")
+    person_near_score: float = _num(3.0, 0.0, 5.0, doc="the least score of a person on a collision course "
+                                    "(contact within ttc_ignore_s) or within personal_space_m")
+    person_min_score: float = _num(2.0, 0.0, 5.0, doc="the least score of any other person in relevant_range_m "
+                                   "but one walking away farther than person_far_m")
+    person_max_score: float = _num(3.0, 0.0, 5.0, doc="the most a person scores (never below its floor): more "
+                                   "social cost around crossing people made the robot hesitate in their way "
+                                   "(crossing, 5 seeds, ground truth: SVT 2.16 s with scores up to 5, 1.72 s at 3)")
+    person_far_m: float = _num(4.0, 0.0, 100.0, doc="a person walking away (not closing in) farther than this "
+                               "scores 0")
     #: labels of people (the leader rule; any other label is an object such as a bag or a pole)
     people_labels: tuple[str, ...] = ("person", "pedestrian", "cyclist", "wheelchair")
 

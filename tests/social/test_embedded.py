@@ -27,8 +27,12 @@ def request(*objects, robot_v=(1.0, 0.0), goal=(10.0, 0.0), **kw) -> SocialReque
                          goal=None if goal is None else np.array(goal, float), **kw)
 
 
-def assess(*objects, camera=None, **kw):
-    return EmbeddedReasoner(SETTINGS, camera=camera).assess(request(*objects, **kw))
+def assess(*objects, camera=None, settings=SETTINGS, **kw):
+    return EmbeddedReasoner(settings, camera=camera).assess(request(*objects, **kw))
+
+
+#: people scored by the time-to-collision formula up to 5 (the default caps people at person_max_score 3)
+UNCAPPED = from_mapping(StackSettings, {"social": {"embedded": {"person_max_score": 5.0}}})
 
 
 def person_box(xy, radius=0.3, height=PERSON_H) -> tuple[float, float, float, float]:
@@ -43,9 +47,13 @@ def person_box(xy, radius=0.3, height=PERSON_H) -> tuple[float, float, float, fl
 # ---------------------------------------------------------------- scores
 
 
-def test_a_person_walking_straight_at_the_robot_scores_5():
-    a = assess(person(1, (4.0, 0.0), (-1.2, 0.0))).assessments[1]
+def test_a_person_walking_straight_at_the_robot_scores_5_uncapped_and_person_max_score_by_default():
+    a = assess(person(1, (4.0, 0.0), (-1.2, 0.0)), settings=UNCAPPED).assessments[1]
     assert a.relevant and a.score == SCORE_MAX and "contact" in a.reason
+    capped = assess(person(1, (4.0, 0.0), (-1.2, 0.0))).assessments[1]
+    assert capped.score == SETTINGS.social.embedded.person_max_score == 3.0
+    bag = TrackedObject(2, np.array([4.0, 0.0]), np.array([-1.2, 0.0]), 0.2, label="bag")
+    assert assess(bag).assessments[2].score == SCORE_MAX  # objects are not capped
 
 
 def test_a_person_far_away_walking_away_is_not_relevant_and_scores_low():
@@ -55,16 +63,40 @@ def test_a_person_far_away_walking_away_is_not_relevant_and_scores_low():
     assert not beyond.relevant and beyond.score <= 1.0 and "beyond" in beyond.reason
 
 
-def test_a_near_person_moving_away_keeps_score_1_for_its_personal_space():
-    reply = assess(person(1, (1.2, 0.9), (1.0, 0.6)), person(2, (4.0, 3.0), (1.0, 0.6)), robot_v=(0.5, 0.0))
-    near, far = reply.assessments[1], reply.assessments[2]
-    assert not near.relevant and near.score == 1.0 and "personal space" in near.reason
+def test_a_person_moving_away_scores_3_within_personal_space_2_nearby_and_0_only_when_far():
+    # a person walking away keeps its personal space (>= 3); only a far one (person_far_m) is ignored
+    reply = assess(person(1, (1.2, 0.9), (1.0, 0.6)), person(2, (2.5, 2.0), (1.0, 0.6)),
+                   person(3, (4.0, 3.0), (1.0, 0.6)), robot_v=(0.5, 0.0))
+    near, middle, far = reply.assessments[1], reply.assessments[2], reply.assessments[3]
+    assert near.relevant and near.score == 3.0
+    assert not middle.relevant and middle.score == 2.0 and "away" in middle.reason
     assert not far.relevant and far.score == 0.0
+
+
+@pytest.mark.parametrize("xy, v, robot_v, why", [
+    ((1.8, 0.4), (0.3, -1.0), (0.0, 0.0), "just ahead, crossing away from the path"),
+    ((1.0, -1.4), (0.0, -0.9), (0.6, 0.0), "beside, walking off sideways"),
+    ((6.0, 0.3), (-0.2, 0.0), (1.0, 0.0), "far ahead on the path, contact in 5 s"),
+    ((7.0, -1.0), (-1.0, 0.2), (1.0, 0.0), "walking at the robot from 7 m"),
+])
+def test_a_person_on_a_collision_course_or_within_personal_space_never_scores_below_3(xy, v, robot_v, why):
+    a = assess(person(1, xy, v), robot_v=robot_v).assessments[1]
+    assert a.score >= 3.0 and a.relevant, why
+
+
+@pytest.mark.parametrize("xy, v, robot_v", [
+    ((2.0, 0.4), (0.3, -1.0), (0.0, 0.0)),   # crossing seed 0 at 7 s: the old rule scored it 0
+    ((1.4, -1.6), (0.0, -0.9), (0.6, 0.0)),  # crossing seed 0 at 9 s: 0 too
+    ((3.0, 2.5), (0.3, 0.5), (1.0, 0.0)),
+])
+def test_a_person_nearby_but_not_on_a_collision_course_scores_at_least_2(xy, v, robot_v):
+    a = assess(person(1, xy, v), robot_v=robot_v).assessments[1]
+    assert 2.0 <= a.score < 3.0
 
 
 def test_a_nearer_contact_scores_higher_and_a_near_miss_lower_than_a_hit():
     reply = assess(person(1, (7.5, 0.0), (-0.3, 0.0)), person(2, (5.0, 0.0), (-0.3, 0.0)),
-                   person(3, (5.0, 2.5), (-0.3, 0.0)), robot_v=(0.5, 0.0))
+                   person(3, (5.0, 2.5), (-0.3, 0.0)), robot_v=(0.5, 0.0), settings=UNCAPPED)
     far, near, miss = (reply.assessments[i].score for i in (1, 2, 3))
     assert 1.0 <= far < near and miss < near
 
@@ -101,8 +133,9 @@ def test_a_person_ahead_walking_the_robots_way_at_its_speed_is_a_leader():
 
 
 def test_the_same_person_walking_towards_the_robot_is_not_a_leader():
-    a = assess(person(1, (3.0, 0.2), (-1.0, -0.05))).assessments[1]
+    a = assess(person(1, (3.0, 0.2), (-1.0, -0.05)), settings=UNCAPPED).assessments[1]
     assert a.score >= 4.0
+    assert assess(person(1, (3.0, 0.2), (-1.0, -0.05))).assessments[1].score == 3.0
 
 
 @pytest.mark.parametrize("xy, v, why", [
@@ -115,6 +148,60 @@ def test_the_same_person_walking_towards_the_robot_is_not_a_leader():
 ])
 def test_a_person_is_not_a_leader_when(xy, v, why):
     assert assess(person(1, xy, v)).assessments[1].score != LEADER_SCORE, why
+
+
+def _at(reasoner, stamp, *objects, **kw):
+    return reasoner.assess(SocialRequest(stamp_s=stamp, objects=tuple(objects),
+                                         robot_velocity=np.array(kw.get("robot_v", (1.0, 0.0)), float),
+                                         goal=np.array((10.0, 0.0))))
+
+
+def test_a_leader_whose_speed_reading_dips_stays_a_leader_a_fresh_reasoner_would_drop_it():
+    r = EmbeddedReasoner(SETTINGS)
+    assert _at(r, 1.0, person(1, (3.5, 0.2), (1.0, 0.0))).assessments[1].score == LEADER_SCORE
+    dip = person(1, (3.5, 0.3), (0.45, 0.05))  # |0.45 - 1.0| > leader_speed_ratio: no new leader
+    assert _at(r, 2.0, dip).assessments[1].score == LEADER_SCORE
+    assert _at(EmbeddedReasoner(SETTINGS), 2.0, dip).assessments[1].score != LEADER_SCORE
+
+
+def test_the_hold_ends_after_leader_hold_s_and_on_an_older_stamp():
+    hold = SETTINGS.social.embedded.leader_hold_s
+    dip = person(1, (3.5, 0.3), (0.45, 0.05))
+    r = EmbeddedReasoner(SETTINGS)
+    _at(r, 1.0, person(1, (3.5, 0.2), (1.0, 0.0)))
+    assert _at(r, 1.0 + hold + 0.5, dip).assessments[1].score != LEADER_SCORE
+    r2 = EmbeddedReasoner(SETTINGS)
+    _at(r2, 5.0, person(1, (3.5, 0.2), (1.0, 0.0)))
+    assert _at(r2, 1.0, dip).assessments[1].score != LEADER_SCORE  # a new episode: its clock starts again
+    r3 = EmbeddedReasoner(SETTINGS)
+    _at(r3, 1.0, person(1, (3.5, 0.2), (1.0, 0.0)))
+    r3.reset()
+    assert _at(r3, 2.0, dip).assessments[1].score != LEADER_SCORE
+
+
+def test_a_held_leader_inside_the_following_gap_or_turning_at_the_robot_is_dropped():
+    r = EmbeddedReasoner(SETTINGS)
+    _at(r, 1.0, person(1, (3.5, 0.2), (1.0, 0.0)))
+    close = _at(r, 2.0, person(1, (1.8, 0.2), (1.0, 0.0))).assessments[1]
+    assert close.score >= 3.0  # within personal_space_m: never below person_near_score
+    r = EmbeddedReasoner(SETTINGS)
+    _at(r, 1.0, person(1, (3.5, 0.2), (1.0, 0.0)))
+    assert _at(r, 2.0, person(1, (3.5, 0.2), (-1.0, 0.0))).assessments[1].score >= 3.0
+
+
+def test_a_person_the_robot_catches_up_with_slowly_leads_a_fast_catch_up_does_not():
+    slow = assess(person(1, (2.5, 0.1), (0.75, 0.0))).assessments[1]    # closing at 0.25 m/s, contact in 6 s
+    fast = assess(person(1, (2.5, 0.1), (0.5, 0.0))).assessments[1]     # closing at 0.5 m/s
+    assert slow.score == LEADER_SCORE
+    assert fast.score == 3.0 and "contact" in fast.reason
+
+
+def test_one_leader_the_nearest_ahead_on_the_path():
+    reply = assess(person(1, (5.0, 0.2), (1.0, 0.0)), person(2, (3.0, -0.3), (1.0, 0.0)))
+    assert reply.assessments[2].score == LEADER_SCORE and reply.assessments[1].score != LEADER_SCORE
+    many = from_mapping(StackSettings, {"social": {"embedded": {"leader_max_count": 2}}})
+    both = assess(person(1, (5.0, 0.2), (1.0, 0.0)), person(2, (3.0, -0.3), (1.0, 0.0)), settings=many)
+    assert {both.assessments[i].score for i in (1, 2)} == {LEADER_SCORE}
 
 
 def test_a_standing_robot_takes_the_goal_direction_and_its_maximum_speed():

@@ -17,18 +17,32 @@ a contact scores ``f(ttc)`` (5 within ``ttc_critical_s``, falling to 1 at ``ttc_
 near miss ``1 + (f(t*) - 1) exp(-((d* - R) / miss_scale_m)^2)``; an object walking at the robot
 adds ``approach_bump * max(0, cos a)`` (``a`` the angle between ``v`` and ``-p``); relevant
 scores are clipped to ``[1, 5]``. An object moving away (``p.w >= 0``, outside ``R``) or farther
-than ``relevant_range_m`` is not relevant: score 0, or 1 for a person within ``personal_space_m``
-(its personal space is kept). A non-person object (a bag, a pole, a stroller) within
-``relevant_range_m`` stays relevant with at least 1, and at least ``object_near_path_score`` (4)
-within ``object_path_distance_m`` of the path (the segment robot -> goal; along the robot's
-heading without a goal): the paper's swinging bag.
+than ``relevant_range_m`` is not relevant: score 0. A non-person object (a bag, a pole, a
+stroller) within ``relevant_range_m`` stays relevant with at least 1, and at least
+``object_near_path_score`` (4) within ``object_path_distance_m`` of the path (the segment robot ->
+goal; along the robot's heading without a goal): the paper's swinging bag.
 
-Leader (score :data:`~g2nav_safe.social.types.LEADER_SCORE`): a person ahead (``x > 0``, within
-``leader_max_range_m``, within ``leader_corridor_m`` of the path), walking within
-``leader_angle_deg`` of the robot's direction of travel (of the goal direction when the robot
-stands, below ``slow_speed_mps``), at a speed ``|v|`` with ``||v| - s| <= leader_speed_ratio s``
-(``s`` the robot's speed, or ``robot.max_speed_mps`` when it stands), and not on a collision
-course (no contact within ``ttc_ignore_s``).
+People's floors (within ``relevant_range_m``; scores that do not hurt): a person on a collision
+course (a contact within ``ttc_ignore_s``) or within ``personal_space_m`` scores at least
+``person_near_score`` (3, the default); one walking away farther than ``person_far_m`` scores 0;
+any other at least ``person_min_score`` (2). A leader is exempt (it is never that near).
+
+Leader (score :data:`~g2nav_safe.social.types.LEADER_SCORE`): a person ahead (``x > 0``, farther
+than ``personal_space_m``: the following gap, within ``leader_max_range_m``, within
+``leader_corridor_m`` of the path), walking within ``leader_angle_deg`` of the robot's direction
+of travel (of the goal direction when the robot stands, below ``slow_speed_mps``), at a speed
+``|v|`` with ``||v| - s| <= leader_speed_ratio s`` (``s`` the robot's speed, or
+``robot.max_speed_mps`` when it stands), and not on a collision course (no contact within
+``ttc_ignore_s``) unless the robot catches up slowly (``|w| <= leader_closing_mps`` and the
+contact beyond ``ttc_critical_s``: the robot then follows it). At most ``leader_max_count``
+leaders (the held ones first, then the nearest ahead along the path).
+
+Hysteresis (the reasoner's own state, keyed by object id; deterministic per episode): an object
+that led in a reply of the last ``leader_hold_s`` keeps leading while the looser conditions hold
+(angle ``+ leader_hold_angle_deg``, speed ratio and closing speed ``+ leader_hold_speed_ratio``,
+range and corridor ``+ leader_hold_m``; the following gap and ``ttc_critical_s`` are not relaxed).
+A request whose stamp is not newer than the last one's (a new episode, a replay) starts afresh,
+as does :meth:`EmbeddedReasoner.reset`.
 
 Depth check (needs the camera model and the object's ``box_xyxy``): a box of height ``h`` [px]
 of an object of prior height ``H`` (the registrar's :data:`PRIOR_HEIGHTS_M`) implies the
@@ -129,6 +143,34 @@ class EmbeddedReasoner:
         self._default_height_m = float(reg.default_height_m)
         self._ground_z_m = float(reg.ground_z_m)
         self._people = frozenset(self.settings.social.embedded.people_labels)
+        self._leader_seen: dict[int, float] = {}  # leader id -> the last request stamp it led at [s]
+        self._last_stamp = -math.inf
+
+    def reset(self) -> None:
+        """Forget the leaders of earlier replies (a new episode; also done when a request's stamp is not
+        newer than the last one's)."""
+        self._leader_seen.clear()
+        self._last_stamp = -math.inf
+
+    def _held_leaders(self, stamp: float, ids: list[int]) -> NDArray[np.bool_]:
+        """Which of ``ids`` led within ``leader_hold_s`` before ``stamp`` (a stamp not newer than the
+        last request's, or not finite, starts afresh)."""
+        if not (math.isfinite(stamp) and stamp > self._last_stamp):
+            self.reset()
+        hold = float(self.settings.social.embedded.leader_hold_s)
+        seen = self._leader_seen
+        return np.array([oid in seen and stamp - seen[oid] <= hold for oid in ids], dtype=bool)
+
+    def _remember_leaders(self, stamp: float, ids: list[int], leader: NDArray[np.bool_]) -> None:
+        if not math.isfinite(stamp):
+            return
+        self._last_stamp = stamp
+        hold = float(self.settings.social.embedded.leader_hold_s)
+        for oid, ld in zip(ids, leader.tolist()):
+            if ld:
+                self._leader_seen[oid] = stamp
+        for oid in [k for k, t in self._leader_seen.items() if stamp - t > hold]:
+            del self._leader_seen[oid]
 
     # ------------------------------------------------------------------ the backend protocol
 
@@ -161,7 +203,10 @@ class EmbeddedReasoner:
         person = np.array([o.label in self._people for o in objects])
         height = np.array([self._heights.get(o.label, self._default_height_m) for o in objects])
 
-        geo = self._geometry(pos, vel, radius, person, vr, goal)
+        ids = [int(o.object_id) for o in objects]
+        held = self._held_leaders(stamp, ids)
+        geo = self._geometry(pos, vel, radius, person, vr, goal, held)
+        self._remember_leaders(stamp, ids, geo["leader"])
         depth_ok, depth_why, heading_ok, heading_why = self._camera_checks(request, objects, pos, vel, radius, height,
                                                                            vr)
 
@@ -234,8 +279,10 @@ class EmbeddedReasoner:
                 tuple(n for n in social.non_traversable_labels if n in seen))
 
     def _geometry(self, pos: FloatArray, vel: FloatArray, radius: FloatArray, person: NDArray[np.bool_],
-                  vr: FloatArray, goal: FloatArray | None) -> dict[str, Any]:
-        """Scores, relevance and leaders (the module docstring's formulas), one array each."""
+                  vr: FloatArray, goal: FloatArray | None, held: NDArray[np.bool_] | None = None
+                  ) -> dict[str, Any]:
+        """Scores, relevance and leaders (the module docstring's formulas), one array each; ``held``
+        marks the objects that were leaders in the last replies (the looser hold conditions)."""
         e = self.settings.social.embedded
         max_speed = float(self.settings.robot.max_speed_mps)
         reach = radius + float(self.settings.robot.footprint_radius_m) + e.contact_margin_m
@@ -290,13 +337,35 @@ class EmbeddedReasoner:
         ref_speed = max_speed if standing else robot_speed
         cos_lead = np.where(speed > 0.0, (vel @ ref_dir) / np.where(speed > 0.0, speed, 1.0), -1.0)
         collision_course = contact & (ttc <= e.ttc_ignore_s)
-        leader = (person & (pos[:, 0] > 0.0) & (rng <= e.leader_max_range_m) & (d_path <= e.leader_corridor_m)
-                  & (cos_lead >= math.cos(math.radians(e.leader_angle_deg)))
-                  & (np.abs(speed - ref_speed) <= e.leader_speed_ratio * ref_speed) & (speed > 0.0)
-                  & ~collision_course)
-        personal = person & ~relevant & ~leader & (rng <= e.personal_space_m)
-        score = np.where(leader, LEADER_SCORE, np.where(personal, 1.0, score))
-        relevant = relevant | leader
+        w_speed = np.sqrt(a)
+        held = np.zeros(len(pos), dtype=bool) if held is None else held
+
+        def lead_ok(extra_angle: float, extra_ratio: float, extra_m: float) -> NDArray[np.bool_]:
+            # a leader the robot catches up with slowly stays one (the robot follows it), a fast approach not
+            catching = collision_course & ~((w_speed <= e.leader_closing_mps + extra_ratio * ref_speed)
+                                            & (ttc > e.ttc_critical_s))
+            return (person & (pos[:, 0] > 0.0) & (rng > e.personal_space_m)
+                    & (rng <= e.leader_max_range_m + extra_m) & (d_path <= e.leader_corridor_m + extra_m)
+                    & (cos_lead >= math.cos(math.radians(min(90.0, e.leader_angle_deg + extra_angle))))
+                    & (np.abs(speed - ref_speed) <= (e.leader_speed_ratio + extra_ratio) * ref_speed)
+                    & (speed > 0.0) & ~catching)
+
+        candidate = lead_ok(0.0, 0.0, 0.0) | (held & lead_ok(e.leader_hold_angle_deg, e.leader_hold_speed_ratio,
+                                                             e.leader_hold_m))
+        # at most leader_max_count: the held ones first, then the nearest ahead along the path
+        leader = np.zeros(len(pos), dtype=bool)
+        order = sorted(np.flatnonzero(candidate).tolist(), key=lambda k: (not held[k], float(along[k]), k))
+        leader[order[: e.leader_max_count]] = True
+        # a person on a collision course or within personal space never below person_near_score; one
+        # walking away scores low only when far (person_far_m); any other person at least person_min_score
+        near = person & in_range & (collision_course | (rng <= e.personal_space_m))
+        away = person & ~relevant & ~near & (rng > e.person_far_m)
+        floor_p = np.where(near, e.person_near_score, np.where(away, 0.0, e.person_min_score))
+        personal = person & ~relevant & ~leader & ~away & in_range
+        score = np.where(person & in_range & ~leader, np.clip(score, floor_p, np.maximum(e.person_max_score, floor_p)),
+                         score)
+        score = np.where(leader, LEADER_SCORE, score)
+        relevant = relevant | leader | (person & near)
 
         why = []
         lists = (leader, in_range, contact, near_path, thing, relevant, personal, speed, rng, ttc, d_path, d_star,
@@ -313,7 +382,7 @@ class EmbeddedReasoner:
             elif th:
                 why.append(f"object {dp:.1f} m from the path")
             elif not rel:
-                why.append("not closing in (moving away or keeping pace)" + (", within personal space" if pers else ""))
+                why.append("not closing in (moving away or keeping pace)" + (", within person_far_m" if pers else ""))
             else:
                 why.append(f"closest approach {ds:.1f} m in {ts:.1f} s")
         return {"score": score, "relevant": relevant, "leader": leader, "why": why}
