@@ -716,9 +716,12 @@ class EmbeddedReasonerSettings(_Validated):
                                     "(contact within ttc_ignore_s) or within personal_space_m")
     person_min_score: float = _num(2.0, 0.0, 5.0, doc="the least score of any other person in relevant_range_m "
                                    "but one walking away farther than person_far_m")
-    person_max_score: float = _num(3.0, 0.0, 5.0, doc="the most a person scores (never below its floor): more "
-                                   "social cost around crossing people made the robot hesitate in their way "
-                                   "(crossing, 5 seeds, ground truth: SVT 2.16 s with scores up to 5, 1.72 s at 3)")
+    person_max_score: float = _num(5.0, 0.0, 5.0, doc="the most a person not walking at the robot scores "
+                                   "(never below its floor). Measured on ground truth: 3 gives crossing (5 seeds) "
+                                   "SVT 1.72 s = none's, 5 gives 2.16 s, but 3 made corridor seed 0 worse (4.6 s "
+                                   "SVT, 12.1 s intimate vs 0.9 s / 7.2 s at 5): 5 until measured on more seeds")
+    person_head_on_cos: float = _num(0.9, -1.0, 1.0, doc="person_max_score does not cap a person walking at "
+                                     "the robot: the cosine of its approach angle at least this")
     person_far_m: float = _num(4.0, 0.0, 100.0, doc="a person walking away (not closing in) farther than this "
                                "scores 0")
     #: labels of people (the leader rule; any other label is an object such as a bag or a pole)

@@ -31,8 +31,9 @@ def assess(*objects, camera=None, settings=SETTINGS, **kw):
     return EmbeddedReasoner(settings, camera=camera).assess(request(*objects, **kw))
 
 
-#: people scored by the time-to-collision formula up to 5 (the default caps people at person_max_score 3)
+#: people scored by the time-to-collision formula up to 5 (the default), and capped at 3 unless head-on
 UNCAPPED = from_mapping(StackSettings, {"social": {"embedded": {"person_max_score": 5.0}}})
+CAPPED = from_mapping(StackSettings, {"social": {"embedded": {"person_max_score": 3.0}}})
 
 
 def person_box(xy, radius=0.3, height=PERSON_H) -> tuple[float, float, float, float]:
@@ -47,11 +48,15 @@ def person_box(xy, radius=0.3, height=PERSON_H) -> tuple[float, float, float, fl
 # ---------------------------------------------------------------- scores
 
 
-def test_a_person_walking_straight_at_the_robot_scores_5_uncapped_and_person_max_score_by_default():
+def test_a_person_walking_straight_at_the_robot_scores_5_a_crosser_is_capped_at_person_max_score():
     a = assess(person(1, (4.0, 0.0), (-1.2, 0.0)), settings=UNCAPPED).assessments[1]
     assert a.relevant and a.score == SCORE_MAX and "contact" in a.reason
-    capped = assess(person(1, (4.0, 0.0), (-1.2, 0.0))).assessments[1]
-    assert capped.score == SETTINGS.social.embedded.person_max_score == 3.0
+    head_on = assess(person(1, (4.0, 0.0), (-1.2, 0.0)), settings=CAPPED).assessments[1]
+    assert head_on.score == SCORE_MAX  # walking at the robot: not capped
+    # crossing the path to meet the robot (contact in ~2 s): the formula's 5, capped at person_max_score
+    crosser = person(1, (2.5, -2.5), (0.0, 1.2))
+    assert assess(crosser, settings=UNCAPPED).assessments[1].score == SCORE_MAX
+    assert assess(crosser, settings=CAPPED).assessments[1].score == 3.0
     bag = TrackedObject(2, np.array([4.0, 0.0]), np.array([-1.2, 0.0]), 0.2, label="bag")
     assert assess(bag).assessments[2].score == SCORE_MAX  # objects are not capped
 
@@ -135,7 +140,6 @@ def test_a_person_ahead_walking_the_robots_way_at_its_speed_is_a_leader():
 def test_the_same_person_walking_towards_the_robot_is_not_a_leader():
     a = assess(person(1, (3.0, 0.2), (-1.0, -0.05)), settings=UNCAPPED).assessments[1]
     assert a.score >= 4.0
-    assert assess(person(1, (3.0, 0.2), (-1.0, -0.05))).assessments[1].score == 3.0
 
 
 @pytest.mark.parametrize("xy, v, why", [

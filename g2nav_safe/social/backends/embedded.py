@@ -362,8 +362,9 @@ class EmbeddedReasoner:
         away = person & ~relevant & ~near & (rng > e.person_far_m)
         floor_p = np.where(near, e.person_near_score, np.where(away, 0.0, e.person_min_score))
         personal = person & ~relevant & ~leader & ~away & in_range
-        score = np.where(person & in_range & ~leader, np.clip(score, floor_p, np.maximum(e.person_max_score, floor_p)),
-                         score)
+        # the cap spares a person walking at the robot (head-on)
+        cap = np.where(cos_a >= e.person_head_on_cos, SCORE_MAX, np.maximum(e.person_max_score, floor_p))
+        score = np.where(person & in_range & ~leader, np.clip(score, floor_p, cap), score)
         score = np.where(leader, LEADER_SCORE, score)
         relevant = relevant | leader | (person & near)
 
