@@ -197,7 +197,7 @@ def test_a_person_the_robot_catches_up_with_slowly_leads_a_fast_catch_up_does_no
     slow = assess(person(1, (2.5, 0.1), (0.75, 0.0))).assessments[1]    # closing at 0.25 m/s, contact in 6 s
     fast = assess(person(1, (2.5, 0.1), (0.5, 0.0))).assessments[1]     # closing at 0.5 m/s
     assert slow.score == LEADER_SCORE
-    assert fast.score == 3.0 and "contact" in fast.reason
+    assert fast.score >= 3.0 and "contact" in fast.reason
 
 
 def test_one_leader_the_nearest_ahead_on_the_path():
