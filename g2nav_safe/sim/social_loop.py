@@ -58,8 +58,8 @@ log = logging.getLogger(__name__)
 __all__ = ["AUDIT_GUARD", "BOX_FRESH_S", "BOX_HISTORY_S", "MEMORY_MARGIN_M", "RENDER_SCALE", "SimSocialStage",
            "derotate_box", "needs_images", "social_request", "verification_record", "with_owner_boxes"]
 
-#: how long the ring buffer of per-frame boxes reaches back [s] (short: the embedded reasoner's heading
-#: check assumes the robot turned little over the history)
+#: how long the ring buffer of per-frame boxes reaches back [s] (for a backend that reads no images the
+#: boxes are turned into the newest image's orientation from the robot's yaw: :func:`derotate_box`)
 BOX_HISTORY_S = 0.5
 #: a box is the camera's view of the object now only if its observation is at most this old [s]
 #: (a track that coasts keeps the box of its last observation)
