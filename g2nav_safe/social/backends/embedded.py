@@ -459,18 +459,26 @@ class EmbeddedReasoner:
         except TypeError:
             m = 1
         table = np.full((n, m, 5), np.nan)
+        flat: list[Any] = []
+        where: list[tuple[int, int]] = []
         for k, hist in enumerate(hists):
             if hist is None:
                 continue
-            rows = []
             try:
-                for entry in tuple(hist)[-m:]:
-                    rows.append((entry[0], *entry[1]))
-                arr = np.asarray(rows, dtype=float).reshape(len(rows), 5)
-            except (TypeError, ValueError, IndexError):
+                rows = [(entry[0], *entry[1]) for entry in tuple(hist)[-m:]]
+            except (TypeError, IndexError):
                 why[k] = "heading not judged: box history is not (stamp, box) pairs"
                 continue
-            table[k, :len(rows)] = arr
+            flat.extend(rows)
+            where.extend((k, j) for j in range(len(rows)))
+        if flat:
+            arr, bad = _stack_boxes(flat, 5)
+            for i in bad:
+                why[where[i][0]] = "heading not judged: box history is not (stamp, box) pairs"
+            ks, js = np.array(where).T
+            table[ks, js] = arr
+            for i in bad:  # a malformed entry spoils its object's whole history
+                table[where[i][0]] = np.nan
         bad = ~np.isfinite(table).all(axis=2)
         table[bad] = np.nan
         return table[:, :, 0], table[:, :, 1:]
@@ -562,9 +570,12 @@ def _median_rows(a: FloatArray) -> FloatArray:
     and a gather, much cheaper than ``np.nanmedian`` on small rows."""
     srt = np.sort(a, axis=1)  # NaN last
     cnt = np.count_nonzero(~np.isnan(a), axis=1)                                   # (k, c)
-    lo = np.clip((cnt - 1) // 2, 0, a.shape[1] - 1)[:, None, :]
-    hi = np.clip(cnt // 2, 0, a.shape[1] - 1)[:, None, :]
-    med = 0.5 * (np.take_along_axis(srt, lo, axis=1) + np.take_along_axis(srt, hi, axis=1))[:, 0, :]
+    top = a.shape[1] - 1
+    lo = np.minimum(np.maximum(cnt - 1, 0) // 2, top)
+    hi = np.minimum(cnt // 2, top)
+    rows = np.arange(a.shape[0])[:, None]
+    cols = np.arange(a.shape[2])[None, :]
+    med = 0.5 * (srt[rows, lo, cols] + srt[rows, hi, cols])
     return np.where(cnt > 0, med, np.nan)
 
 
