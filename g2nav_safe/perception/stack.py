@@ -29,7 +29,12 @@
    pinhole observation (no points, a coarse range) explains a cluster only by that centre rule;
    otherwise both are observed (the tracker may then hold two tracks for one object: the
    pinhole's registers no point, so this costs no safety);
-4. **track**: :meth:`~g2nav_safe.perception.tracking.Tracker.update` in the odom frame;
+4. **track**: :meth:`~g2nav_safe.perception.tracking.Tracker.update` in the odom frame; then the
+   LiDAR detector's occluded slivers (a walker partly hidden behind a nearer one,
+   :class:`~g2nav_safe.perception.detectors.lidar.OccludedSliver`), which are not observations (their
+   pole observations are left out: a sliver may be a real pole), correct the confirmed people the frame
+   missed (:meth:`StackPerception._surface_updates`) and vouch for the clearance about their centroid
+   (``PersonFootprint.on_surface``); their points are never registered;
 5. **mask**: the registered mask of the cloud (what the reflex zone ignores because the
    costmap's object layer carries it).
 

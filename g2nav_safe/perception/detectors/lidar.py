@@ -54,6 +54,17 @@ No camera and no model weights: the embedded default on a real robot. One frame:
    Neither ever reports a part that is not a person by the person rule: a wrong person would be
    tracked and its points registered, which the reflex zone ignores.
 
+6. people partly hidden behind nearer people (:meth:`LidarDetector.detect_with_slivers` only): in a
+   dense crowd a walker behind a walker shows a thin vertical sliver (about 10 points, 1.57-1.75 m
+   tops in the ``corridor``), classed a pole. A pole-class cluster within :data:`SLIVER_RANGE_M`, of
+   person height (:data:`SLIVER_MIN_TOP_M` to :data:`SLIVER_MAX_TOP_M`), with a nearer object's shadow
+   beside one end of its bearings and none beside the other (the hidden person's limb), and not within
+   :data:`SLIVER_WALL_CLEARANCE_M` of a taller cluster (a wall's piece), is an
+   :class:`OccludedSliver` besides its pole observation. In the ``corridor`` (seeds 0-2, 150 frames)
+   all 191 slivers were walkers' (the wall's pieces between shadows were excluded by the range, top and
+   two-shadow rules); a pole of person height beside a nearer person's shadow is one too, which is why a
+   sliver is never tracked as a person nor registered (g2nav_safe/perception/stack.py).
+
 Flat clouds: when every kept point lies at one height (a LaserScan turned into points at the
 scan's height) the height is unknown, and classes are told by the footprint alone. A person is
 two legs (each 0.1-0.15 m across, apart by up to a stride, merged into one cluster at eps 0.3)
