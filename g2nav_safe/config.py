@@ -680,7 +680,7 @@ class EmbeddedReasonerSettings(_Validated):
                                        "exceed this many of its standard errors (from the pixel noise)")
     heading_size_fraction: float = _num(0.05, 0.0, 10.0, doc="heading check: and this fraction of the "
                                         "box's height (a big box's centre moves more with limbs and edges)")
-    heading_still_factor: float = _num(2.0, 1.0, 100.0, doc="heading check: when only one of the box and the "
+    heading_still_factor: float = _num(3.0, 1.0, 100.0, doc="heading check: when only one of the box and the "
                                        "projected track moves beyond the threshold, it must move this many "
                                        "thresholds to call the heading wrong")
     heading_still_gap: float = _num(0.7, 0.0, 2.0, doc="heading check: ... and the two motions differ by this "
@@ -716,10 +716,10 @@ class EmbeddedReasonerSettings(_Validated):
                                     "(contact within ttc_ignore_s) or within personal_space_m")
     person_min_score: float = _num(2.0, 0.0, 5.0, doc="the least score of any other person in relevant_range_m "
                                    "but one walking away farther than person_far_m")
-    person_max_score: float = _num(5.0, 0.0, 5.0, doc="the most a person not walking at the robot scores "
-                                   "(never below its floor). Measured on ground truth: 3 gives crossing (5 seeds) "
-                                   "SVT 1.72 s = none's, 5 gives 2.16 s, but 3 made corridor seed 0 worse (4.6 s "
-                                   "SVT, 12.1 s intimate vs 0.9 s / 7.2 s at 5): 5 until measured on more seeds")
+    person_max_score: float = _num(3.0, 0.0, 5.0, doc="the most a person not walking at the robot scores "
+                                   "(never below its floor). Ground truth, 5 seeds: crossing SVT 1.92 s at 3, "
+                                   "2.2 s at 5 (none 1.7 s); corridor SVT / intimate 2.8 / 10.1 s at 3, 4.4 / "
+                                   "13.2 s at 5 (none 4.5 / 12.8 s)")
     person_head_on_cos: float = _num(0.9, -1.0, 1.0, doc="person_max_score does not cap a person walking at "
                                      "the robot: the cosine of its approach angle at least this")
     person_far_m: float = _num(4.0, 0.0, 100.0, doc="a person walking away (not closing in) farther than this "

@@ -31,7 +31,7 @@ def assess(*objects, camera=None, settings=SETTINGS, **kw):
     return EmbeddedReasoner(settings, camera=camera).assess(request(*objects, **kw))
 
 
-#: people scored by the time-to-collision formula up to 5 (the default), and capped at 3 unless head-on
+#: people scored by the time-to-collision formula up to 5, and capped at 3 unless head-on (the default)
 UNCAPPED = from_mapping(StackSettings, {"social": {"embedded": {"person_max_score": 5.0}}})
 CAPPED = from_mapping(StackSettings, {"social": {"embedded": {"person_max_score": 3.0}}})
 
