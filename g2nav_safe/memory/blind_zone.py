@@ -277,8 +277,7 @@ def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_
     ``shrink_m`` (the tracker's position error), at most ``max_radius_m``; a disc of radius <= 0
     vouches for nothing. Malformed objects are skipped.
     """
-    centres: list[NDArray[np.float64]] = []
-    radii: list[float] = []
+    items = []
     for obj in objects or ():
         try:
             if getattr(obj, "label", None) not in PERSON_LABELS:
@@ -286,20 +285,10 @@ def people_footprints(objects: Any, stamp_s: float, shrink_m: float, max_radius_
             stamp = getattr(obj, "stamp_s", None)
             if stamp is None or float(stamp) != float(stamp_s):  # NaN too
                 continue
-            p = np.asarray(obj.position, dtype=float).reshape(-1)
-            r = float(obj.radius_m)
+            items.append((obj.position, obj.radius_m, 0.0, False))
         except (TypeError, ValueError, AttributeError):
             continue
-        if p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or r <= 0.0:
-            continue
-        r = min(max(r, float(min_body_radius_m)) + float(clearance_m) - float(shrink_m), float(max_radius_m))
-        if r <= 0.0:
-            continue
-        centres.append(p)
-        radii.append(r)
-    if not centres:
-        return np.zeros((0, 2)), np.zeros(0)
-    return np.vstack(centres), np.asarray(radii, dtype=float)
+    return _discs(items, shrink_m, max_radius_m, clearance_m, min_body_radius_m)
 
 
 def footprint_discs(footprints: Any, shrink_m: float, max_radius_m: float, clearance_m: float = 0.0,
@@ -315,14 +304,26 @@ def footprint_discs(footprints: Any, shrink_m: float, max_radius_m: float, clear
     centre) vouches for ``clearance_m`` less the same shrink about that point, with no body radius: that
     disc lies inside the person's body-and-clearance disc. Malformed entries are skipped.
     """
-    centres: list[NDArray[np.float64]] = []
-    radii: list[float] = []
+    items = []
     for fp in footprints or ():
         try:
-            p = np.asarray(fp.position, dtype=float).reshape(-1)
-            r, sigma = float(fp.radius_m), float(fp.sigma_m)
-            surface = bool(getattr(fp, "on_surface", False))
+            items.append((fp.position, fp.radius_m, fp.sigma_m, bool(getattr(fp, "on_surface", False))))
         except (TypeError, ValueError, AttributeError):
+            continue
+    return _discs(items, shrink_m, max_radius_m, clearance_m, min_body_radius_m)
+
+
+def _discs(items: Any, shrink_m: float, max_radius_m: float, clearance_m: float, min_body_radius_m: float
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The discs of :func:`people_footprints` and :func:`footprint_discs` from ``(position, radius, sigma,
+    on_surface)`` items; malformed or empty ones are skipped."""
+    centres: list[NDArray[np.float64]] = []
+    radii: list[float] = []
+    for position, radius, sigma_m, surface in items:
+        try:
+            p = np.asarray(position, dtype=float).reshape(-1)
+            r, sigma = float(radius), float(sigma_m)
+        except (TypeError, ValueError):
             continue
         if (p.shape != (2,) or not np.isfinite(p).all() or not math.isfinite(r) or (r <= 0.0 and not surface)
                 or not math.isfinite(sigma) or sigma < 0.0):

@@ -242,6 +242,16 @@ def _check_stamp(stamp_s: object, field: str = "stamp_s") -> float:
     return float(stamp_s)
 
 
+def _check_query(pose: object, stamp_s: object, max_age_s: object) -> tuple[Pose2D, float, float]:
+    """``(pose, stamp, max_age)`` of a scene query, checked (InputError naming the field)."""
+    pose = _check_pose(pose)
+    stamp = _check_stamp(stamp_s)
+    age = _check_stamp(max_age_s, "max_age_s")
+    if age < 0.0:
+        raise InputError("max_age_s", "a duration >= 0 [s]", repr(max_age_s))
+    return pose, stamp, age
+
+
 def _check_pose(pose: object) -> Pose2D:
     if not isinstance(pose, Pose2D):
         raise InputError("pose", "a Pose2D (the robot's odom pose)", f"got {type(pose).__name__}")
@@ -476,17 +486,11 @@ class Tracker:
         Raises:
             InputError: a bad pose, stamp (or one before a track's last prediction) or ``max_age_s``.
         """
-        pose = _check_pose(pose)
-        stamp = _check_stamp(stamp_s)
-        age = _check_stamp(max_age_s, "max_age_s")
-        if age < 0.0:
-            raise InputError("max_age_s", "a duration >= 0 [s]", repr(max_age_s))
+        pose, stamp, age = _check_query(pose, stamp_s, max_age_s)
         sel = [i for i, b in enumerate(self._books) if b.confirmed and stamp - b.last_update_s <= age]
         if not sel:
             return ()
-        rows = np.asarray(sel, dtype=np.intp)
-        self._check_not_before(self._t[rows], stamp)
-        x, p = cv_predict(self._x[rows], self._p[rows], stamp - self._t[rows], self._accel_var)
+        x, p = self._predicted(sel, stamp)
         pos = to_robot_frame(pose, x[:, :2])
         vel = rotate_to_robot(pose, x[:, 2:])
         c, s = math.cos(pose.theta), math.sin(pose.theta)
@@ -517,19 +521,13 @@ class Tracker:
         Raises:
             InputError: as :meth:`scene`.
         """
-        pose = _check_pose(pose)
-        stamp = _check_stamp(stamp_s)
-        age = _check_stamp(max_age_s, "max_age_s")
-        if age < 0.0:
-            raise InputError("max_age_s", "a duration >= 0 [s]", repr(max_age_s))
+        pose, stamp, age = _check_query(pose, stamp_s, max_age_s)
         sel = [i for i, b in enumerate(self._books) if b.label in labels and (
             (b.last_update_s == stamp and b.hits >= min_hits) or (b.confirmed and stamp - b.last_update_s <= age)
             or (b.confirmed and b.last_surface_s == stamp))]
         if not sel:
             return ()
-        rows = np.asarray(sel, dtype=np.intp)
-        self._check_not_before(self._t[rows], stamp)
-        x, p = cv_predict(self._x[rows], self._p[rows], stamp - self._t[rows], self._accel_var)
+        x, p = self._predicted(sel, stamp)
         pos = to_robot_frame(pose, x[:, :2])
         tau = np.array([stamp - self._books[i].last_update_s for i in sel])
         vvar = np.maximum(np.linalg.eigvalsh(p[:, 2:, 2:])[:, -1], 0.0)
@@ -543,6 +541,12 @@ class Tracker:
         return tuple(PersonFootprint(pos[k], self._books[i].radius_m, float(sigma[k])) for k, i in enumerate(sel))
 
     # ------------------------------------------------------------------ internals
+
+    def _predicted(self, sel: list[int], stamp: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The states and covariances of rows ``sel`` predicted to ``stamp`` (odom); the state is not changed."""
+        rows = np.asarray(sel, dtype=np.intp)
+        self._check_not_before(self._t[rows], stamp)
+        return cv_predict(self._x[rows], self._p[rows], stamp - self._t[rows], self._accel_var)
 
     @staticmethod
     def _check_not_before(t: NDArray[np.float64], stamp: float) -> None:
